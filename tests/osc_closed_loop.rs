@@ -1,0 +1,206 @@
+//! Closed loop: the operational-space controller drives the 7-DoF Panda, integrated by our own
+//! ABA at 500 Hz (semi-implicit Euler), to random pose goals near robosuite's start posture.
+
+use ds4d::control::{OperationalSpaceController, OscConfig, PANDA_REST_POSTURE};
+use ds4d::model::algo::aba;
+use ds4d::model::{Data, Model};
+use ds4d::spatial::{Se3, Vector3, axis_angle_to_matrix, matrix_to_axis_angle};
+use rand::rngs::StdRng;
+use rand::{Rng, SeedableRng};
+
+const DT_S: f64 = 0.002;
+
+thread_local! {
+    static PEAK_SPEED: std::cell::Cell<f64> = const { std::cell::Cell::new(0.0) };
+}
+
+fn random_unit(rng: &mut StdRng) -> Vector3<f64> {
+    loop {
+        let v = Vector3::new(
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+            rng.random_range(-1.0..1.0),
+        );
+        if v.norm() > 0.1 && v.norm() <= 1.0 {
+            return v.normalize();
+        }
+    }
+}
+
+/// Runs the loop for `duration_s`; returns (position error m, orientation error rad, limit crossed).
+fn track(
+    controller: &mut OperationalSpaceController,
+    model: &Model,
+    goal: Se3,
+    duration_s: f64,
+) -> (f64, f64, bool) {
+    let mut data = Data::new(model);
+    let mut q = PANDA_REST_POSTURE.to_vec();
+    let mut v = vec![0.0; 7];
+    controller.set_goal(goal).unwrap();
+    let mut crossed = false;
+    for _ in 0..(duration_s / DT_S).round() as usize {
+        let tau = *controller.compute_torques(&q, &v).unwrap();
+        let ddq = aba(model, &mut data, &q, &v, &tau);
+        for i in 0..7 {
+            v[i] += ddq[i] * DT_S;
+            q[i] += v[i] * DT_S;
+            let joint = &model.joints[i];
+            PEAK_SPEED.with(|p| p.set(p.get().max(v[i].abs() / joint.velocity_limit)));
+            if q[i] < joint.lower || q[i] > joint.upper {
+                if !crossed {
+                    eprintln!(
+                        "joint {} at {:.4} outside [{}, {}]",
+                        i + 1,
+                        q[i],
+                        joint.lower,
+                        joint.upper
+                    );
+                }
+                crossed = true;
+            }
+        }
+    }
+    let reached = controller.ee_pose(&q).unwrap();
+    let position_error = (goal.translation - reached.translation).norm();
+    let orientation_error =
+        matrix_to_axis_angle(&(goal.rotation * reached.rotation.transpose())).norm();
+    (position_error, orientation_error, crossed)
+}
+
+#[test]
+fn reaches_ten_random_goals_within_2mm_and_0_01_rad_in_2s() {
+    let model = Model::panda_arm7();
+    let mut controller =
+        OperationalSpaceController::new(model.clone(), OscConfig::default()).unwrap();
+    let start = controller.ee_pose(&PANDA_REST_POSTURE).unwrap();
+    let mut rng = StdRng::seed_from_u64(2026);
+    let mut worst = (0.0f64, 0.0f64);
+    for trial in 0..10 {
+        let offset_m = random_unit(&mut rng) * rng.random_range(0.02..0.15);
+        let rotation_rad = random_unit(&mut rng) * rng.random_range(0.05..0.5);
+        let goal = Se3::new(
+            axis_angle_to_matrix(&rotation_rad) * start.rotation,
+            start.translation + offset_m,
+        );
+        let (position_error, orientation_error, crossed) =
+            track(&mut controller, &model, goal, 2.0);
+        let peak = PEAK_SPEED.with(|p| p.replace(0.0));
+        eprintln!("peak joint speed / limit {peak:.2}");
+        eprintln!(
+            "goal {trial}: offset {:.3} m, rotation {:.3} rad -> error {:.2e} m, {:.2e} rad",
+            offset_m.norm(),
+            rotation_rad.norm(),
+            position_error,
+            orientation_error
+        );
+        assert!(
+            position_error < 0.002,
+            "goal {trial}: position error {position_error} m"
+        );
+        assert!(
+            orientation_error < 0.01,
+            "goal {trial}: orientation error {orientation_error} rad"
+        );
+        assert!(!crossed, "goal {trial}: a joint limit was crossed");
+        worst = (worst.0.max(position_error), worst.1.max(orientation_error));
+    }
+    eprintln!("worst: {:.2e} m, {:.2e} rad", worst.0, worst.1);
+}
+
+#[test]
+fn delta_actions_move_the_goal_by_robosuite_scaling() {
+    let model = Model::panda_arm7();
+    let mut controller =
+        OperationalSpaceController::new(model.clone(), OscConfig::default()).unwrap();
+    let q = PANDA_REST_POSTURE;
+    let start = controller.ee_pose(&q).unwrap();
+    // full-scale x, half-scale z, a yaw of 0.2 -> 0.05 m, 0.025 m, 0.1 rad; 3.0 clips to 1.0
+    let goal = controller
+        .set_goal_from_delta_action(&q, &[1.0, 0.0, 0.5, 0.0, 0.0, 0.2])
+        .unwrap();
+    assert!((goal.translation - start.translation - Vector3::new(0.05, 0.0, 0.025)).norm() < 1e-12);
+    let rotation = matrix_to_axis_angle(&(goal.rotation * start.rotation.transpose()));
+    assert!((rotation - Vector3::new(0.0, 0.0, 0.1)).norm() < 1e-12);
+    let clipped = controller
+        .goal_from_delta_action(&q, &[3.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert!((clipped.translation.x - start.translation.x - 0.05).abs() < 1e-12);
+    // the goal is reached in closed loop
+    let (position_error, orientation_error, _) = track(&mut controller, &model, goal, 2.0);
+    assert!(position_error < 0.002 && orientation_error < 0.01);
+}
+
+#[test]
+fn bad_inputs_give_errors_not_torques() {
+    let mut controller =
+        OperationalSpaceController::new(Model::panda_arm7(), OscConfig::default()).unwrap();
+    let q = PANDA_REST_POSTURE;
+    assert!(controller.compute_torques(&q, &[0.0; 6]).is_err());
+    let mut nan_q = q;
+    nan_q[3] = f64::NAN;
+    assert!(controller.compute_torques(&nan_q, &[0.0; 7]).is_err());
+    assert!(
+        controller
+            .set_goal_from_delta_action(&q, &[f64::INFINITY, 0.0, 0.0, 0.0, 0.0, 0.0])
+            .is_err()
+    );
+    let mut goal = controller.ee_pose(&q).unwrap();
+    goal.translation.x = f64::NAN;
+    assert!(controller.set_goal(goal).is_err());
+    let config = OscConfig {
+        ee_frame: "no_such_frame".into(),
+        ..OscConfig::default()
+    };
+    assert!(OperationalSpaceController::new(Model::panda_arm7(), config).is_err());
+    // at rest with the goal at the current pose, the torque is exactly gravity compensation
+    let tau = *controller.compute_torques(&q, &[0.0; 7]).unwrap();
+    let mut data = Data::new(controller.model());
+    let g = ds4d::model::algo::compute_generalized_gravity(controller.model(), &mut data, &q);
+    for i in 0..7 {
+        assert!(
+            (tau[i] - g[i]).abs() < 1e-9,
+            "joint {i}: {} vs {}",
+            tau[i],
+            g[i]
+        );
+    }
+}
+
+/// Regression: the null-space projector was once applied transposed ((I - Jbar J) tau0 instead of
+/// (I - J^T Jbar^T) tau0), so the posture torque pushed the gripper and the arm whirled at up to
+/// 6.9x its joint speed limits. The posture torque must produce no task-space acceleration.
+#[test]
+fn issue_null_space_projector_posture_torque_does_not_move_the_gripper() {
+    use ds4d::model::algo::{self, ReferenceFrame};
+    let model = Model::panda_arm7();
+    let mut controller =
+        OperationalSpaceController::new(model.clone(), OscConfig::default()).unwrap();
+    // away from the rest posture, at rest, goal = current pose: only gravity + posture torque remain
+    let q = [0.3, 0.1, -0.4, -2.2, 0.2, 2.5, 0.3];
+    let goal = controller.ee_pose(&q).unwrap();
+    controller.set_goal(goal).unwrap();
+    let tau = *controller.compute_torques(&q, &[0.0; 7]).unwrap();
+    let mut data = Data::new(&model);
+    let g = algo::compute_generalized_gravity(&model, &mut data, &q).clone();
+    let posture: Vec<f64> = (0..7).map(|i| tau[i] - g[i]).collect();
+    assert!(
+        posture.iter().map(|x| x * x).sum::<f64>().sqrt() > 0.1,
+        "the posture torque is not trivially zero"
+    );
+    // ee acceleration from that torque at v = 0: J M^-1 tau_null
+    let ddq = algo::aba(&model, &mut data, &q, &[0.0; 7], &tau).clone();
+    let frame = model.frame_index("panda_hand_tcp").unwrap();
+    let jacobian = algo::compute_frame_jacobian(
+        &model,
+        &mut data,
+        &q,
+        frame,
+        ReferenceFrame::LocalWorldAligned,
+    );
+    let ee_acceleration = jacobian * ddq;
+    assert!(
+        ee_acceleration.norm() < 1e-9,
+        "posture torque accelerates the gripper: {ee_acceleration}"
+    );
+}
