@@ -4,7 +4,7 @@
 use nalgebra::{DMatrix, DVector, Matrix6, Vector6};
 
 use super::Model;
-use crate::spatial::{Force, Inertia, Motion, Se3};
+use crate::spatial::{Force, MassMoments, Motion, Se3};
 
 /// Scratch and results for one `Model`. Each field says which algorithm fills it and its shape
 /// (`nb` = nv + 1 bodies, universe included).
@@ -39,7 +39,7 @@ pub struct Data {
     /// 6 x nv: frame Jacobian, linear rows then angular (`compute_frame_jacobian`).
     pub jacobian: DMatrix<f64>,
     /// nb: composite rigid-body inertia of the subtree at body i, body frame (`crba`).
-    pub composite_inertia: Vec<Inertia>,
+    pub composite_inertia: Vec<MassMoments>,
     /// nb: articulated-body inertia, body frame (`aba`).
     pub articulated_inertia: Vec<Matrix6<f64>>,
     /// nb: articulated bias force, body frame (`aba`).
@@ -72,7 +72,7 @@ impl Data {
             mass_matrix_cholesky: DMatrix::zeros(nv, nv),
             ddq: DVector::zeros(nv),
             jacobian: DMatrix::zeros(6, nv),
-            composite_inertia: vec![Inertia::zero(); nb],
+            composite_inertia: vec![MassMoments::zero(); nb],
             articulated_inertia: vec![Matrix6::zeros(); nb],
             articulated_bias_force: vec![Force::ZERO; nb],
             bias_acceleration: vec![Motion::ZERO; nb],

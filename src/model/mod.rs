@@ -13,9 +13,9 @@ mod urdf;
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Vector3};
 
-use crate::spatial::{Inertia, Motion, Se3, rotation_about_axis};
+use crate::spatial::{Inertia, MassMoments, Motion, Se3, rotation_about_axis};
 
 pub use data::Data;
 pub use urdf::{ModelError, resolve_mesh_uri};
@@ -69,6 +69,17 @@ impl Joint {
     pub fn parent_from_body(&self, q: f64) -> Se3 {
         let p = &self.parent_from_joint;
         match self.kind {
+            // most URDF joints turn about +z: then R Rz(q) mixes two columns (12 products, not 27)
+            JointKind::Revolute if self.axis == Vector3::z() => {
+                let (s, c) = q.sin_cos();
+                let r = &p.rotation;
+                let x = r.column(0) * c + r.column(1) * s;
+                let y = r.column(1) * c - r.column(0) * s;
+                Se3 {
+                    rotation: Matrix3::from_columns(&[x, y, r.column(2).into_owned()]),
+                    translation: p.translation,
+                }
+            }
             JointKind::Revolute => Se3 {
                 rotation: p.rotation * rotation_about_axis(&self.axis, q),
                 translation: p.translation,
@@ -163,6 +174,8 @@ pub struct Model {
     pub body_names: Vec<String>,
     /// `inertias[i]`: spatial inertia of body i (merged links included) in the body frame.
     pub inertias: Vec<Inertia>,
+    /// `mass_moments[i]`: the same inertias as mass moments (the composite-inertia accumulator).
+    pub mass_moments: Vec<MassMoments>,
     pub frames: Vec<Frame>,
     pub visuals: Vec<Geometry>,
     pub collisions: Vec<Geometry>,

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Matrix3, Vector3};
 
 use super::{Frame, Geometry, Joint, JointKind, Model, ModelOptions, Shape};
-use crate::spatial::{Inertia, Se3, rpy_to_matrix};
+use crate::spatial::{Inertia, MassMoments, Se3, rpy_to_matrix};
 
 /// A URDF that cannot become a model, with what is wrong.
 #[derive(Debug, Clone, thiserror::Error)]
@@ -218,7 +218,7 @@ impl<'a> Builder<'a> {
             } else {
                 (limit.lower, limit.upper)
             };
-            if !continuous && !(lower <= upper) {
+            if !continuous && (lower.is_nan() || upper.is_nan() || lower > upper) {
                 return Err(ModelError::new(format!(
                     "joint '{}': lower limit {lower} above upper {upper}",
                     joint.name
@@ -311,6 +311,7 @@ pub(super) fn model_from_urdf_str(
         parents: vec![0],
         body_names: vec![root.to_string()],
         inertias: vec![Inertia::zero()],
+        mass_moments: Vec::new(),
         frames: Vec::new(),
         visuals: Vec::new(),
         collisions: Vec::new(),
@@ -331,6 +332,7 @@ pub(super) fn model_from_urdf_str(
     builder.add_link(root, 0, Se3::identity(), 0)?;
     let mut model = builder.model;
     model.nv = model.joints.len();
+    model.mass_moments = model.inertias.iter().map(MassMoments::from).collect();
     // mimic: resolve the leader's velocity index once every joint is known
     for urdf_joint in &robot.joints {
         let (Some(mimic), Some(follower)) =

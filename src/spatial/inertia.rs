@@ -100,6 +100,90 @@ impl Inertia {
     }
 }
 
+/// A rigid body's inertia as mass moments about the frame origin: mass, first moment
+/// h = m c and second moment C = sum m x x^T. Sums and frame changes are linear in this form (no
+/// centre-of-mass division), which makes it the cheap accumulator for composite inertias.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct MassMoments {
+    /// kg
+    pub mass: f64,
+    /// kg m
+    pub first_moment: Vector3<f64>,
+    /// kg m^2, symmetric
+    pub second_moment: Matrix3<f64>,
+}
+
+impl MassMoments {
+    pub fn zero() -> Self {
+        Self {
+            mass: 0.0,
+            first_moment: Vector3::zeros(),
+            second_moment: Matrix3::zeros(),
+        }
+    }
+
+    /// The same body expressed in frame a, given `a_from_f`:
+    /// h' = R h + m p, C' = R C R^T + (R h) p^T + p (R h)^T + m p p^T.
+    #[inline]
+    pub fn transformed(&self, a_from_f: &Se3) -> MassMoments {
+        let r = &a_from_f.rotation;
+        let p = &a_from_f.translation;
+        let rh = r * self.first_moment;
+        let cross_term = rh * p.transpose();
+        MassMoments {
+            mass: self.mass,
+            first_moment: rh + p * self.mass,
+            second_moment: r * self.second_moment * r.transpose()
+                + cross_term
+                + cross_term.transpose()
+                + p * p.transpose() * self.mass,
+        }
+    }
+
+    /// Rotational inertia about the frame origin: tr(C) I - C.
+    #[inline]
+    pub fn inertia_about_origin(&self) -> Matrix3<f64> {
+        Matrix3::identity() * self.second_moment.trace() - self.second_moment
+    }
+
+    /// Momentum of the body moving with twist `v`: (m v + w x h, h x v + I_o w).
+    #[inline]
+    pub fn mul_motion(&self, v: &Motion) -> Force {
+        let w = &v.angular;
+        let h = &self.first_moment;
+        let second_times_w = self.second_moment * w;
+        // I_o w = tr(C) w - C w
+        let angular = w * self.second_moment.trace() - second_times_w + h.cross(&v.linear);
+        Force {
+            linear: v.linear * self.mass + w.cross(h),
+            angular,
+        }
+    }
+}
+
+impl From<&Inertia> for MassMoments {
+    fn from(inertia: &Inertia) -> Self {
+        let h = inertia.com * inertia.mass;
+        // about the centre: C_c = tr(I_c)/2 I - I_c; then shift to the origin
+        let second_about_com = Matrix3::identity() * (0.5 * inertia.inertia_about_com.trace())
+            - inertia.inertia_about_com;
+        MassMoments {
+            mass: inertia.mass,
+            first_moment: h,
+            second_moment: second_about_com + h * inertia.com.transpose(),
+        }
+    }
+}
+
+impl std::ops::AddAssign for MassMoments {
+    #[inline]
+    fn add_assign(&mut self, rhs: MassMoments) {
+        self.mass += rhs.mass;
+        self.first_moment += rhs.first_moment;
+        self.second_moment += rhs.second_moment;
+    }
+}
+
 impl std::ops::Add for Inertia {
     type Output = Inertia;
     fn add(self, rhs: Inertia) -> Inertia {
@@ -129,6 +213,24 @@ mod tests {
         let f = inertia.mul_motion(&v);
         let f_matrix = inertia.to_matrix() * v.to_vector();
         assert!((f.to_vector() - f_matrix).norm() < 1e-14);
+    }
+
+    #[test]
+    fn mass_moments_match_inertia_products_sums_and_transforms() {
+        let a = sample();
+        let x = Se3::new(rpy_to_matrix(1.0, -0.4, 0.5), Vector3::new(0.3, 0.1, -0.2));
+        let b = a.transformed(&x);
+        let v = Motion::new(Vector3::new(0.4, -0.1, 0.3), Vector3::new(-1.0, 0.5, 2.0));
+        let moments = MassMoments::from(&a);
+        assert!((moments.mul_motion(&v).to_vector() - a.mul_motion(&v).to_vector()).norm() < 1e-14);
+        assert!((moments.inertia_about_origin() - a.inertia_about_origin()).norm() < 1e-15);
+        let moved = moments.transformed(&x);
+        assert!((moved.mul_motion(&v).to_vector() - b.mul_motion(&v).to_vector()).norm() < 1e-13);
+        let mut sum = MassMoments::from(&a);
+        sum += MassMoments::from(&b);
+        assert!(
+            (sum.mul_motion(&v).to_vector() - (a + b).mul_motion(&v).to_vector()).norm() < 1e-13
+        );
     }
 
     #[test]

@@ -12,7 +12,7 @@ mod motion;
 mod rotation;
 mod se3;
 
-pub use inertia::Inertia;
+pub use inertia::{Inertia, MassMoments};
 pub use motion::{Force, Motion};
 pub use rotation::{
     axis_angle_to_matrix, matrix_to_axis_angle, matrix_to_quaternion_wxyz, orientation_error,

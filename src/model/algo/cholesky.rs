@@ -33,7 +33,7 @@ pub fn factor_lower_into(
         for k in 0..j {
             diag -= l[(j, k)] * l[(j, k)];
         }
-        if !(diag > 0.0) {
+        if diag.is_nan() || diag <= 0.0 {
             return Err(NotPositiveDefinite {
                 pivot: j,
                 value: diag,

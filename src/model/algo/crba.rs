@@ -10,7 +10,7 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> &'d DMatrix<f64
     check_len(model, "q", q.len());
     for i in 1..=model.nv {
         data.parent_from_body[i] = model.joints[i - 1].parent_from_body(q[i - 1]);
-        data.composite_inertia[i] = model.inertias[i];
+        data.composite_inertia[i] = model.mass_moments[i];
     }
     // leaves to root: each subtree's composite inertia, and its force per unit joint acceleration
     for i in (1..=model.nv).rev() {
@@ -30,7 +30,7 @@ pub fn crba<'d>(model: &Model, data: &'d mut Data, q: &[f64]) -> &'d DMatrix<f64
         let parent = model.parents[i];
         if parent > 0 {
             let in_parent = data.composite_inertia[i].transformed(&data.parent_from_body[i]);
-            data.composite_inertia[parent] = data.composite_inertia[parent] + in_parent;
+            data.composite_inertia[parent] += in_parent;
         }
     }
     &data.mass_matrix

@@ -1,0 +1,7 @@
+//! Benchmarks behind the `ds4d bench ...` commands: figures as medians over repeated samples,
+//! with ratios against the reference each issue names.
+
+pub mod dynamics;
+mod timing;
+
+pub use timing::{Summary, measure};

@@ -1,0 +1,15 @@
+//! `ds4d bench ...`: runs a benchmark and prints its report.
+
+use std::process::ExitCode;
+
+use crate::bench;
+
+pub fn dynamics(samples: usize, calls: usize, json: bool) -> anyhow::Result<ExitCode> {
+    let report = bench::dynamics::run(samples, calls);
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(ExitCode::SUCCESS)
+}

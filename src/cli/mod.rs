@@ -1,0 +1,94 @@
+//! The `ds4d` command line: argument parsing (clap) and the commands, each printing text or JSON.
+
+mod bench_cmd;
+mod model_cmd;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "ds4d",
+    version,
+    about = "dVRK-Simulator-for-Demonstration: teleoperate a simulated Panda, record robomimic datasets"
+)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Inspect and validate robot models.
+    #[command(subcommand)]
+    Model(ModelCommand),
+    /// Speed measurements (medians, with ratios against the references).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ModelCommand {
+    /// Joints, limits, masses, total mass and frames of a URDF (default: the shipped Panda).
+    Info {
+        /// URDF file; the shipped Panda when omitted.
+        urdf: Option<PathBuf>,
+        /// Lock a joint at a position: NAME=VALUE (rad or m). Repeatable.
+        #[arg(long = "lock", value_name = "NAME=VALUE")]
+        locked: Vec<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Compare every quantity of a reference dynamics file (Pinocchio's format, e.g.
+    /// tests/fixtures/panda_pinocchio.json) with ds4d's algorithms; exit 1 when an error
+    /// exceeds the tolerance.
+    Check {
+        file: PathBuf,
+        /// URDF the reference was computed from; the shipped Panda when omitted.
+        #[arg(long)]
+        urdf: Option<PathBuf>,
+        /// Largest allowed absolute error per value.
+        #[arg(long, default_value_t = 1e-8)]
+        tolerance: f64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum BenchCommand {
+    /// Median ns per call of FK, frame Jacobian, RNEA, CRBA, ABA and a full OSC step (7-DoF),
+    /// with ratios against Pinocchio 2.7.
+    Dynamics {
+        /// Number of timed batches.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Calls per batch.
+        #[arg(long, default_value_t = 2000)]
+        calls: usize,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Runs a parsed command; errors are printed by the caller.
+pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
+    match cli.command {
+        Command::Model(ModelCommand::Info { urdf, locked, json }) => {
+            model_cmd::info(urdf.as_deref(), &locked, json)
+        }
+        Command::Model(ModelCommand::Check {
+            file,
+            urdf,
+            tolerance,
+            json,
+        }) => model_cmd::check(&file, urdf.as_deref(), tolerance, json),
+        Command::Bench(BenchCommand::Dynamics {
+            samples,
+            calls,
+            json,
+        }) => bench_cmd::dynamics(samples, calls, json),
+    }
+}
