@@ -204,3 +204,38 @@ fn issue_null_space_projector_posture_torque_does_not_move_the_gripper() {
         "posture torque accelerates the gripper: {ee_acceleration}"
     );
 }
+
+#[test]
+fn goals_are_in_the_world_frame_when_the_base_is_placed() {
+    use ds4d::spatial::rpy_to_matrix;
+    let model = Model::panda_arm7();
+    let mut controller =
+        OperationalSpaceController::new(model.clone(), OscConfig::default()).unwrap();
+    let base_from_ee = controller.ee_pose(&PANDA_REST_POSTURE).unwrap();
+    // robosuite's table tasks put the base at x = -0.56, on a table top at z = 0.8; turn it too
+    let world_from_base = Se3::new(
+        rpy_to_matrix(0.0, 0.0, 0.3),
+        Vector3::new(-0.56, 0.0, 0.912),
+    );
+    controller.set_world_from_base(world_from_base).unwrap();
+    let world_from_ee = controller.ee_pose(&PANDA_REST_POSTURE).unwrap();
+    assert!(
+        (world_from_ee.translation - (world_from_base * base_from_ee).translation).norm() < 1e-12
+    );
+    // a world-frame goal 5 cm up is reached, and the delta action's axes are the world's
+    let goal = controller
+        .set_goal_from_delta_action(&PANDA_REST_POSTURE, &[0.0, 0.0, 1.0, 0.0, 0.0, 0.0])
+        .unwrap();
+    assert!(
+        (goal.translation - world_from_ee.translation - Vector3::new(0.0, 0.0, 0.05)).norm()
+            < 1e-12
+    );
+    let (position_error, orientation_error, crossed) = track(&mut controller, &model, goal, 2.0);
+    assert!(
+        position_error < 0.002 && orientation_error < 0.01 && !crossed,
+        "{position_error} {orientation_error}"
+    );
+    let state = controller.last_state().unwrap();
+    assert!((state.world_from_ee_goal.translation - goal.translation).norm() < 1e-12);
+    assert!(state.position_error.norm() < 0.002);
+}

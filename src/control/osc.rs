@@ -128,7 +128,10 @@ pub struct OperationalSpaceController {
     ee_frame_id: usize,
     config: OscConfig,
     torque_limits: ArmVector,
-    goal: Option<Se3>,
+    /// Where the model's root (the robot base) stands in the world.
+    world_from_base: Se3,
+    /// The goal, expressed in the base frame (the frame the algorithms work in).
+    base_from_ee_goal: Option<Se3>,
     torques: [f64; ARM_DOF],
     state: Option<OscState>,
 }
@@ -158,7 +161,8 @@ impl OperationalSpaceController {
             ee_frame_id,
             config,
             torque_limits,
-            goal: None,
+            world_from_base: Se3::identity(),
+            base_from_ee_goal: None,
             torques: [0.0; ARM_DOF],
             state: None,
         })
@@ -172,8 +176,32 @@ impl OperationalSpaceController {
         &self.config
     }
 
+    /// The goal in the world frame.
     pub fn goal(&self) -> Option<Se3> {
-        self.goal
+        self.base_from_ee_goal.map(|g| self.world_from_base * g)
+    }
+
+    /// Places the robot base in the world (identity by default). Goals and reported poses are in
+    /// the world frame; a goal already set keeps its world placement.
+    pub fn set_world_from_base(&mut self, world_from_base: Se3) -> Result<(), ControlError> {
+        if !world_from_base.is_finite() {
+            return Err(ControlError::NonFinite("world_from_base"));
+        }
+        let goal = self.goal();
+        self.world_from_base = world_from_base;
+        if let Some(goal) = goal {
+            self.base_from_ee_goal = Some(world_from_base.inverse() * goal);
+        }
+        Ok(())
+    }
+
+    pub fn world_from_base(&self) -> Se3 {
+        self.world_from_base
+    }
+
+    /// Forgets the goal: the next `compute_torques` holds the pose it finds.
+    pub fn clear_goal(&mut self) {
+        self.base_from_ee_goal = None;
     }
 
     /// State at the last `compute_torques` call.
@@ -192,12 +220,12 @@ impl OperationalSpaceController {
         check_finite(q, "q")
     }
 
-    /// Placement of the ee frame for configuration `q`.
+    /// Placement of the ee frame in the world for configuration `q`.
     pub fn ee_pose(&mut self, q: &[f64]) -> Result<Se3, ControlError> {
         self.check_q(q)?;
         algo::forward_kinematics(&self.model, &mut self.data, q);
         let frame = &self.model.frames[self.ee_frame_id];
-        Ok(self.data.world_from_body[frame.body] * frame.body_from_frame)
+        Ok(self.world_from_base * self.data.world_from_body[frame.body] * frame.body_from_frame)
     }
 
     /// Absolute goal: the ee frame's desired placement in the world.
@@ -205,13 +233,13 @@ impl OperationalSpaceController {
         if !world_from_ee_goal.is_finite() {
             return Err(ControlError::NonFinite("goal pose"));
         }
-        self.goal = Some(world_from_ee_goal);
+        self.base_from_ee_goal = Some(self.world_from_base.inverse() * world_from_ee_goal);
         Ok(())
     }
 
-    /// The goal a robosuite delta action commands from configuration `q`: each entry clipped to
-    /// [-1, 1], then scaled to at most `max_delta_position_m` / `max_delta_rotation_rad`;
-    /// goal position = current + dp, goal orientation = exp(dr) * current.
+    /// The world-frame goal a robosuite delta action commands from configuration `q`: each entry
+    /// clipped to [-1, 1], then scaled to at most `max_delta_position_m` / `max_delta_rotation_rad`
+    /// (world axes); goal position = current + dp, goal orientation = exp(dr) * current.
     pub fn goal_from_delta_action(
         &mut self,
         q: &[f64],
@@ -235,7 +263,7 @@ impl OperationalSpaceController {
         action: &[f64; 6],
     ) -> Result<Se3, ControlError> {
         let goal = self.goal_from_delta_action(q, action)?;
-        self.goal = Some(goal);
+        self.set_goal(goal)?;
         Ok(goal)
     }
 
@@ -267,8 +295,9 @@ impl OperationalSpaceController {
             self.ee_frame_id,
             ReferenceFrame::LocalWorldAligned,
         );
-        let world_from_ee = data.world_from_frame[self.ee_frame_id];
-        let goal = *self.goal.get_or_insert(world_from_ee);
+        // the algorithms work in the base frame (the model's root)
+        let base_from_ee = data.world_from_frame[self.ee_frame_id];
+        let goal = *self.base_from_ee_goal.get_or_insert(base_from_ee);
         let mass = ArmMatrix::from_fn(|r, c| data.mass_matrix[(r, c)]);
         let jacobian = ArmJacobian::from_fn(|r, c| data.jacobian[(r, c)]);
         let v_arm = ArmVector::from_fn(|r, _| v[r]);
@@ -283,8 +312,8 @@ impl OperationalSpaceController {
         let c = &self.config;
         let kd_position = 2.0 * c.kp_position.sqrt() * c.damping_ratio;
         let kd_orientation = 2.0 * c.kp_orientation.sqrt() * c.damping_ratio;
-        let position_error = goal.translation - world_from_ee.translation;
-        let rotation_error = orientation_error(&goal.rotation, &world_from_ee.rotation);
+        let position_error = goal.translation - base_from_ee.translation;
+        let rotation_error = orientation_error(&goal.rotation, &base_from_ee.rotation);
         let linear_velocity = Vector3::new(ee_twist[0], ee_twist[1], ee_twist[2]);
         let angular_velocity = Vector3::new(ee_twist[3], ee_twist[4], ee_twist[5]);
         let clamped_position_error = clamp_norm(position_error, c.max_position_error_m);
@@ -322,13 +351,15 @@ impl OperationalSpaceController {
             let limit = self.torque_limits[i];
             self.torques[i] = torque[i].clamp(-limit, limit);
         }
+        let world_from_base = &self.world_from_base;
+        let to_world = &world_from_base.rotation;
         self.state = Some(OscState {
-            world_from_ee,
-            world_from_ee_goal: goal,
-            ee_linear_velocity: linear_velocity,
-            ee_angular_velocity: angular_velocity,
-            position_error,
-            orientation_error: rotation_error,
+            world_from_ee: *world_from_base * base_from_ee,
+            world_from_ee_goal: *world_from_base * goal,
+            ee_linear_velocity: to_world * linear_velocity,
+            ee_angular_velocity: to_world * angular_velocity,
+            position_error: to_world * position_error,
+            orientation_error: to_world * rotation_error,
         });
         Ok(&self.torques)
     }
