@@ -1,19 +1,33 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages ds4d needs to build and test, skipping those already present.
-# Runs apt-get as root, or through sudo when started as a normal user.
+# Installs what ds4d needs to build and test on Debian 12, skipping what is already present:
+# Debian packages (apt-get as root, or through sudo), then the Python test peers (h5py, ...)
+# into the project's own virtual environment .venv, made from Debian's python3.
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
-# build: a C toolchain and linker for Rust, pkg-config for -sys crates
-packages=(build-essential pkg-config)
+packages=(
+    build-essential pkg-config # a C toolchain and linker for Rust, pkg-config for -sys crates
+    libhdf5-dev                # robomimic datasets (hdf5-metno on the system libhdf5)
+    python3 python3-venv       # the Python test peers' virtual environment
+)
 
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-if [ ${#missing[@]} -eq 0 ]; then
-    exit 0
+if [ ${#missing[@]} -gt 0 ]; then
+    echo "installing Debian packages: ${missing[*]}" >&2
+    if [ "$(id -u)" -eq 0 ]; then sudo=(); else sudo=(sudo); fi
+    "${sudo[@]}" apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-echo "installing Debian packages: ${missing[*]}" >&2
-if [ "$(id -u)" -eq 0 ]; then sudo=(); else sudo=(sudo); fi
-"${sudo[@]}" apt-get update -qq
-DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# Python peers for the tests, pinned in tests/python/requirements.txt
+requirements=tests/python/requirements.txt
+stamp=.venv/.requirements-installed
+if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
+    echo "installing Python test peers into .venv" >&2
+    [ -x .venv/bin/python ] || /usr/bin/python3 -m venv .venv
+    .venv/bin/python -m pip install -q --disable-pip-version-check -r "$requirements"
+    cp "$requirements" "$stamp"
+fi

@@ -1,0 +1,11 @@
+//! Recording: episodes in memory (`episode`) and robomimic HDF5 datasets on disk (`dataset`),
+//! written so that a crash loses at most the episode in progress.
+
+pub mod dataset;
+pub mod episode;
+
+pub use dataset::{DatasetError, DatasetSummary, DatasetWriter, preflight, read_summary};
+pub use episode::{
+    Column, Episode, EpisodeMeta, EpisodeMonitor, EpisodeOutcome, InputStream, ObsValue,
+    Observation, Rejection,
+};
