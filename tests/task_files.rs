@@ -115,7 +115,7 @@ fn every_shipped_file_loads_from_the_binary_and_from_disk() {
         let on_disk = load_task(&path).unwrap();
         assert_eq!(embedded.name, t.name);
         assert_eq!(on_disk.name, t.name);
-        assert_eq!(embedded.source, format!("builtin:{}", t.name));
+        assert_eq!(embedded.source, t.path);
         assert_eq!(on_disk.source, path);
         assert_eq!(embedded.horizon_steps, 1000, "{}", t.name);
         assert_eq!(embedded.success_hold_steps, 10, "{}", t.name);
@@ -1202,4 +1202,45 @@ fn truncated_and_garbled_files_are_errors_not_panics() {
         refused > total / 2,
         "most damaged files are refused ({refused} of {total})"
     );
+}
+
+#[test]
+fn the_example_in_docs_task_format_loads_and_works() {
+    let doc = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/task-format.md"))
+        .unwrap();
+    let start = doc.find("```toml\n").expect("a toml example") + "```toml\n".len();
+    let end = start + doc[start..].find("```").unwrap();
+    let spec = parse_task(&doc[start..end], "docs/task-format.md").unwrap();
+    assert_eq!(spec.name, "place_on_pad");
+    assert_eq!(spec.object_observation_size(), 10);
+
+    // on the pad and released: success; still held: the carry stage, 0.5 + 0.25 (1 - tanh(10 d_xy))
+    let on_pad = TestScene::new()
+        .at(&spec, "block", 0.12, 0.14, 0.822)
+        .gripper_at(0.12, 0.14, 1.0);
+    assert!(spec.is_success(&on_pad));
+    let held = on_pad.grasping(&spec, "block");
+    assert!(!spec.is_success(&held));
+    let d_xy = (0.02f64 * 0.02 + 0.01 * 0.01).sqrt();
+    let expected = 0.5 + 0.25 * (1.0 - (10.0 * d_xy).tanh());
+    assert!(close(
+        spec.reward(&held, RewardShaping::Shaped, 1.0),
+        expected,
+        1e-12
+    ));
+
+    for seed in 0..50 {
+        let layout = sample_layout(&spec, seed).unwrap();
+        let block = &layout.objects[0];
+        let Shape::Box { half_size_m } = block.geoms[0].shape else {
+            panic!()
+        };
+        assert!(half_size_m.x >= 0.02 && half_size_m.x <= 0.025 && half_size_m.z == 0.02);
+        // bottom on the table top + 5 mm
+        assert!(close(
+            block.world_from_object.translation.z,
+            0.8 + 0.005 + 0.02,
+            EPS
+        ));
+    }
 }

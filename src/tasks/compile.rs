@@ -1153,3 +1153,92 @@ impl Compiler {
         Ok(ObjectObservation { components, size })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::parse_task;
+    use super::*;
+
+    const MINIMAL: &str = r#"
+[task]
+name = "t"
+description = "d"
+horizon_steps = 100
+success_hold_steps = 5
+[arena.table]
+full_size_m = [0.8, 0.8, 0.05]
+top_center_m = [0.0, 0.0, 0.8]
+[[arena.fixtures]]
+name = "pad"
+pos_m = [0.1, 0.0, 0.8]
+geoms = [{ kind = "box", half_size_m = [0.05, 0.05, 0.001] }]
+[robot]
+base_pos_m = [-0.56, 0.0, 0.912]
+[[objects]]
+name = "block"
+mass_kg = 0.1
+geoms = [{ kind = "box", half_size_m = [0.02, 0.02, 0.02] }]
+placement = { reference = "table", x_range_m = [0.0, 0.0], y_range_m = [0.0, 0.0] }
+[[cameras]]
+name = "c"
+pos_m = [1.0, 0.0, 1.0]
+quat_wxyz = [2.0, 0.0, 0.0, 0.0]
+[success.object_in_box]
+object = "block"
+relative_to = "pad"
+min_m = [-0.05, -0.05, -inf]
+max_m = [0.05, 0.05, inf]
+[reward]
+success_reward = 1.0
+normaliser = 1.0
+combine = "sum"
+[observation]
+object = [{ position = "block" }]
+"#;
+
+    #[test]
+    fn boxes_relative_to_a_fixture_are_made_absolute_and_quaternions_normalised() {
+        let spec = parse_task(MINIMAL, "minimal.toml").unwrap();
+        let Predicate::InBox { min_m, max_m, .. } = &spec.success else {
+            panic!("{:?}", spec.success)
+        };
+        assert!((min_m.x - 0.05).abs() < 1e-15 && (max_m.x - 0.15).abs() < 1e-15);
+        assert_eq!(min_m.z, f64::NEG_INFINITY);
+        assert_eq!(spec.cameras[0].quat_wxyz, [1.0, 0.0, 0.0, 0.0]);
+        assert_eq!(spec.cameras[0].fovy_deg, 45.0);
+        assert_eq!(spec.objects[0].placement.z_rotation_rad, [0.0, 2.0 * PI]);
+        // ids: table, then fixtures, then objects
+        assert_eq!(spec.body_id("table"), Some(BodyId(0)));
+        assert_eq!(spec.body_id("pad"), Some(BodyId(1)));
+        assert_eq!(spec.body_id("block"), Some(BodyId(2)));
+        assert_eq!(spec.object_observation_size(), 3);
+    }
+
+    #[test]
+    fn a_fixture_without_support_cannot_carry_objects() {
+        let text = MINIMAL.replace(
+            "placement = { reference = \"table\"",
+            "placement = { reference = \"pad\"",
+        );
+        let err = parse_task(&text, "minimal.toml").unwrap_err();
+        assert_eq!(err.field(), "objects[0].placement.reference");
+        assert!(
+            err.to_string().contains("no `support_half_extent_m`"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn reserved_and_malformed_names_are_refused() {
+        for (name, problem) in [
+            ("gripper", "is reserved"),
+            ("my block", "may use only"),
+            ("", "must not be empty"),
+        ] {
+            let text = MINIMAL.replace("name = \"block\"", &format!("name = \"{name}\""));
+            let err = parse_task(&text, "minimal.toml").unwrap_err();
+            assert_eq!(err.field(), "objects[0].name");
+            assert!(err.to_string().contains(problem), "{err}");
+        }
+    }
+}

@@ -4,7 +4,8 @@ use std::fmt;
 
 /// A task file that could not be read, parsed or validated.
 ///
-/// Every variant names the file (`file`: a path, or `builtin:<name>` for a shipped task) and,
+/// Every variant names the file (`file`: the path given, or `tasks/<name>.toml` for a shipped
+/// task) and,
 /// where one applies, the field as a path such as `objects[1].geoms[0].half_size_m`.
 #[derive(Debug)]
 pub enum TaskError {
@@ -36,7 +37,7 @@ pub enum TaskError {
 }
 
 impl TaskError {
-    /// The file the error is about (`builtin:<name>` for shipped tasks).
+    /// The file the error is about (`tasks/<name>.toml` for shipped tasks).
     pub fn file(&self) -> &str {
         match self {
             TaskError::Io { file, .. }

@@ -268,3 +268,23 @@ impl SuccessTracker {
         self.streak = 0;
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::spatial::rotation_about_axis;
+
+    #[test]
+    fn quaternions_are_reported_xyzw_in_the_w_positive_hemisphere() {
+        let mut out = Vec::new();
+        // 3 rad about z: w = cos(1.5) > 0
+        push_quat_xyzw(&mut out, &rotation_about_axis(&Vector3::z(), 3.0));
+        assert!((out[2] - 1.5f64.sin()).abs() < 1e-12 && (out[3] - 1.5f64.cos()).abs() < 1e-12);
+        // 4 rad about z is -2.28 rad: the same rotation, reported with w >= 0
+        out.clear();
+        push_quat_xyzw(&mut out, &rotation_about_axis(&Vector3::z(), 4.0));
+        let half = (4.0 - 2.0 * std::f64::consts::PI) / 2.0;
+        assert!(out[3] > 0.0);
+        assert!((out[2] - half.sin()).abs() < 1e-12 && (out[3] - half.cos()).abs() < 1e-12);
+    }
+}

@@ -85,7 +85,7 @@ pub fn load_builtin(name: &str) -> Result<TaskSpec, TaskError> {
             name: name.to_string(),
             known: BUILTIN_TASKS.iter().map(|t| t.name).collect(),
         })?;
-    parse_task(task.source, &format!("builtin:{}", task.name))
+    parse_task(task.source, task.path)
 }
 
 /// Loads a user's task file.

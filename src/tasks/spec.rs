@@ -16,7 +16,8 @@ pub struct JointId(pub usize);
 /// A validated task.
 #[derive(Debug, Clone)]
 pub struct TaskSpec {
-    /// Where it came from: a path, or `builtin:<name>`.
+    /// Where it came from: the path given to `load_task`, or `tasks/<name>.toml` for a
+    /// built-in task.
     pub source: String,
     pub name: String,
     pub description: String,
