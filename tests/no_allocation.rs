@@ -1,5 +1,6 @@
-//! After `Data::new`, no algorithm and no controller call touches the heap: a counting global
-//! allocator sees zero allocations across every hot call. (One test in this binary, so nothing
+//! After `Data::new`, no algorithm and no controller call touches the heap, nor does a task's
+//! success, reward or observation evaluation: a counting global allocator sees zero allocations
+//! across every hot call. (One test in this binary, so nothing
 //! else allocates concurrently.)
 
 use std::alloc::{GlobalAlloc, Layout, System};
@@ -10,6 +11,32 @@ use ds4d::control::{
 };
 use ds4d::model::algo::{self, ReferenceFrame};
 use ds4d::model::{Data, Model};
+use ds4d::spatial::{Se3, Vector3};
+use ds4d::tasks::{self, BodyId, JointId, RewardShaping, TaskScene};
+
+/// Every movable body at one pose, the gripper beside it, one grasp and one contact.
+struct FixedScene {
+    world_from_body: Se3,
+    gripper: Se3,
+}
+
+impl TaskScene for FixedScene {
+    fn world_from_body(&self, _body: BodyId) -> Se3 {
+        self.world_from_body
+    }
+    fn world_from_gripper(&self) -> Se3 {
+        self.gripper
+    }
+    fn in_contact(&self, a: BodyId, b: BodyId) -> bool {
+        a.0 + b.0 == 3
+    }
+    fn is_grasped(&self, body: BodyId) -> bool {
+        body.0 % 2 == 0
+    }
+    fn joint_position_rad(&self, joint: JointId) -> f64 {
+        0.1 * joint.0 as f64
+    }
+}
 
 struct CountingAllocator;
 
@@ -88,4 +115,27 @@ fn hot_calls_do_not_allocate() {
         }
     });
     assert_eq!(count, 0, "controller allocated {count} times");
+
+    for task in tasks::builtin_tasks() {
+        let spec = tasks::load_builtin(task.name).unwrap();
+        let scene = FixedScene {
+            world_from_body: Se3::from_translation(Vector3::new(0.1, 0.0, 0.85)),
+            gripper: Se3::from_translation(Vector3::new(0.1, 0.02, 0.9)),
+        };
+        let mut observation = Vec::with_capacity(spec.object_observation_size());
+        let count = allocations_during(|| {
+            for _ in 0..10 {
+                let _ = spec.is_success(&scene);
+                let _ = spec.reward(&scene, RewardShaping::Shaped, 1.0);
+                let _ = spec.stage_values(&scene);
+                spec.object_observation(&scene, &mut observation);
+            }
+        });
+        assert_eq!(
+            count, 0,
+            "{}: task evaluation allocated {count} times",
+            task.name
+        );
+        assert_eq!(observation.len(), spec.object_observation_size());
+    }
 }
