@@ -65,6 +65,9 @@ pub struct OscConfig {
     /// stay consistent. robosuite's delta actions never exceed it (0.05 m, 0.5 rad per step).
     pub max_position_error_m: f64,
     pub max_orientation_error_rad: f64,
+    /// Reflected rotor inertia per arm joint (kg m^2), added to the mass matrix's diagonal so the
+    /// controller's dynamics match a simulator (or robot) that models it. Empty: none.
+    pub joint_armature: Vec<f64>,
     /// The controlled frame (the gripper's tool centre point).
     pub ee_frame: String,
 }
@@ -83,6 +86,7 @@ impl Default for OscConfig {
             max_delta_rotation_rad: 0.5,
             max_position_error_m: 0.05,
             max_orientation_error_rad: 0.5,
+            joint_armature: Vec::new(),
             ee_frame: "panda_hand_tcp".into(),
         }
     }
@@ -153,6 +157,15 @@ impl OperationalSpaceController {
         let ee_frame_id = model
             .frame_index(&config.ee_frame)
             .ok_or_else(|| ControlError::UnknownFrame(config.ee_frame.clone()))?;
+        if config
+            .joint_armature
+            .iter()
+            .any(|a| !a.is_finite() || *a < 0.0)
+        {
+            return Err(ControlError::NonFinite(
+                "joint_armature (must be finite and >= 0)",
+            ));
+        }
         let torque_limits = ArmVector::from_fn(|i, _| model.joints[i].effort_limit);
         let data = Data::new(&model);
         Ok(Self {
@@ -298,7 +311,10 @@ impl OperationalSpaceController {
         // the algorithms work in the base frame (the model's root)
         let base_from_ee = data.world_from_frame[self.ee_frame_id];
         let goal = *self.base_from_ee_goal.get_or_insert(base_from_ee);
-        let mass = ArmMatrix::from_fn(|r, c| data.mass_matrix[(r, c)]);
+        let mut mass = ArmMatrix::from_fn(|r, c| data.mass_matrix[(r, c)]);
+        for (i, armature) in self.config.joint_armature.iter().take(ARM_DOF).enumerate() {
+            mass[(i, i)] += armature;
+        }
         let jacobian = ArmJacobian::from_fn(|r, c| data.jacobian[(r, c)]);
         let v_arm = ArmVector::from_fn(|r, _| v[r]);
         let q_arm = ArmVector::from_fn(|r, _| q[r]);
