@@ -5,4 +5,5 @@ pub mod bench;
 pub mod cli;
 pub mod control;
 pub mod model;
+pub mod sim;
 pub mod spatial;

@@ -1,0 +1,107 @@
+//! `SimConfig`: the physics settings of a `World` (time step, solver, contact stiffness, joint
+//! armature/damping/friction, where the robot stands).
+
+use nalgebra::Vector3;
+
+use crate::model::{JointKind, Model};
+use crate::spatial::Se3;
+
+/// Settings for [`super::World::new`]. `Default` gives the values the tests were tuned with.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SimConfig {
+    /// Physics step, seconds (robosuite: 0.002).
+    pub timestep_secs: f64,
+    /// Gravity in the world frame, m/s^2 (z up).
+    pub gravity_world_mps2: Vector3<f64>,
+    /// Placement of the robot's root link (`panda_link0`) in the world.
+    pub world_from_robot_base: Se3,
+    /// Per-DoF reflected rotor inertia (kg m^2 or kg), added to the mass-matrix diagonal.
+    /// Empty: [`SimConfig::DEFAULT_ARM_ARMATURE`] on revolute joints and
+    /// [`SimConfig::DEFAULT_FINGER_ARMATURE`] on prismatic ones.
+    pub joint_armature: Vec<f64>,
+    /// Per-DoF viscous damping (N m s/rad or N s/m), applied implicitly. Empty: the URDF's.
+    pub joint_damping: Vec<f64>,
+    /// Per-DoF dry friction (N m or N). Empty: none.
+    pub joint_friction_loss: Vec<f64>,
+    /// Clip joint efforts to the model's effort limits (as robosuite does).
+    pub clamp_efforts_to_limits: bool,
+    /// Solver substeps per step (Rapier's `num_solver_iterations`).
+    pub solver_iterations: usize,
+    /// Contact stiffness as a natural frequency, Hz, and its damping ratio (Rapier's soft
+    /// contacts; its defaults are 30 Hz / 60 Hz against fixed bodies, with ratio 10).
+    pub contact_natural_frequency_hz: f64,
+    pub contact_damping_ratio: f64,
+    /// Contacts are generated up to this separation, metres (Rapier's default 0.02).
+    pub contact_prediction_distance_m: f64,
+    /// Friction coefficient of the robot's collision shapes (finger pads included).
+    pub robot_friction: f64,
+    /// Two bodies count as touching when some contact point is closer than this, metres.
+    pub touch_distance_m: f64,
+    /// A joint speed above this (rad/s or m/s), or an object speed above
+    /// `max_object_speed_mps`, is reported as an exploded simulation.
+    pub max_joint_speed: f64,
+    pub max_object_speed_mps: f64,
+}
+
+impl SimConfig {
+    /// Default armature of revolute (arm) joints, kg m^2: keeps the light wrist links stable with
+    /// explicit PD at a 2 ms step.
+    pub const DEFAULT_ARM_ARMATURE: f64 = 0.1;
+    /// Default armature of prismatic (finger) joints, kg.
+    pub const DEFAULT_FINGER_ARMATURE: f64 = 0.0;
+
+    /// Armature per DoF of `model`, resolving the empty default.
+    pub fn armature_for(&self, model: &Model) -> Vec<f64> {
+        if !self.joint_armature.is_empty() {
+            return self.joint_armature.clone();
+        }
+        model
+            .joints
+            .iter()
+            .map(|j| match j.kind {
+                JointKind::Revolute => Self::DEFAULT_ARM_ARMATURE,
+                JointKind::Prismatic => Self::DEFAULT_FINGER_ARMATURE,
+            })
+            .collect()
+    }
+
+    /// Damping per DoF of `model`, resolving the empty default (the URDF's).
+    pub fn damping_for(&self, model: &Model) -> Vec<f64> {
+        if self.joint_damping.is_empty() {
+            model.joints.iter().map(|j| j.damping).collect()
+        } else {
+            self.joint_damping.clone()
+        }
+    }
+
+    /// Dry friction per DoF of `model`, resolving the empty default (none).
+    pub fn friction_loss_for(&self, model: &Model) -> Vec<f64> {
+        if self.joint_friction_loss.is_empty() {
+            vec![0.0; model.nv]
+        } else {
+            self.joint_friction_loss.clone()
+        }
+    }
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            timestep_secs: 0.002,
+            gravity_world_mps2: Vector3::new(0.0, 0.0, -9.81),
+            world_from_robot_base: Se3::identity(),
+            joint_armature: Vec::new(),
+            joint_damping: Vec::new(),
+            joint_friction_loss: Vec::new(),
+            clamp_efforts_to_limits: true,
+            solver_iterations: 4,
+            contact_natural_frequency_hz: 100.0,
+            contact_damping_ratio: 10.0,
+            contact_prediction_distance_m: 0.02,
+            robot_friction: 1.0,
+            touch_distance_m: 0.001,
+            max_joint_speed: 100.0,
+            max_object_speed_mps: 50.0,
+        }
+    }
+}
