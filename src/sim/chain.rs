@@ -5,9 +5,8 @@
 
 use nalgebra::Vector3;
 use rapier3d::prelude::{
-    ColliderBuilder, ColliderHandle, GenericJointBuilder, JointAxesMask, JointAxis,
-    MassProperties, MultibodyDofCoupling, MultibodyIndex, PhysicsWorld, RigidBodyBuilder,
-    RigidBodyHandle,
+    ColliderBuilder, ColliderHandle, GenericJointBuilder, JointAxesMask, JointAxis, MassProperties,
+    MultibodyDofCoupling, MultibodyIndex, PhysicsWorld, RigidBodyBuilder, RigidBodyHandle,
 };
 
 use super::SimError;
@@ -343,7 +342,10 @@ impl Chain {
             }
             let child = j + 1;
             let parent = self.parents[child];
-            let Some(child_pose) = physics.bodies.get(self.bodies[child]).map(|rb| *rb.position())
+            let Some(child_pose) = physics
+                .bodies
+                .get(self.bodies[child])
+                .map(|rb| *rb.position())
             else {
                 continue;
             };
@@ -394,7 +396,10 @@ impl Chain {
         i: usize,
     ) -> Option<(Vector3<f64>, Vector3<f64>)> {
         let rb = physics.bodies.get(*self.bodies.get(i)?)?;
-        Some((vector_from_rapier(rb.linvel()), vector_from_rapier(rb.angvel())))
+        Some((
+            vector_from_rapier(rb.linvel()),
+            vector_from_rapier(rb.angvel()),
+        ))
     }
 }
 
@@ -406,9 +411,5 @@ fn mass_properties(inertia: &Inertia) -> MassProperties {
         vector_to_rapier(&i.column(1).into_owned()),
         vector_to_rapier(&i.column(2).into_owned()),
     );
-    MassProperties::with_inertia_matrix(
-        vector_to_rapier(&inertia.com),
-        inertia.mass as f32,
-        matrix,
-    )
+    MassProperties::with_inertia_matrix(vector_to_rapier(&inertia.com), inertia.mass as f32, matrix)
 }

@@ -33,6 +33,12 @@ pub struct SimConfig {
     pub contact_damping_ratio: f64,
     /// Contacts are generated up to this separation, metres (Rapier's default 0.02).
     pub contact_prediction_distance_m: f64,
+    /// Rapier's contact recycling: a pair whose relative pose moved less than 5 cm since its
+    /// last full update keeps its old contact points. Faster (~20%), but the points go stale: a
+    /// finger-cube pair first seen during the approach then carries the grasp on points from
+    /// that moment (wrong grasp geometry, reported distances ~2 cm off). Keep it off for
+    /// manipulation.
+    pub contact_recycling: bool,
     /// Friction coefficient of the robot's collision shapes (finger pads included).
     pub robot_friction: f64,
     /// Two bodies count as touching when some contact point is closer than this, metres.
@@ -47,8 +53,9 @@ impl SimConfig {
     /// Default armature of revolute (arm) joints, kg m^2: keeps the light wrist links stable with
     /// explicit PD at a 2 ms step.
     pub const DEFAULT_ARM_ARMATURE: f64 = 0.1;
-    /// Default armature of prismatic (finger) joints, kg.
-    pub const DEFAULT_FINGER_ARMATURE: f64 = 0.0;
+    /// Default armature of prismatic (finger) joints, kg: with the bare 15 g fingers, Rapier's
+    /// mass-scaled soft contacts let a 20 N pinch sink four times deeper.
+    pub const DEFAULT_FINGER_ARMATURE: f64 = 0.1;
 
     /// Armature per DoF of `model`, resolving the empty default.
     pub fn armature_for(&self, model: &Model) -> Vec<f64> {
@@ -95,9 +102,10 @@ impl Default for SimConfig {
             joint_friction_loss: Vec::new(),
             clamp_efforts_to_limits: true,
             solver_iterations: 4,
-            contact_natural_frequency_hz: 100.0,
+            contact_natural_frequency_hz: 200.0,
             contact_damping_ratio: 10.0,
             contact_prediction_distance_m: 0.02,
+            contact_recycling: false,
             robot_friction: 1.0,
             touch_distance_m: 0.001,
             max_joint_speed: 100.0,

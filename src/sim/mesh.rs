@@ -9,7 +9,8 @@ use super::SimError;
 pub(crate) fn load_stl_vertices(path: &Path, scale: [f64; 3]) -> Result<Vec<[f64; 3]>, SimError> {
     let bytes = std::fs::read(path)
         .map_err(|e| SimError::Mesh(format!("cannot read {}: {e}", path.display())))?;
-    let vertices = parse_stl(&bytes).map_err(|e| SimError::Mesh(format!("{}: {e}", path.display())))?;
+    let vertices =
+        parse_stl(&bytes).map_err(|e| SimError::Mesh(format!("{}: {e}", path.display())))?;
     Ok(vertices
         .into_iter()
         .map(|v| [v[0] * scale[0], v[1] * scale[1], v[2] * scale[2]])
@@ -24,7 +25,8 @@ fn parse_stl(bytes: &[u8]) -> Result<Vec<[f64; 3]>, String> {
             return Ok(parse_binary(&bytes[84..], count));
         }
     }
-    let text = std::str::from_utf8(bytes).map_err(|_| "neither binary nor ASCII STL".to_string())?;
+    let text =
+        std::str::from_utf8(bytes).map_err(|_| "neither binary nor ASCII STL".to_string())?;
     parse_ascii(text)
 }
 

@@ -91,6 +91,20 @@ pub struct ObjectVelocity {
     pub angular_world_radps: Vector3<f64>,
 }
 
+/// One contact point between two bodies, as the narrow phase found it at the last step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactPoint {
+    /// Midpoint of the two surface points, world frame, m.
+    pub point_world: Vector3<f64>,
+    /// Unit normal pointing from the other body into the body asked about (the direction in
+    /// which the contact pushes it).
+    pub normal_world: Vector3<f64>,
+    /// Signed separation, m (negative: penetration).
+    pub distance_m: f64,
+    /// Normal force the contact carried during the last step, N.
+    pub normal_force_n: f64,
+}
+
 /// First hit of a ray.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RayHit {
@@ -319,8 +333,7 @@ impl World {
         parameters.contact_softness = softness;
         parameters.static_contact_softness = softness;
         parameters.normalized_prediction_distance = config.contact_prediction_distance_m as f32;
-        // recycled contacts carry stale distances (the cube sinks 1-1.5 mm into the table)
-        parameters.contact_recycling = false;
+        parameters.contact_recycling = config.contact_recycling;
 
         let robot_friction = config.robot_friction as f32;
         let collider_for = |shape: &RobotShape| {
@@ -398,12 +411,12 @@ impl World {
             .iter()
             .map(|j| 0.0f64.clamp(j.lower.min(j.upper), j.upper.max(j.lower)))
             .collect();
-        world.robot.write_state(&mut world.physics, &q0, &vec![0.0; nv]);
+        world
+            .robot
+            .write_state(&mut world.physics, &q0, &vec![0.0; nv]);
         // a zero-length step applies the mass properties (they read zero until a step) and runs
         // collision detection
-        world.physics.integration_parameters.dt = 0.0;
-        world.physics.step();
-        world.physics.integration_parameters.dt = dt as f32;
+        world.refresh_collisions();
         world.refresh_robot_state();
         Ok(world)
     }
@@ -811,8 +824,14 @@ impl World {
         Ok(())
     }
 
+    /// Applies pending changes (new bodies, teleports) and refreshes contacts without advancing
+    /// time: a zero-length step. (`PhysicsWorld::detect_collisions` would consume the changes
+    /// without registering new bodies with the island manager, and they would never move.)
     fn refresh_collisions(&mut self) {
-        self.physics.detect_collisions(&(), &());
+        let dt = self.physics.integration_parameters.dt;
+        self.physics.integration_parameters.dt = 0.0;
+        self.physics.step();
+        self.physics.integration_parameters.dt = dt;
     }
 
     // ---------------------------------------------------------------- robot
@@ -920,7 +939,9 @@ impl World {
             if let Some(rb) = self.physics.bodies.get(object.body) {
                 let speed = rb.linvel().length();
                 let finite = rb.position().is_finite() && rb.angvel().is_finite();
-                if !finite || !speed.is_finite() || f64::from(speed) > self.config.max_object_speed_mps
+                if !finite
+                    || !speed.is_finite()
+                    || f64::from(speed) > self.config.max_object_speed_mps
                 {
                     return Some(format!("object {}: speed {speed} m/s", object.name));
                 }
@@ -1043,11 +1064,7 @@ impl World {
 
     /// Contact pairs between a collider of `a` and a collider of `b`, with `a`'s collider first
     /// in the returned flag (true when the pair stores `a`'s collider as collider1).
-    fn pairs_between(
-        &self,
-        a: BodyId,
-        b: BodyId,
-    ) -> Result<Vec<(&ContactPair, bool)>, SimError> {
+    fn pairs_between(&self, a: BodyId, b: BodyId) -> Result<Vec<(&ContactPair, bool)>, SimError> {
         let b_tag = b.tag();
         self.colliders_of(b)?;
         let mut pairs = Vec::new();
@@ -1095,8 +1112,7 @@ impl World {
                 } else {
                     pair.collider1
                 };
-                let Some(other_tag) = self.physics.colliders.get(other).map(|c| c.user_data)
-                else {
+                let Some(other_tag) = self.physics.colliders.get(other).map(|c| c.user_data) else {
                     continue;
                 };
                 let touching = pair
@@ -1109,6 +1125,34 @@ impl World {
                     && !out.contains(&id)
                 {
                     out.push(id);
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// Contact points between `on` and `by` (predictive ones, still apart, included).
+    pub fn contact_points(&self, on: BodyId, by: BodyId) -> Result<Vec<ContactPoint>, SimError> {
+        let dt = self.config.timestep_secs;
+        let mut out = Vec::new();
+        for (pair, on_is_first) in self.pairs_between(on, by)? {
+            let (Some(c1), Some(c2)) = (
+                self.physics.colliders.get(pair.collider1),
+                self.physics.colliders.get(pair.collider2),
+            ) else {
+                continue;
+            };
+            for manifold in pair.manifolds() {
+                let normal = vector_from_rapier(manifold.data.normal);
+                for point in &manifold.points {
+                    let p1 = vector_from_rapier(c1.position().transform_point(point.local_p1));
+                    let p2 = vector_from_rapier(c2.position().transform_point(point.local_p2));
+                    out.push(ContactPoint {
+                        point_world: 0.5 * (p1 + p2),
+                        normal_world: if on_is_first { -normal } else { normal },
+                        distance_m: f64::from(point.dist),
+                        normal_force_n: f64::from(point.data.impulse) / dt,
+                    });
                 }
             }
         }
@@ -1275,7 +1319,8 @@ impl World {
             let s = &state[at..at + 13];
             at += 13;
             if let Some(rb) = fresh.physics.bodies.get_mut(fresh.objects[k].body) {
-                let translation = rapier3d::math::Vector::new(s[0] as f32, s[1] as f32, s[2] as f32);
+                let translation =
+                    rapier3d::math::Vector::new(s[0] as f32, s[1] as f32, s[2] as f32);
                 let rotation = rapier3d::math::Rotation::from_xyzw(
                     s[3] as f32,
                     s[4] as f32,

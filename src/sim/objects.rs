@@ -13,12 +13,21 @@ use crate::spatial::{Se3, rotation_about_axis};
 /// A convex primitive, in metres, in its part frame.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Primitive {
-    Box { half_extents_m: Vector3<f64> },
+    Box {
+        half_extents_m: Vector3<f64>,
+    },
     /// Axis along the part frame's z (as in URDF and MuJoCo).
-    Cylinder { radius_m: f64, half_height_m: f64 },
-    Sphere { radius_m: f64 },
+    Cylinder {
+        radius_m: f64,
+        half_height_m: f64,
+    },
+    Sphere {
+        radius_m: f64,
+    },
     /// The convex hull of these points (at least four, not coplanar).
-    ConvexHull { points_m: Vec<Vector3<f64>> },
+    ConvexHull {
+        points_m: Vec<Vector3<f64>>,
+    },
 }
 
 /// One primitive placed in the object frame.

@@ -77,3 +77,94 @@ pub fn tcp_position(model: &Model, world: &World) -> Vector3<f64> {
     let world_from_body = world.robot_body_pose(frame.body).unwrap();
     (world_from_body * frame.body_from_frame).translation
 }
+
+/// Joint-space PD toward `q_target` plus gravity compensation, for the 7 arm joints; the fingers
+/// get gravity compensation plus `finger_force_n` each (negative closes).
+pub fn hold_efforts(
+    model: &Model,
+    data: &mut Data,
+    q: &[f64],
+    qd: &[f64],
+    q_target: &[f64],
+    finger_force_n: f64,
+) -> Vec<f64> {
+    const KP: [f64; 7] = [600.0, 600.0, 600.0, 600.0, 250.0, 150.0, 50.0];
+    const KD: [f64; 7] = [50.0, 50.0, 50.0, 50.0, 30.0, 25.0, 15.0];
+    let mut tau = gravity_torques(model, data, q);
+    for j in 0..7 {
+        tau[j] += KP[j] * (q_target[j] - q[j]) - KD[j] * qd[j];
+    }
+    tau[7] += finger_force_n;
+    tau[8] += finger_force_n;
+    tau
+}
+
+/// World placement of the `panda_hand` frame.
+pub fn world_from_hand(model: &Model, world: &World) -> Se3 {
+    let frame = &model.frames[model.frame_index("panda_hand").unwrap()];
+    world.robot_body_pose(frame.body).unwrap() * frame.body_from_frame
+}
+
+/// Centre of the inner (grasping) face of a finger's rubber tip, world frame. The tip box sits at
+/// y = +-7.58 mm with half-width 7.6 mm, so the face is 0.02 mm past the finger frame's origin.
+pub fn pad_face_world(world: &World, finger_body: usize) -> Vector3<f64> {
+    let sign = if finger_body == 8 { 1.0 } else { -1.0 };
+    let face_in_finger = Vector3::new(0.0, sign * (7.58e-3 - 7.6e-3), 45.25e-3);
+    world
+        .robot_body_pose(finger_body)
+        .unwrap()
+        .transform_point(&face_in_finger)
+}
+
+/// Joint positions that put the TCP at `tcp_world` with the orientation it has at `q_start`
+/// (damped least squares on ds4d's own kinematics; fingers kept). `world_from_base` places the
+/// model in the world.
+pub fn ik_tcp(
+    model: &Model,
+    world_from_base: &Se3,
+    q_start: &[f64],
+    tcp_world: &Vector3<f64>,
+) -> Vec<f64> {
+    use ds4d::model::algo::{ReferenceFrame, compute_frame_jacobian};
+    use ds4d::spatial::orientation_error;
+    let frame = model.frame_index("panda_hand_tcp").unwrap();
+    let mut data = Data::new(model);
+    let mut q = q_start.to_vec();
+    compute_frame_jacobian(
+        model,
+        &mut data,
+        &q,
+        frame,
+        ReferenceFrame::LocalWorldAligned,
+    );
+    let rotation_goal = data.world_from_frame[frame].rotation;
+    let target = world_from_base.inverse().transform_point(tcp_world);
+    for _ in 0..100 {
+        let jacobian = compute_frame_jacobian(
+            model,
+            &mut data,
+            &q,
+            frame,
+            ReferenceFrame::LocalWorldAligned,
+        )
+        .columns(0, 7)
+        .into_owned();
+        let current = data.world_from_frame[frame];
+        let mut error = nalgebra::Vector6::zeros();
+        error
+            .fixed_rows_mut::<3>(0)
+            .copy_from(&(target - current.translation));
+        error
+            .fixed_rows_mut::<3>(3)
+            .copy_from(&orientation_error(&rotation_goal, &current.rotation));
+        if error.norm() < 1e-10 {
+            break;
+        }
+        let jjt = &jacobian * jacobian.transpose() + nalgebra::Matrix6::identity() * 1e-6;
+        let step = jacobian.transpose() * jjt.try_inverse().unwrap() * error;
+        for j in 0..7 {
+            q[j] += step[j];
+        }
+    }
+    q
+}
