@@ -320,7 +320,14 @@ impl Chain {
             }
         }
         multibody.forward_kinematics(bodies, true);
-        multibody.update_rigid_bodies(bodies, true);
+        // `Multibody::update_rigid_bodies` moves the bodies but not their colliders (the next
+        // zero-length step would keep contacts and ray casts at the old pose); `set_position`
+        // flags the move so that the colliders follow
+        for link in multibody.links() {
+            if let Some(rb) = bodies.get_mut(link.rigid_body_handle()) {
+                rb.set_position(*link.local_to_world(), true);
+            }
+        }
     }
 
     /// Clears the forces on every body, then applies `efforts` (N m or N per joint) as

@@ -23,6 +23,9 @@ pub struct SimConfig {
     pub joint_damping: Vec<f64>,
     /// Per-DoF dry friction (N m or N). Empty: none.
     pub joint_friction_loss: Vec<f64>,
+    /// Couple each `<mimic>` joint to its leader (the Panda's second finger follows the first,
+    /// like the real gripper's rack).
+    pub couple_mimic_joints: bool,
     /// Clip joint efforts to the model's effort limits (as robosuite does).
     pub clamp_efforts_to_limits: bool,
     /// Solver substeps per step (Rapier's `num_solver_iterations`).
@@ -100,6 +103,7 @@ impl Default for SimConfig {
             joint_armature: Vec::new(),
             joint_damping: Vec::new(),
             joint_friction_loss: Vec::new(),
+            couple_mimic_joints: true,
             clamp_efforts_to_limits: true,
             solver_iterations: 4,
             contact_natural_frequency_hz: 200.0,

@@ -11,6 +11,8 @@ mod config;
 mod convert;
 mod mesh;
 mod objects;
+#[cfg(test)]
+mod pitfall_tests;
 
 use nalgebra::Vector3;
 use rapier3d::prelude::{
@@ -380,6 +382,7 @@ impl World {
         )?;
         for (j, joint) in model.joints.iter().enumerate() {
             if let Some((leader, coeff, offset)) = joint.mimic
+                && config.couple_mimic_joints
                 && leader < nv
                 && leader != j
             {
