@@ -1225,7 +1225,7 @@ impl World {
             .enumerate()
             .filter(|(k, o)| o.dynamic && !self.is_articulated(ObjectHandle(*k)))
             .count();
-        1 + 8 * nv + articulated + 13 * free
+        1 + 9 * nv + articulated + 13 * free
     }
 
     fn is_articulated(&self, handle: ObjectHandle) -> bool {
@@ -1234,14 +1234,16 @@ impl World {
             .any(|a| a.objects.contains(&handle))
     }
 
-    /// The physical state as a flat vector: time; the robot's q, qd (nv each) and the linear and
-    /// angular velocity of each moving robot body (6 nv); for each articulated object the same
-    /// (8 per joint); for each free dynamic object its position (3), quaternion x y z w (4),
+    /// The state as a flat vector: time (s); the held joint efforts (nv); the robot's q, qd
+    /// (nv each) and the linear and angular velocity of each moving robot body (6 nv, world
+    /// frame, centre of mass); for each articulated object the same without efforts (8 per
+    /// joint); for each free dynamic object its position (3), quaternion x y z w (4),
     /// centre-of-mass velocity (3) and angular velocity (3). Rapier's single-precision values
-    /// are stored exactly.
+    /// are stored exactly. Contact caches are not included (see `set_state`, `snapshot`).
     pub fn state(&self) -> Vec<f64> {
         let mut out = Vec::with_capacity(self.state_len());
         out.push(self.time_secs);
+        out.extend(&self.efforts);
         self.push_chain_state(&self.robot, &mut out);
         for articulation in &self.articulations {
             self.push_chain_state(&articulation.chain, &mut out);
@@ -1289,10 +1291,12 @@ impl World {
         }
     }
 
-    /// Restores a vector from `state`. The world is rebuilt from its objects first, so the
-    /// result depends on the state alone (not on what this world did before): contact caches
-    /// (warm-start impulses) start empty, as in a fresh world. The joint efforts are kept.
-    /// `state()` right after returns the same vector bit for bit.
+    /// Restores a vector from `state` (efforts included). The world is rebuilt from its objects
+    /// first, so the result depends on the vector alone, not on what this world did before;
+    /// `state()` right after returns the same vector bit for bit, and every restore of the same
+    /// vector continues bit for bit the same way. The contact solver's warm start is rebuilt by
+    /// one hidden step from the state, so a restored run departs slightly from the run the state
+    /// was taken from; for exact continuation within a process use `snapshot` / `restore`.
     pub fn set_state(&mut self, state: &[f64]) -> Result<(), SimError> {
         check_len(state, "state", self.state_len())?;
         check_finite(state, "state")?;
@@ -1302,26 +1306,39 @@ impl World {
             self.robot_shapes.clone(),
             &self.recipes,
         )?;
-        fresh.efforts.clone_from(&self.efforts);
-        fresh.time_secs = state[0];
-        let mut at = 1;
-        let robot = fresh.robot.clone();
-        at = fresh.apply_chain_state(&robot, state, at);
-        let chains: Vec<Chain> = fresh
-            .articulations
-            .iter()
-            .map(|a| a.chain.clone())
-            .collect();
+        fresh.apply_state(state);
+        // warm the contact solver: one step from the state with its efforts, then back to the
+        // exact state; the contacts keep the impulses that step found as their warm start (a
+        // cold start twists a cube held at 20 N by ~0.2 rad/s in the first step, a warm one by
+        // ~0.03 rad/s)
+        fresh
+            .robot
+            .apply_efforts(&mut fresh.physics, &fresh.efforts);
+        fresh.physics.step();
+        fresh.apply_state(state);
+        *self = fresh;
+        Ok(())
+    }
+
+    /// Writes a vector from `state` into this world (same objects), exactly.
+    fn apply_state(&mut self, state: &[f64]) {
+        let nv = self.model.nv;
+        self.time_secs = state[0];
+        self.efforts.copy_from_slice(&state[1..1 + nv]);
+        let mut at = 1 + nv;
+        let robot = self.robot.clone();
+        at = self.apply_chain_state(&robot, state, at);
+        let chains: Vec<Chain> = self.articulations.iter().map(|a| a.chain.clone()).collect();
         for chain in &chains {
-            at = fresh.apply_chain_state(chain, state, at);
+            at = self.apply_chain_state(chain, state, at);
         }
-        for k in 0..fresh.objects.len() {
-            if !fresh.objects[k].dynamic || fresh.is_articulated(ObjectHandle(k)) {
+        for k in 0..self.objects.len() {
+            if !self.objects[k].dynamic || self.is_articulated(ObjectHandle(k)) {
                 continue;
             }
             let s = &state[at..at + 13];
             at += 13;
-            if let Some(rb) = fresh.physics.bodies.get_mut(fresh.objects[k].body) {
+            if let Some(rb) = self.physics.bodies.get_mut(self.objects[k].body) {
                 let translation =
                     rapier3d::math::Vector::new(s[0] as f32, s[1] as f32, s[2] as f32);
                 let rotation = rapier3d::math::Rotation::from_xyzw(
@@ -1344,10 +1361,9 @@ impl World {
                 );
             }
         }
-        fresh.refresh_robot_state();
-        fresh.refresh_collisions();
-        *self = fresh;
-        Ok(())
+        self.divergence = None;
+        self.refresh_robot_state();
+        self.refresh_collisions();
     }
 
     fn apply_chain_state(&mut self, chain: &Chain, state: &[f64], at: usize) -> usize {
