@@ -775,6 +775,29 @@ impl World {
         Ok(qd)
     }
 
+    /// Teleports an articulated object's joints to positions `q` and velocities `qd` (one per
+    /// link).
+    pub fn set_articulated_state(
+        &mut self,
+        handle: ArticulatedHandle,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<(), SimError> {
+        let chain = self
+            .articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)?
+            .chain
+            .clone();
+        check_len(q, "articulated q", chain.nv())?;
+        check_len(qd, "articulated qd", chain.nv())?;
+        check_finite(q, "articulated q")?;
+        check_finite(qd, "articulated qd")?;
+        chain.write_state(&mut self.physics, q, qd);
+        self.refresh_collisions();
+        Ok(())
+    }
+
     /// Sets the position limits of one joint of an articulated object (a latch: keep the hinge
     /// at [0, 0] until the handle turns). Infinite bounds remove the limit.
     pub fn set_articulated_limits(
@@ -935,7 +958,8 @@ impl World {
         }
         for (j, (&q, &qd)) in self.q.iter().zip(&self.qd).enumerate() {
             if !q.is_finite() || !qd.is_finite() || qd.abs() > self.config.max_joint_speed {
-                return Some(format!("robot joint {j}: q = {q}, qd = {qd}"));
+                let name = &self.model.joints[j].name;
+                return Some(format!("robot joint {name}: q = {q}, qd = {qd}"));
             }
         }
         for object in self.objects.iter().filter(|o| o.dynamic) {
