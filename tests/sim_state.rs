@@ -91,7 +91,7 @@ fn flat_state_round_trips_bit_for_bit_and_restores_deterministically() {
     let original = advance(&model, &mut data, &mut world, AT, 300);
 
     world.set_state(&state).unwrap();
-    assert_eq!(bits(&[world.state()]), bits(&[state.clone()]));
+    assert_eq!(bits(&[world.state()]), bits(std::slice::from_ref(&state)));
     let restored = advance(&model, &mut data, &mut world, AT, 300);
     // restoring the same state again, here or in a fresh world with the same objects,
     // continues bit for bit the same way
