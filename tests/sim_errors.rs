@@ -17,7 +17,7 @@ fn nan_torque_is_refused_and_the_world_keeps_stepping() {
     bad[4] = f64::NAN;
     assert!(matches!(
         world.set_joint_efforts(&bad),
-        Err(SimError::NonFiniteInput(_))
+        Err(SimError::InvalidInput(_))
     ));
     bad[4] = f64::INFINITY;
     assert!(world.set_joint_efforts(&bad).is_err());

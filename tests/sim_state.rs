@@ -79,6 +79,12 @@ fn snapshot_round_trips_bit_for_bit_and_continues_identically() {
     assert_eq!(bits(&[world.state()]), bits(&[at_snapshot]));
     let resumed = advance(&model, &mut data, &mut world, 500, 300);
     assert_eq!(bits(&original), bits(&resumed));
+    // a snapshot only fits a world with the same objects
+    let (_, mut robot_only) = robot_world(&lift_config());
+    assert!(matches!(
+        robot_only.restore(&snapshot),
+        Err(ds4d::sim::SimError::SnapshotMismatch)
+    ));
 }
 
 #[test]

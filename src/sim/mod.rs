@@ -13,6 +13,9 @@ mod mesh;
 mod objects;
 #[cfg(test)]
 mod pitfall_tests;
+mod queries;
+mod scene;
+mod state;
 
 use nalgebra::Vector3;
 use rapier3d::prelude::{
@@ -31,12 +34,13 @@ pub use objects::{
     ArticulatedHandle, ArticulatedLinkSpec, ArticulatedSpec, Mass, Material, ObjectHandle,
     ObjectShape, Primitive, ShapePart,
 };
+pub use state::Snapshot;
 
 /// What can go wrong in the simulator. None of these is a panic.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SimError {
-    #[error("non-finite input: {0}")]
-    NonFiniteInput(String),
+    #[error("invalid input: {0}")]
+    InvalidInput(String),
     #[error("{what} has {got} entries, expected {expected}")]
     WrongLength {
         what: &'static str,
@@ -133,6 +137,17 @@ enum Recipe {
     Articulated(ArticulatedSpec),
 }
 
+impl Recipe {
+    /// What must match for a snapshot to fit a world: the kind and name of each addition.
+    fn signature(&self) -> (u8, &str) {
+        match self {
+            Recipe::Static { name, .. } => (0, name),
+            Recipe::Dynamic { name, .. } => (1, name),
+            Recipe::Articulated(spec) => (2, &spec.name),
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 struct Object {
     name: String,
@@ -191,37 +206,9 @@ impl std::fmt::Debug for World {
     }
 }
 
-/// A complete in-memory copy of a world's simulation state, contact caches included: restoring
-/// it continues bit for bit as if the world had never left that step. See `World::snapshot`.
-pub struct Snapshot {
-    islands: rapier3d::prelude::IslandManager,
-    broad_phase: rapier3d::prelude::BroadPhaseBvh,
-    narrow_phase: rapier3d::prelude::NarrowPhase,
-    bodies: rapier3d::prelude::RigidBodySet,
-    colliders: rapier3d::prelude::ColliderSet,
-    impulse_joints: rapier3d::prelude::ImpulseJointSet,
-    multibody_joints: rapier3d::prelude::MultibodyJointSet,
-    soft_bodies: rapier3d::prelude::SoftBodySet,
-    time_secs: f64,
-    efforts: Vec<f64>,
-    q: Vec<f64>,
-    qd: Vec<f64>,
-    divergence: Option<String>,
-    num_recipes: usize,
-}
-
-impl std::fmt::Debug for Snapshot {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Snapshot")
-            .field("time_secs", &self.time_secs)
-            .field("q", &self.q)
-            .finish_non_exhaustive()
-    }
-}
-
 fn check_finite(values: &[f64], what: &str) -> Result<(), SimError> {
     match values.iter().position(|x| !x.is_finite()) {
-        Some(k) => Err(SimError::NonFiniteInput(format!(
+        Some(k) => Err(SimError::InvalidInput(format!(
             "{what}[{k}] = {}",
             values[k]
         ))),
@@ -314,12 +301,39 @@ impl World {
             check_finite(values, what)?;
         }
         let dt = config.timestep_secs;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(SimError::NonFiniteInput(format!("timestep_secs = {dt}")));
+        for (value, what) in [
+            (dt, "timestep_secs"),
+            (
+                config.contact_natural_frequency_hz,
+                "contact_natural_frequency_hz",
+            ),
+            (config.contact_damping_ratio, "contact_damping_ratio"),
+            (config.max_joint_speed, "max_joint_speed"),
+            (config.max_object_speed_mps, "max_object_speed_mps"),
+        ] {
+            if !(value.is_finite() && value > 0.0) {
+                return Err(SimError::InvalidInput(format!(
+                    "{what} = {value} (must be positive)"
+                )));
+            }
+        }
+        for (value, what) in [
+            (
+                config.contact_prediction_distance_m,
+                "contact_prediction_distance_m",
+            ),
+            (config.touch_distance_m, "touch_distance_m"),
+            (config.robot_friction, "robot_friction"),
+        ] {
+            if !(value.is_finite() && value >= 0.0) {
+                return Err(SimError::InvalidInput(format!(
+                    "{what} = {value} (must be non-negative)"
+                )));
+            }
         }
         check_finite(config.gravity_world_mps2.as_slice(), "gravity_world_mps2")?;
         if !config.world_from_robot_base.is_finite() {
-            return Err(SimError::NonFiniteInput("world_from_robot_base".into()));
+            return Err(SimError::InvalidInput("world_from_robot_base".into()));
         }
         let mut physics = PhysicsWorld {
             gravity: vector_to_rapier(&config.gravity_world_mps2),
@@ -481,7 +495,7 @@ impl World {
         material: &Material,
     ) -> Result<usize, SimError> {
         if !world_from_object.is_finite() {
-            return Err(SimError::NonFiniteInput(format!("pose of {name}")));
+            return Err(SimError::InvalidInput(format!("pose of {name}")));
         }
         let handle = ObjectHandle(self.objects.len());
         let tag = BodyId::Object(handle).tag();
@@ -517,7 +531,7 @@ impl World {
         recipe: usize,
     ) -> Result<usize, SimError> {
         if !spec.world_from_base.is_finite() {
-            return Err(SimError::NonFiniteInput(format!("pose of {}", spec.name)));
+            return Err(SimError::InvalidInput(format!("pose of {}", spec.name)));
         }
         let first = self.objects.len();
         let handles: Vec<ObjectHandle> = (0..=spec.links.len())
@@ -545,7 +559,7 @@ impl World {
                 }
             };
             if !link.parent_from_joint.is_finite() {
-                return Err(SimError::NonFiniteInput(format!(
+                return Err(SimError::InvalidInput(format!(
                     "{}: joint frame of link {k}",
                     spec.name
                 )));
@@ -616,250 +630,6 @@ impl World {
         Ok(self.articulations.len() - 1)
     }
 
-    // ---------------------------------------------------------------- scene building
-
-    /// Adds a fixed object (table, peg, bin wall) and returns its handle.
-    pub fn add_static(
-        &mut self,
-        name: &str,
-        shape: &ObjectShape,
-        world_from_object: &Se3,
-        material: &Material,
-    ) -> Result<ObjectHandle, SimError> {
-        let index = self.add(Recipe::Static {
-            name: name.to_string(),
-            shape: shape.clone(),
-            world_from_object: *world_from_object,
-            material: *material,
-        })?;
-        self.refresh_collisions();
-        Ok(ObjectHandle(index))
-    }
-
-    /// Adds a free rigid object (cube, can, nut) at rest and returns its handle.
-    pub fn add_dynamic(
-        &mut self,
-        name: &str,
-        shape: &ObjectShape,
-        world_from_object: &Se3,
-        mass: &Mass,
-        material: &Material,
-    ) -> Result<ObjectHandle, SimError> {
-        let index = self.add(Recipe::Dynamic {
-            name: name.to_string(),
-            shape: shape.clone(),
-            world_from_object: *world_from_object,
-            mass: *mass,
-            material: *material,
-        })?;
-        self.refresh_collisions();
-        Ok(ObjectHandle(index))
-    }
-
-    pub fn add_static_box(
-        &mut self,
-        name: &str,
-        half_extents_m: Vector3<f64>,
-        world_from_object: &Se3,
-        friction: f64,
-    ) -> Result<ObjectHandle, SimError> {
-        self.add_static(
-            name,
-            &ObjectShape::cuboid(half_extents_m),
-            world_from_object,
-            &Material::with_friction(friction),
-        )
-    }
-
-    pub fn add_dynamic_box(
-        &mut self,
-        name: &str,
-        half_extents_m: Vector3<f64>,
-        world_from_object: &Se3,
-        mass: &Mass,
-        friction: f64,
-    ) -> Result<ObjectHandle, SimError> {
-        self.add_dynamic(
-            name,
-            &ObjectShape::cuboid(half_extents_m),
-            world_from_object,
-            mass,
-            &Material::with_friction(friction),
-        )
-    }
-
-    /// A fixed cylinder, axis along the object frame's z.
-    pub fn add_static_cylinder(
-        &mut self,
-        name: &str,
-        radius_m: f64,
-        half_height_m: f64,
-        world_from_object: &Se3,
-        friction: f64,
-    ) -> Result<ObjectHandle, SimError> {
-        self.add_static(
-            name,
-            &ObjectShape::cylinder(radius_m, half_height_m),
-            world_from_object,
-            &Material::with_friction(friction),
-        )
-    }
-
-    /// A free cylinder, axis along the object frame's z.
-    pub fn add_dynamic_cylinder(
-        &mut self,
-        name: &str,
-        radius_m: f64,
-        half_height_m: f64,
-        world_from_object: &Se3,
-        mass: &Mass,
-        friction: f64,
-    ) -> Result<ObjectHandle, SimError> {
-        self.add_dynamic(
-            name,
-            &ObjectShape::cylinder(radius_m, half_height_m),
-            world_from_object,
-            mass,
-            &Material::with_friction(friction),
-        )
-    }
-
-    /// Adds an articulated object (a door on a hinge, a handle on the door). Its base and each
-    /// link get an `ObjectHandle` (see `articulated_object`).
-    pub fn add_articulated(
-        &mut self,
-        spec: &ArticulatedSpec,
-    ) -> Result<ArticulatedHandle, SimError> {
-        let index = self.add(Recipe::Articulated(spec.clone()))?;
-        self.refresh_collisions();
-        Ok(ArticulatedHandle(index))
-    }
-
-    /// Object handle of body k of an articulated object: 0 = the base, k = link k - 1.
-    pub fn articulated_object(
-        &self,
-        handle: ArticulatedHandle,
-        body: usize,
-    ) -> Result<ObjectHandle, SimError> {
-        self.articulations
-            .get(handle.0)
-            .and_then(|a| a.objects.get(body).copied())
-            .ok_or(SimError::UnknownHandle)
-    }
-
-    /// Joint positions (rad or m) of an articulated object, one per link.
-    pub fn articulated_q(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
-        let articulation = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?;
-        let nv = articulation.chain.nv();
-        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
-        articulation
-            .chain
-            .read_state(&self.physics, &mut q, &mut qd);
-        Ok(q)
-    }
-
-    /// Joint velocities of an articulated object.
-    pub fn articulated_qd(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
-        let articulation = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?;
-        let nv = articulation.chain.nv();
-        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
-        articulation
-            .chain
-            .read_state(&self.physics, &mut q, &mut qd);
-        Ok(qd)
-    }
-
-    /// Teleports an articulated object's joints to positions `q` and velocities `qd` (one per
-    /// link).
-    pub fn set_articulated_state(
-        &mut self,
-        handle: ArticulatedHandle,
-        q: &[f64],
-        qd: &[f64],
-    ) -> Result<(), SimError> {
-        let chain = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?
-            .chain
-            .clone();
-        check_len(q, "articulated q", chain.nv())?;
-        check_len(qd, "articulated qd", chain.nv())?;
-        check_finite(q, "articulated q")?;
-        check_finite(qd, "articulated qd")?;
-        chain.write_state(&mut self.physics, q, qd);
-        self.refresh_collisions();
-        Ok(())
-    }
-
-    /// Sets the position limits of one joint of an articulated object (a latch: keep the hinge
-    /// at [0, 0] until the handle turns). Infinite bounds remove the limit.
-    pub fn set_articulated_limits(
-        &mut self,
-        handle: ArticulatedHandle,
-        link: usize,
-        lower: f64,
-        upper: f64,
-    ) -> Result<(), SimError> {
-        if lower.is_nan() || upper.is_nan() || lower > upper {
-            return Err(SimError::InvalidObject(format!(
-                "limits [{lower}, {upper}]"
-            )));
-        }
-        let articulation = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?;
-        if link >= articulation.chain.nv() {
-            return Err(SimError::UnknownHandle);
-        }
-        let (link_id, kind) = (
-            articulation.chain.link_ids[link + 1],
-            articulation.chain.kinds[link],
-        );
-        let Some(index) = articulation.chain.multibody else {
-            return Err(SimError::UnknownHandle);
-        };
-        if let Recipe::Articulated(spec) = &mut self.recipes[articulation.recipe] {
-            spec.links[link].lower = lower;
-            spec.links[link].upper = upper;
-        }
-        let axis = match kind {
-            JointKind::Revolute => rapier3d::prelude::JointAxis::AngX,
-            JointKind::Prismatic => rapier3d::prelude::JointAxis::LinX,
-        };
-        if let Some(rapier_link) = self
-            .physics
-            .multibody_joints
-            .get_multibody_mut(index)
-            .and_then(|mb| mb.link_mut(link_id))
-        {
-            let data = &mut rapier_link.joint.data;
-            if lower.is_finite() && upper.is_finite() {
-                data.set_limits(axis, [lower as f32, upper as f32]);
-            } else {
-                data.limit_axes.remove(axis.into());
-            }
-        }
-        Ok(())
-    }
-
-    /// Applies pending changes (new bodies, teleports) and refreshes contacts without advancing
-    /// time: a zero-length step. (`PhysicsWorld::detect_collisions` would consume the changes
-    /// without registering new bodies with the island manager, and they would never move.)
-    fn refresh_collisions(&mut self) {
-        let dt = self.physics.integration_parameters.dt;
-        self.physics.integration_parameters.dt = 0.0;
-        self.physics.step();
-        self.physics.integration_parameters.dt = dt;
-    }
-
     // ---------------------------------------------------------------- robot
 
     /// The model the robot was built from.
@@ -891,8 +661,9 @@ impl World {
         &self.efforts
     }
 
-    /// Holds these joint efforts (nv, N m or N) for the following steps. A non-finite or
-    /// wrongly sized input is refused and the previous efforts stay.
+    /// Holds these joint efforts (nv, N m or N) for the following steps (until the next call or
+    /// a state restore). A non-finite or wrongly sized input is refused and the previous
+    /// efforts stay.
     pub fn set_joint_efforts(&mut self, efforts: &[f64]) -> Result<(), SimError> {
         check_len(efforts, "joint efforts", self.model.nv)?;
         check_finite(efforts, "joint efforts")?;
@@ -980,483 +751,5 @@ impl World {
     /// The divergence that stopped stepping, if any.
     pub fn divergence(&self) -> Option<&str> {
         self.divergence.as_deref()
-    }
-
-    // ---------------------------------------------------------------- objects
-
-    fn object(&self, handle: ObjectHandle) -> Result<&Object, SimError> {
-        self.objects.get(handle.0).ok_or(SimError::UnknownHandle)
-    }
-
-    pub fn object_name(&self, handle: ObjectHandle) -> Result<&str, SimError> {
-        Ok(&self.object(handle)?.name)
-    }
-
-    /// World placement of an object's frame.
-    pub fn object_pose(&self, handle: ObjectHandle) -> Result<Se3, SimError> {
-        let object = self.object(handle)?;
-        let rb = self
-            .physics
-            .bodies
-            .get(object.body)
-            .ok_or(SimError::UnknownHandle)?;
-        Ok(pose_from_rapier(rb.position()))
-    }
-
-    /// World velocity of an object's frame origin and its angular velocity.
-    pub fn object_velocity(&self, handle: ObjectHandle) -> Result<ObjectVelocity, SimError> {
-        let object = self.object(handle)?;
-        let rb = self
-            .physics
-            .bodies
-            .get(object.body)
-            .ok_or(SimError::UnknownHandle)?;
-        let origin = rb.position().translation;
-        Ok(ObjectVelocity {
-            linear_world_mps: vector_from_rapier(rb.velocity_at_point(origin)),
-            angular_world_radps: vector_from_rapier(rb.angvel()),
-        })
-    }
-
-    /// Mass of a dynamic object, kg (0 for static ones).
-    pub fn object_mass_kg(&self, handle: ObjectHandle) -> Result<f64, SimError> {
-        let object = self.object(handle)?;
-        Ok(self
-            .physics
-            .bodies
-            .get(object.body)
-            .map(|rb| f64::from(rb.mass()))
-            .unwrap_or(0.0))
-    }
-
-    /// Teleports a dynamic object and sets its velocity (of the frame origin, world frame).
-    pub fn set_object_state(
-        &mut self,
-        handle: ObjectHandle,
-        world_from_object: &Se3,
-        velocity: &ObjectVelocity,
-    ) -> Result<(), SimError> {
-        if !world_from_object.is_finite()
-            || !velocity.linear_world_mps.iter().all(|x| x.is_finite())
-            || !velocity.angular_world_radps.iter().all(|x| x.is_finite())
-        {
-            return Err(SimError::NonFiniteInput("object state".into()));
-        }
-        let object = self.object(handle)?;
-        if !object.dynamic {
-            return Err(SimError::InvalidObject(format!(
-                "{} is not a free dynamic object",
-                object.name
-            )));
-        }
-        let body = object.body;
-        if self
-            .articulations
-            .iter()
-            .any(|a| a.chain.bodies.contains(&body))
-        {
-            return Err(SimError::InvalidObject(
-                "articulated links move with their joints".into(),
-            ));
-        }
-        let rb = self
-            .physics
-            .bodies
-            .get_mut(body)
-            .ok_or(SimError::UnknownHandle)?;
-        rb.set_position(pose_to_rapier(world_from_object), true);
-        let angular = vector_to_rapier(&velocity.angular_world_radps);
-        let com = rb.center_of_mass();
-        let origin = rb.position().translation;
-        let linear_com = vector_to_rapier(&velocity.linear_world_mps) + angular.cross(com - origin);
-        rb.set_linvel(linear_com, true);
-        rb.set_angvel(angular, true);
-        self.refresh_collisions();
-        Ok(())
-    }
-
-    // ---------------------------------------------------------------- queries
-
-    fn colliders_of(&self, body: BodyId) -> Result<&[ColliderHandle], SimError> {
-        match body {
-            BodyId::Robot(i) => self
-                .robot
-                .colliders
-                .get(i)
-                .map(Vec::as_slice)
-                .ok_or(SimError::UnknownHandle),
-            BodyId::Object(h) => Ok(&self.object(h)?.colliders),
-        }
-    }
-
-    /// Contact pairs between a collider of `a` and a collider of `b`, with `a`'s collider first
-    /// in the returned flag (true when the pair stores `a`'s collider as collider1).
-    fn pairs_between(&self, a: BodyId, b: BodyId) -> Result<Vec<(&ContactPair, bool)>, SimError> {
-        let b_tag = b.tag();
-        self.colliders_of(b)?;
-        let mut pairs = Vec::new();
-        for &collider in self.colliders_of(a)? {
-            for pair in self.physics.narrow_phase.contact_pairs_with(collider) {
-                let a_is_first = pair.collider1 == collider;
-                let other = if a_is_first {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                if self
-                    .physics
-                    .colliders
-                    .get(other)
-                    .is_some_and(|c| c.user_data == b_tag)
-                {
-                    pairs.push((pair, a_is_first));
-                }
-            }
-        }
-        Ok(pairs)
-    }
-
-    /// Whether `a` and `b` touch: some contact point between them is closer than
-    /// `SimConfig::touch_distance_m` (predictive contacts further apart do not count).
-    pub fn in_contact(&self, a: BodyId, b: BodyId) -> Result<bool, SimError> {
-        let touch = self.config.touch_distance_m as f32;
-        Ok(self.pairs_between(a, b)?.iter().any(|(pair, _)| {
-            pair.manifolds()
-                .iter()
-                .any(|m| m.points.iter().any(|p| p.dist <= touch))
-        }))
-    }
-
-    /// Bodies that `body` touches (see `in_contact`), without duplicates.
-    pub fn touching(&self, body: BodyId) -> Result<Vec<BodyId>, SimError> {
-        let touch = self.config.touch_distance_m as f32;
-        let tag = body.tag();
-        let mut out = Vec::new();
-        for &collider in self.colliders_of(body)? {
-            for pair in self.physics.narrow_phase.contact_pairs_with(collider) {
-                let other = if pair.collider1 == collider {
-                    pair.collider2
-                } else {
-                    pair.collider1
-                };
-                let Some(other_tag) = self.physics.colliders.get(other).map(|c| c.user_data) else {
-                    continue;
-                };
-                let touching = pair
-                    .manifolds()
-                    .iter()
-                    .any(|m| m.points.iter().any(|p| p.dist <= touch));
-                if let Some(id) = BodyId::from_tag(other_tag)
-                    && touching
-                    && other_tag != tag
-                    && !out.contains(&id)
-                {
-                    out.push(id);
-                }
-            }
-        }
-        Ok(out)
-    }
-
-    /// Contact points between `on` and `by` (predictive ones, still apart, included).
-    pub fn contact_points(&self, on: BodyId, by: BodyId) -> Result<Vec<ContactPoint>, SimError> {
-        let dt = self.config.timestep_secs;
-        let mut out = Vec::new();
-        for (pair, on_is_first) in self.pairs_between(on, by)? {
-            let (Some(c1), Some(c2)) = (
-                self.physics.colliders.get(pair.collider1),
-                self.physics.colliders.get(pair.collider2),
-            ) else {
-                continue;
-            };
-            for manifold in pair.manifolds() {
-                let normal = vector_from_rapier(manifold.data.normal);
-                for point in &manifold.points {
-                    let p1 = vector_from_rapier(c1.position().transform_point(point.local_p1));
-                    let p2 = vector_from_rapier(c2.position().transform_point(point.local_p2));
-                    out.push(ContactPoint {
-                        point_world: 0.5 * (p1 + p2),
-                        normal_world: if on_is_first { -normal } else { normal },
-                        distance_m: f64::from(point.dist),
-                        normal_force_n: f64::from(point.data.impulse) / dt,
-                    });
-                }
-            }
-        }
-        Ok(out)
-    }
-
-    /// Normal contact force that `by` exerted on `on` during the last step, world frame, N.
-    pub fn contact_force(&self, on: BodyId, by: BodyId) -> Result<Vector3<f64>, SimError> {
-        let dt = self.config.timestep_secs;
-        let mut impulse = Vector3::zeros();
-        for (pair, on_is_first) in self.pairs_between(on, by)? {
-            // `total_impulse` is what collider 1 applied on collider 2 (along the normal that
-            // points from 1 to 2)
-            let on_second = vector_from_rapier(pair.total_impulse());
-            impulse += if on_is_first { -on_second } else { on_second };
-        }
-        Ok(impulse / dt)
-    }
-
-    /// First hit of the ray from `origin_world` along `direction_world` (any length) within
-    /// `max_distance_m`; the robot's own shapes are skipped unless `include_robot`.
-    pub fn cast_ray(
-        &self,
-        origin_world: &Vector3<f64>,
-        direction_world: &Vector3<f64>,
-        max_distance_m: f64,
-        include_robot: bool,
-    ) -> Result<Option<RayHit>, SimError> {
-        check_finite(origin_world.as_slice(), "ray origin")?;
-        check_finite(direction_world.as_slice(), "ray direction")?;
-        let norm = direction_world.norm();
-        if norm <= 0.0 || max_distance_m.is_nan() || max_distance_m < 0.0 {
-            return Err(SimError::NonFiniteInput(
-                "ray needs a direction and a non-negative length".into(),
-            ));
-        }
-        let ray = Ray::new(
-            vector_to_rapier(origin_world),
-            vector_to_rapier(&(direction_world / norm)),
-        );
-        let skip_robot = |_: ColliderHandle, c: &rapier3d::prelude::Collider| {
-            include_robot || c.user_data & TAG_MASK != TAG_ROBOT
-        };
-        let filter = QueryFilter::default().predicate(&skip_robot);
-        let max_toi = max_distance_m.min(f64::from(f32::MAX)) as f32;
-        Ok(self
-            .physics
-            .cast_ray(&ray, max_toi, true, filter)
-            .and_then(|(collider, toi)| {
-                let tag = self.physics.colliders.get(collider)?.user_data;
-                Some(RayHit {
-                    distance_m: f64::from(toi),
-                    body: BodyId::from_tag(tag)?,
-                })
-            }))
-    }
-
-    // ---------------------------------------------------------------- state
-
-    /// Length of the vector `state` returns.
-    pub fn state_len(&self) -> usize {
-        let nv = self.model.nv;
-        let articulated: usize = self.articulations.iter().map(|a| 8 * a.chain.nv()).sum();
-        let free = self
-            .objects
-            .iter()
-            .enumerate()
-            .filter(|(k, o)| o.dynamic && !self.is_articulated(ObjectHandle(*k)))
-            .count();
-        1 + 9 * nv + articulated + 13 * free
-    }
-
-    fn is_articulated(&self, handle: ObjectHandle) -> bool {
-        self.articulations
-            .iter()
-            .any(|a| a.objects.contains(&handle))
-    }
-
-    /// The state as a flat vector: time (s); the held joint efforts (nv); the robot's q, qd
-    /// (nv each) and the linear and angular velocity of each moving robot body (6 nv, world
-    /// frame, centre of mass); for each articulated object the same without efforts (8 per
-    /// joint); for each free dynamic object its position (3), quaternion x y z w (4),
-    /// centre-of-mass velocity (3) and angular velocity (3). Rapier's single-precision values
-    /// are stored exactly. Contact caches are not included (see `set_state`, `snapshot`).
-    pub fn state(&self) -> Vec<f64> {
-        let mut out = Vec::with_capacity(self.state_len());
-        out.push(self.time_secs);
-        out.extend(&self.efforts);
-        self.push_chain_state(&self.robot, &mut out);
-        for articulation in &self.articulations {
-            self.push_chain_state(&articulation.chain, &mut out);
-        }
-        for (k, object) in self.objects.iter().enumerate() {
-            if !object.dynamic || self.is_articulated(ObjectHandle(k)) {
-                continue;
-            }
-            if let Some(rb) = self.physics.bodies.get(object.body) {
-                let pose = rb.position();
-                let r = pose.rotation;
-                let (v, w) = (rb.linvel(), rb.angvel());
-                let values = [
-                    pose.translation.x,
-                    pose.translation.y,
-                    pose.translation.z,
-                    r.x,
-                    r.y,
-                    r.z,
-                    r.w,
-                    v.x,
-                    v.y,
-                    v.z,
-                    w.x,
-                    w.y,
-                    w.z,
-                ];
-                out.extend(values.iter().map(|&x| f64::from(x)));
-            }
-        }
-        out
-    }
-
-    fn push_chain_state(&self, chain: &Chain, out: &mut Vec<f64>) {
-        let nv = chain.nv();
-        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
-        chain.read_state(&self.physics, &mut q, &mut qd);
-        out.extend(&q);
-        out.extend(&qd);
-        for i in 1..=nv {
-            let (v, w) = chain
-                .body_velocity(&self.physics, i)
-                .unwrap_or((Vector3::zeros(), Vector3::zeros()));
-            out.extend(v.iter().chain(w.iter()));
-        }
-    }
-
-    /// Restores a vector from `state` (efforts included). The world is rebuilt from its objects
-    /// first, so the result depends on the vector alone, not on what this world did before;
-    /// `state()` right after returns the same vector bit for bit, and every restore of the same
-    /// vector continues bit for bit the same way. The contact solver's warm start is rebuilt by
-    /// one hidden step from the state, so a restored run departs slightly from the run the state
-    /// was taken from; for exact continuation within a process use `snapshot` / `restore`.
-    pub fn set_state(&mut self, state: &[f64]) -> Result<(), SimError> {
-        check_len(state, "state", self.state_len())?;
-        check_finite(state, "state")?;
-        let mut fresh = World::build(
-            &self.model,
-            &self.config,
-            self.robot_shapes.clone(),
-            &self.recipes,
-        )?;
-        fresh.apply_state(state);
-        // warm the contact solver: one step from the state with its efforts, then back to the
-        // exact state; the contacts keep the impulses that step found as their warm start (a
-        // cold start twists a cube held at 20 N by ~0.2 rad/s in the first step, a warm one by
-        // ~0.03 rad/s)
-        fresh
-            .robot
-            .apply_efforts(&mut fresh.physics, &fresh.efforts);
-        fresh.physics.step();
-        fresh.apply_state(state);
-        *self = fresh;
-        Ok(())
-    }
-
-    /// Writes a vector from `state` into this world (same objects), exactly.
-    fn apply_state(&mut self, state: &[f64]) {
-        let nv = self.model.nv;
-        self.time_secs = state[0];
-        self.efforts.copy_from_slice(&state[1..1 + nv]);
-        let mut at = 1 + nv;
-        let robot = self.robot.clone();
-        at = self.apply_chain_state(&robot, state, at);
-        let chains: Vec<Chain> = self.articulations.iter().map(|a| a.chain.clone()).collect();
-        for chain in &chains {
-            at = self.apply_chain_state(chain, state, at);
-        }
-        for k in 0..self.objects.len() {
-            if !self.objects[k].dynamic || self.is_articulated(ObjectHandle(k)) {
-                continue;
-            }
-            let s = &state[at..at + 13];
-            at += 13;
-            if let Some(rb) = self.physics.bodies.get_mut(self.objects[k].body) {
-                let translation =
-                    rapier3d::math::Vector::new(s[0] as f32, s[1] as f32, s[2] as f32);
-                let rotation = rapier3d::math::Rotation::from_xyzw(
-                    s[3] as f32,
-                    s[4] as f32,
-                    s[5] as f32,
-                    s[6] as f32,
-                );
-                rb.set_position(
-                    rapier3d::math::Pose::from_parts(translation, rotation),
-                    true,
-                );
-                rb.set_linvel(
-                    rapier3d::math::Vector::new(s[7] as f32, s[8] as f32, s[9] as f32),
-                    true,
-                );
-                rb.set_angvel(
-                    rapier3d::math::Vector::new(s[10] as f32, s[11] as f32, s[12] as f32),
-                    true,
-                );
-            }
-        }
-        self.divergence = None;
-        self.refresh_robot_state();
-        self.refresh_collisions();
-    }
-
-    fn apply_chain_state(&mut self, chain: &Chain, state: &[f64], at: usize) -> usize {
-        let nv = chain.nv();
-        let q = &state[at..at + nv];
-        let qd = &state[at + nv..at + 2 * nv];
-        chain.write_state(&mut self.physics, q, qd);
-        let mut k = at + 2 * nv;
-        for i in 1..=nv {
-            let s = &state[k..k + 6];
-            k += 6;
-            if let Some(rb) = self.physics.bodies.get_mut(chain.bodies[i]) {
-                rb.set_linvel(
-                    rapier3d::math::Vector::new(s[0] as f32, s[1] as f32, s[2] as f32),
-                    false,
-                );
-                rb.set_angvel(
-                    rapier3d::math::Vector::new(s[3] as f32, s[4] as f32, s[5] as f32),
-                    false,
-                );
-            }
-        }
-        k
-    }
-
-    /// A complete copy of the simulation, contact caches included (see `Snapshot`).
-    pub fn snapshot(&self) -> Snapshot {
-        let p = &self.physics;
-        Snapshot {
-            islands: p.islands.clone(),
-            broad_phase: p.broad_phase.clone(),
-            narrow_phase: p.narrow_phase.clone(),
-            bodies: p.bodies.clone(),
-            colliders: p.colliders.clone(),
-            impulse_joints: p.impulse_joints.clone(),
-            multibody_joints: p.multibody_joints.clone(),
-            soft_bodies: p.soft_bodies.clone(),
-            time_secs: self.time_secs,
-            efforts: self.efforts.clone(),
-            q: self.q.clone(),
-            qd: self.qd.clone(),
-            divergence: self.divergence.clone(),
-            num_recipes: self.recipes.len(),
-        }
-    }
-
-    /// Returns to a snapshot of this world (taken with the same objects). The world then
-    /// continues bit for bit as it did from that step.
-    pub fn restore(&mut self, snapshot: &Snapshot) -> Result<(), SimError> {
-        if snapshot.num_recipes != self.recipes.len() {
-            return Err(SimError::SnapshotMismatch);
-        }
-        let p = &mut self.physics;
-        p.islands.clone_from(&snapshot.islands);
-        p.broad_phase.clone_from(&snapshot.broad_phase);
-        p.narrow_phase.clone_from(&snapshot.narrow_phase);
-        p.bodies.clone_from(&snapshot.bodies);
-        p.colliders.clone_from(&snapshot.colliders);
-        p.impulse_joints.clone_from(&snapshot.impulse_joints);
-        p.multibody_joints.clone_from(&snapshot.multibody_joints);
-        p.soft_bodies.clone_from(&snapshot.soft_bodies);
-        // the pipeline and CCD solver only hold scratch buffers
-        p.physics_pipeline = PhysicsPipeline::new();
-        p.ccd_solver = CCDSolver::new();
-        self.time_secs = snapshot.time_secs;
-        self.efforts.clone_from(&snapshot.efforts);
-        self.q.clone_from(&snapshot.q);
-        self.qd.clone_from(&snapshot.qd);
-        self.divergence.clone_from(&snapshot.divergence);
-        Ok(())
     }
 }

@@ -1,0 +1,339 @@
+//! Building the scene: static and dynamic objects, articulated objects, and reading and moving
+//! objects.
+
+use super::*;
+
+impl World {
+    /// Adds a fixed object (table, peg, bin wall) and returns its handle.
+    pub fn add_static(
+        &mut self,
+        name: &str,
+        shape: &ObjectShape,
+        world_from_object: &Se3,
+        material: &Material,
+    ) -> Result<ObjectHandle, SimError> {
+        let index = self.add(Recipe::Static {
+            name: name.to_string(),
+            shape: shape.clone(),
+            world_from_object: *world_from_object,
+            material: *material,
+        })?;
+        self.refresh_collisions();
+        Ok(ObjectHandle(index))
+    }
+
+    /// Adds a free rigid object (cube, can, nut) at rest and returns its handle.
+    pub fn add_dynamic(
+        &mut self,
+        name: &str,
+        shape: &ObjectShape,
+        world_from_object: &Se3,
+        mass: &Mass,
+        material: &Material,
+    ) -> Result<ObjectHandle, SimError> {
+        let index = self.add(Recipe::Dynamic {
+            name: name.to_string(),
+            shape: shape.clone(),
+            world_from_object: *world_from_object,
+            mass: *mass,
+            material: *material,
+        })?;
+        self.refresh_collisions();
+        Ok(ObjectHandle(index))
+    }
+
+    pub fn add_static_box(
+        &mut self,
+        name: &str,
+        half_extents_m: Vector3<f64>,
+        world_from_object: &Se3,
+        friction: f64,
+    ) -> Result<ObjectHandle, SimError> {
+        self.add_static(
+            name,
+            &ObjectShape::cuboid(half_extents_m),
+            world_from_object,
+            &Material::with_friction(friction),
+        )
+    }
+
+    pub fn add_dynamic_box(
+        &mut self,
+        name: &str,
+        half_extents_m: Vector3<f64>,
+        world_from_object: &Se3,
+        mass: &Mass,
+        friction: f64,
+    ) -> Result<ObjectHandle, SimError> {
+        self.add_dynamic(
+            name,
+            &ObjectShape::cuboid(half_extents_m),
+            world_from_object,
+            mass,
+            &Material::with_friction(friction),
+        )
+    }
+
+    /// A fixed cylinder, axis along the object frame's z.
+    pub fn add_static_cylinder(
+        &mut self,
+        name: &str,
+        radius_m: f64,
+        half_height_m: f64,
+        world_from_object: &Se3,
+        friction: f64,
+    ) -> Result<ObjectHandle, SimError> {
+        self.add_static(
+            name,
+            &ObjectShape::cylinder(radius_m, half_height_m),
+            world_from_object,
+            &Material::with_friction(friction),
+        )
+    }
+
+    /// A free cylinder, axis along the object frame's z.
+    pub fn add_dynamic_cylinder(
+        &mut self,
+        name: &str,
+        radius_m: f64,
+        half_height_m: f64,
+        world_from_object: &Se3,
+        mass: &Mass,
+        friction: f64,
+    ) -> Result<ObjectHandle, SimError> {
+        self.add_dynamic(
+            name,
+            &ObjectShape::cylinder(radius_m, half_height_m),
+            world_from_object,
+            mass,
+            &Material::with_friction(friction),
+        )
+    }
+
+    /// Adds an articulated object (a door on a hinge, a handle on the door). Its base and each
+    /// link get an `ObjectHandle` (see `articulated_object`).
+    pub fn add_articulated(
+        &mut self,
+        spec: &ArticulatedSpec,
+    ) -> Result<ArticulatedHandle, SimError> {
+        let index = self.add(Recipe::Articulated(spec.clone()))?;
+        self.refresh_collisions();
+        Ok(ArticulatedHandle(index))
+    }
+
+    /// Object handle of body k of an articulated object: 0 = the base, k = link k - 1.
+    pub fn articulated_object(
+        &self,
+        handle: ArticulatedHandle,
+        body: usize,
+    ) -> Result<ObjectHandle, SimError> {
+        self.articulations
+            .get(handle.0)
+            .and_then(|a| a.objects.get(body).copied())
+            .ok_or(SimError::UnknownHandle)
+    }
+
+    /// Joint positions (rad or m) of an articulated object, one per link.
+    pub fn articulated_q(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
+        let articulation = self
+            .articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)?;
+        let nv = articulation.chain.nv();
+        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
+        articulation
+            .chain
+            .read_state(&self.physics, &mut q, &mut qd);
+        Ok(q)
+    }
+
+    /// Joint velocities of an articulated object.
+    pub fn articulated_qd(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
+        let articulation = self
+            .articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)?;
+        let nv = articulation.chain.nv();
+        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
+        articulation
+            .chain
+            .read_state(&self.physics, &mut q, &mut qd);
+        Ok(qd)
+    }
+
+    /// Teleports an articulated object's joints to positions `q` and velocities `qd` (one per
+    /// link).
+    pub fn set_articulated_state(
+        &mut self,
+        handle: ArticulatedHandle,
+        q: &[f64],
+        qd: &[f64],
+    ) -> Result<(), SimError> {
+        let chain = self
+            .articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)?
+            .chain
+            .clone();
+        check_len(q, "articulated q", chain.nv())?;
+        check_len(qd, "articulated qd", chain.nv())?;
+        check_finite(q, "articulated q")?;
+        check_finite(qd, "articulated qd")?;
+        chain.write_state(&mut self.physics, q, qd);
+        self.refresh_collisions();
+        Ok(())
+    }
+
+    /// Sets the position limits of one joint of an articulated object (a latch: keep the hinge
+    /// at [0, 0] until the handle turns). Infinite bounds remove the limit.
+    pub fn set_articulated_limits(
+        &mut self,
+        handle: ArticulatedHandle,
+        link: usize,
+        lower: f64,
+        upper: f64,
+    ) -> Result<(), SimError> {
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(SimError::InvalidObject(format!(
+                "limits [{lower}, {upper}]"
+            )));
+        }
+        let articulation = self
+            .articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)?;
+        if link >= articulation.chain.nv() {
+            return Err(SimError::UnknownHandle);
+        }
+        let (link_id, kind) = (
+            articulation.chain.link_ids[link + 1],
+            articulation.chain.kinds[link],
+        );
+        let Some(index) = articulation.chain.multibody else {
+            return Err(SimError::UnknownHandle);
+        };
+        if let Recipe::Articulated(spec) = &mut self.recipes[articulation.recipe] {
+            spec.links[link].lower = lower;
+            spec.links[link].upper = upper;
+        }
+        let axis = match kind {
+            JointKind::Revolute => rapier3d::prelude::JointAxis::AngX,
+            JointKind::Prismatic => rapier3d::prelude::JointAxis::LinX,
+        };
+        if let Some(rapier_link) = self
+            .physics
+            .multibody_joints
+            .get_multibody_mut(index)
+            .and_then(|mb| mb.link_mut(link_id))
+        {
+            let data = &mut rapier_link.joint.data;
+            if lower.is_finite() && upper.is_finite() {
+                data.set_limits(axis, [lower as f32, upper as f32]);
+            } else {
+                data.limit_axes.remove(axis.into());
+            }
+        }
+        Ok(())
+    }
+
+    /// Applies pending changes (new bodies, teleports) and refreshes contacts without advancing
+    /// time: a zero-length step. (`PhysicsWorld::detect_collisions` would consume the changes
+    /// without registering new bodies with the island manager, and they would never move.)
+    pub(super) fn refresh_collisions(&mut self) {
+        let dt = self.physics.integration_parameters.dt;
+        self.physics.integration_parameters.dt = 0.0;
+        self.physics.step();
+        self.physics.integration_parameters.dt = dt;
+    }
+
+    pub(super) fn object(&self, handle: ObjectHandle) -> Result<&Object, SimError> {
+        self.objects.get(handle.0).ok_or(SimError::UnknownHandle)
+    }
+
+    pub fn object_name(&self, handle: ObjectHandle) -> Result<&str, SimError> {
+        Ok(&self.object(handle)?.name)
+    }
+
+    /// World placement of an object's frame.
+    pub fn object_pose(&self, handle: ObjectHandle) -> Result<Se3, SimError> {
+        let object = self.object(handle)?;
+        let rb = self
+            .physics
+            .bodies
+            .get(object.body)
+            .ok_or(SimError::UnknownHandle)?;
+        Ok(pose_from_rapier(rb.position()))
+    }
+
+    /// World velocity of an object's frame origin and its angular velocity.
+    pub fn object_velocity(&self, handle: ObjectHandle) -> Result<ObjectVelocity, SimError> {
+        let object = self.object(handle)?;
+        let rb = self
+            .physics
+            .bodies
+            .get(object.body)
+            .ok_or(SimError::UnknownHandle)?;
+        let origin = rb.position().translation;
+        Ok(ObjectVelocity {
+            linear_world_mps: vector_from_rapier(rb.velocity_at_point(origin)),
+            angular_world_radps: vector_from_rapier(rb.angvel()),
+        })
+    }
+
+    /// Mass of a dynamic object, kg (0 for static ones).
+    pub fn object_mass_kg(&self, handle: ObjectHandle) -> Result<f64, SimError> {
+        let object = self.object(handle)?;
+        Ok(self
+            .physics
+            .bodies
+            .get(object.body)
+            .map(|rb| f64::from(rb.mass()))
+            .unwrap_or(0.0))
+    }
+
+    /// Teleports a dynamic object and sets its velocity (of the frame origin, world frame).
+    pub fn set_object_state(
+        &mut self,
+        handle: ObjectHandle,
+        world_from_object: &Se3,
+        velocity: &ObjectVelocity,
+    ) -> Result<(), SimError> {
+        if !world_from_object.is_finite()
+            || !velocity.linear_world_mps.iter().all(|x| x.is_finite())
+            || !velocity.angular_world_radps.iter().all(|x| x.is_finite())
+        {
+            return Err(SimError::InvalidInput("object state".into()));
+        }
+        let object = self.object(handle)?;
+        if !object.dynamic {
+            return Err(SimError::InvalidObject(format!(
+                "{} is not a free dynamic object",
+                object.name
+            )));
+        }
+        let body = object.body;
+        if self
+            .articulations
+            .iter()
+            .any(|a| a.chain.bodies.contains(&body))
+        {
+            return Err(SimError::InvalidObject(
+                "articulated links move with their joints".into(),
+            ));
+        }
+        let rb = self
+            .physics
+            .bodies
+            .get_mut(body)
+            .ok_or(SimError::UnknownHandle)?;
+        rb.set_position(pose_to_rapier(world_from_object), true);
+        let angular = vector_to_rapier(&velocity.angular_world_radps);
+        let com = rb.center_of_mass();
+        let origin = rb.position().translation;
+        let linear_com = vector_to_rapier(&velocity.linear_world_mps) + angular.cross(com - origin);
+        rb.set_linvel(linear_com, true);
+        rb.set_angvel(angular, true);
+        self.refresh_collisions();
+        Ok(())
+    }
+}
