@@ -164,6 +164,10 @@ fn world_overrides_self_contacts_and_default_damping() {
     multibody.forward_kinematics(&bare.bodies, true);
     assert!(multibody.self_contacts_enabled());
     assert_eq!(multibody.damping().as_slice(), &[0.1]);
+    // and its masses read zero until a step has run (pitfall 7)
+    assert_eq!(bare.bodies[link].mass(), 0.0);
+    zero_length_step(&mut bare);
+    assert_eq!(bare.bodies[link].mass(), 1.0);
 }
 
 /// Pitfall 7: a fresh world is ready: link and object masses are the URDF's / the requested ones
