@@ -6,5 +6,6 @@ pub mod cli;
 pub mod control;
 pub mod model;
 pub mod record;
+pub mod sim;
 pub mod spatial;
 pub mod tasks;

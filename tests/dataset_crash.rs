@@ -1,14 +1,14 @@
 //! Crash safety for real: SIGKILL mid-episode keeps every finished demo and leaves a file that
 //! h5py opens; a full (tmpfs) or unwritable disk gives a clear error before anything is lost.
 
-mod common;
+mod dataset_common;
 
 use std::io::{BufRead, BufReader};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
-use common::{env_args, episode, run_checker, scratch_dir};
+use dataset_common::{env_args, episode, run_checker, scratch_dir};
 use ds4d::record::dataset::{DatasetError, DatasetWriter, WriterOptions, preflight, read_summary};
 
 const CHILD_ENV: &str = "DS4D_DATASET_TEST_CHILD";

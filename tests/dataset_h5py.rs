@@ -2,9 +2,9 @@
 //! the numbering. (Crash and disk-full behaviour: tests/dataset_crash.rs, a separate binary, since
 //! its child processes would inherit this process's open HDF5 file descriptors and locks.)
 
-mod common;
+mod dataset_common;
 
-use common::{env_args, episode, run_checker, scratch_dir};
+use dataset_common::{env_args, episode, run_checker, scratch_dir};
 use ds4d::record::Rejection;
 use ds4d::record::dataset::{DatasetWriter, read_summary};
 
