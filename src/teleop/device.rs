@@ -1,0 +1,82 @@
+//! The master-device trait every MTM backend implements, and opening the configured one.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use super::config::{BackendKind, TeleopConfig};
+use super::input::{InputLink, LinkStatus};
+
+/// Errors opening or talking to a device.
+#[derive(Debug, thiserror::Error)]
+pub enum DeviceError {
+    #[error("{0}")]
+    Config(#[from] super::config::ConfigError),
+    #[error("i/o: {0}")]
+    Io(#[from] std::io::Error),
+    #[error("backend '{0}' is not built in (enable the cargo feature of the same name)")]
+    NotBuilt(&'static str),
+    #[error("{0}")]
+    Backend(String),
+    #[error("this device has no force feedback")]
+    NoForceFeedback,
+}
+
+/// A master input. Its thread (named `teleop-<backend>`) validates each raw sample into the
+/// shared `InputLink`; dropping the device stops the thread.
+pub trait MasterDevice: Send {
+    /// Backend name: "udp", "ros1", "ros2", "replay".
+    fn name(&self) -> &'static str;
+    /// Where the newest accepted state lands.
+    fn link(&self) -> &Arc<InputLink>;
+    /// Connection state, message rate, last-message age, latency and counters.
+    fn status(&self, now: Instant) -> LinkStatus {
+        self.link().status(now)
+    }
+    /// Force feedback: a wrench on the master's tip in its body frame (N, N m), sent as
+    /// `body/servo_cf`. Devices without haptics return `NoForceFeedback`.
+    fn send_body_wrench(
+        &self,
+        _force_n: Vector3<f64>,
+        _torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        Err(DeviceError::NoForceFeedback)
+    }
+}
+
+impl std::fmt::Debug for dyn MasterDevice {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "MasterDevice({})", self.name())
+    }
+}
+
+/// Opens the backend `config.backend.kind` names, with a fresh link.
+pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, DeviceError> {
+    config.validate()?;
+    let link = InputLink::new(config.limits.clone());
+    match config.backend.kind {
+        BackendKind::Udp => Ok(Box::new(super::udp::UdpMaster::open(
+            &config.backend.udp,
+            link,
+        )?)),
+        BackendKind::Replay => Ok(Box::new(super::replay::ReplayMaster::open(
+            std::path::Path::new(&config.backend.replay_file),
+            link,
+        )?)),
+        #[cfg(feature = "ros1")]
+        BackendKind::Ros1 => Ok(Box::new(super::ros1::Ros1Master::open(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros1"))]
+        BackendKind::Ros1 => Err(DeviceError::NotBuilt("ros1")),
+        #[cfg(feature = "ros2")]
+        BackendKind::Ros2 => Ok(Box::new(super::ros2::Ros2Master::open(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros2"))]
+        BackendKind::Ros2 => Err(DeviceError::NotBuilt("ros2")),
+    }
+}

@@ -1,0 +1,404 @@
+//! The `ros1` backend: native TCPROS through roslibrust (no ROS install), message types generated
+//! at build time from the .msg files in `msg/ros1/`. Subscribes to the CRTK topics, asks the
+//! console for gravity compensation, publishes `body/servo_cf`, and reconnects by itself when the
+//! ROS master goes away and comes back (or restarts and forgets us).
+
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
+use roslibrust::ros1::{MasterClient, NodeHandle, Publisher};
+use tokio::sync::{mpsc, watch};
+
+use super::config::{RosConfig, RosTopics};
+use super::device::{DeviceError, MasterDevice};
+use super::input::{InputLink, Pedal, RawInput};
+
+/// ROS 1 message types (std_msgs, geometry_msgs, sensor_msgs subsets), generated from msg/ros1.
+#[allow(clippy::all, missing_debug_implementations, dead_code)]
+pub mod msgs {
+    roslibrust::generate_ros_types!("msg/ros1");
+}
+
+use msgs::{geometry_msgs, sensor_msgs, std_msgs};
+
+fn stamp_secs(stamp: &roslibrust::codegen::integral_types::Time) -> f64 {
+    f64::from(stamp.secs) + f64::from(stamp.nsecs) * 1e-9
+}
+
+/// Decodes a `measured_cp` message: PoseStamped (dVRK 2.1+) or TransformStamped (dVRK 2.0),
+/// told apart by length. `bytes` include TCPROS's 4-byte length prefix.
+pub fn decode_pose(bytes: &[u8]) -> Option<RawInput> {
+    if let Ok(m) = roslibrust_serde_rosmsg::from_slice::<geometry_msgs::PoseStamped>(bytes) {
+        // prefix 4 + seq 4 + stamp 8 + frame_id (4 + n) + 7 f64
+        let expected = 4 + 4 + 8 + 4 + m.header.frame_id.len() + 56;
+        if expected == bytes.len() {
+            let p = &m.pose.position;
+            let q = &m.pose.orientation;
+            return Some(RawInput::pose_from_quaternion_xyzw(
+                [p.x, p.y, p.z],
+                [q.x, q.y, q.z, q.w],
+                stamp_secs(&m.header.stamp),
+            ));
+        }
+    }
+    let m = roslibrust_serde_rosmsg::from_slice::<geometry_msgs::TransformStamped>(bytes).ok()?;
+    let expected = 4 + 4 + 8 + 4 + m.header.frame_id.len() + 4 + m.child_frame_id.len() + 56;
+    if expected != bytes.len() {
+        return None;
+    }
+    let t = &m.transform.translation;
+    let q = &m.transform.rotation;
+    Some(RawInput::pose_from_quaternion_xyzw(
+        [t.x, t.y, t.z],
+        [q.x, q.y, q.z, q.w],
+        stamp_secs(&m.header.stamp),
+    ))
+}
+
+/// The gripper angle from a JointState (the joint named `gripper`, or the only one).
+pub fn decode_gripper(m: &sensor_msgs::JointState) -> Option<RawInput> {
+    let index = m.name.iter().position(|n| n == "gripper").unwrap_or(0);
+    let angle_rad = *m.position.get(index)?;
+    Some(RawInput::Gripper {
+        angle_rad,
+        stamp_secs: stamp_secs(&m.header.stamp),
+    })
+}
+
+/// A pedal Joy: buttons[0] 1 pressed, 0 released (2, a quick tap, changes nothing).
+pub fn decode_pedal(pedal: Pedal, m: &sensor_msgs::Joy) -> Option<RawInput> {
+    match m.buttons.first()? {
+        1 => Some(RawInput::Pedal {
+            pedal,
+            pressed: true,
+        }),
+        0 => Some(RawInput::Pedal {
+            pedal,
+            pressed: false,
+        }),
+        _ => None,
+    }
+}
+
+/// Counts a subscriber error: "N messages were skipped" (our queue overflowed: lost) or a message
+/// that did not deserialize (malformed). roslibrust_ros1 0.26 keeps its error type private, so
+/// the overflow is recognised by its message.
+fn note_subscriber_error(link: &InputLink, error: &impl std::fmt::Display) {
+    match lagged_count(&error.to_string()) {
+        Some(n) => link.note_lost(n),
+        None => link.reject_malformed(),
+    }
+}
+
+/// N from "you are too slow, N messages were skipped".
+pub fn lagged_count(text: &str) -> Option<u64> {
+    let rest = text.strip_prefix("you are too slow, ")?;
+    rest.strip_suffix(" messages were skipped")?.parse().ok()
+}
+
+type WrenchCommand = (Vector3<f64>, Vector3<f64>);
+
+/// A ROS 1 master connection, supervised on a thread named `teleop-ros1`.
+pub struct Ros1Master {
+    link: Arc<InputLink>,
+    stop: watch::Sender<bool>,
+    wrench: mpsc::Sender<WrenchCommand>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Ros1Master {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ros1Master").finish()
+    }
+}
+
+impl Ros1Master {
+    /// Starts connecting (in the background; `status` says how it goes).
+    pub fn open(config: &RosConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        let runtime = tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .build()?;
+        let (stop, stop_rx) = watch::channel(false);
+        let (wrench, wrench_rx) = mpsc::channel(8);
+        let thread = std::thread::Builder::new()
+            .name("teleop-ros1".into())
+            .spawn({
+                let (config, link) = (config.clone(), link.clone());
+                move || runtime.block_on(supervise(config, link, stop_rx, wrench_rx))
+            })?;
+        Ok(Self {
+            link,
+            stop,
+            wrench,
+            thread: Some(thread),
+        })
+    }
+}
+
+impl MasterDevice for Ros1Master {
+    fn name(&self) -> &'static str {
+        "ros1"
+    }
+
+    fn link(&self) -> &Arc<InputLink> {
+        &self.link
+    }
+
+    fn send_body_wrench(
+        &self,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        if !(force_n
+            .iter()
+            .chain(torque_nm.iter())
+            .all(|v| v.is_finite()))
+        {
+            return Err(DeviceError::Backend("non-finite wrench".into()));
+        }
+        self.wrench
+            .try_send((force_n, torque_nm))
+            .map_err(|e| DeviceError::Backend(format!("wrench not sent: {e}")))
+    }
+}
+
+impl Drop for Ros1Master {
+    fn drop(&mut self) {
+        let _ = self.stop.send(true);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// One live connection: the node, its subscriber tasks and publishers.
+struct Session {
+    node: NodeHandle,
+    node_name: String,
+    master: MasterClient,
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+    _gravity: Option<Publisher<std_msgs::Bool>>,
+    wrench: Publisher<geometry_msgs::WrenchStamped>,
+    pose_topic: String,
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        for task in &self.tasks {
+            task.abort();
+        }
+    }
+}
+
+impl Session {
+    async fn still_registered(&self) -> bool {
+        if !self.node.is_ok() {
+            return false;
+        }
+        match self.master.get_system_state().await {
+            Ok(state) => state.is_subscribed(&self.pose_topic, &self.node_name),
+            Err(_) => false,
+        }
+    }
+
+    async fn publish_wrench(&self, (force, torque): WrenchCommand) {
+        let v = |v: Vector3<f64>| geometry_msgs::Vector3 {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        };
+        let stamp =
+            roslibrust::codegen::integral_types::Time::try_from(std::time::SystemTime::now())
+                .unwrap_or_default();
+        let message = geometry_msgs::WrenchStamped {
+            header: std_msgs::Header {
+                seq: 0,
+                stamp,
+                frame_id: String::new(),
+            },
+            wrench: geometry_msgs::Wrench {
+                force: v(force),
+                torque: v(torque),
+            },
+        };
+        if let Err(e) = self.wrench.publish(&message).await {
+            tracing::debug!("body/servo_cf: {e}");
+        }
+    }
+}
+
+fn io_error(e: impl std::fmt::Display) -> String {
+    e.to_string()
+}
+
+async fn connect(
+    config: &RosConfig,
+    topics: &RosTopics,
+    link: &Arc<InputLink>,
+) -> Result<Session, String> {
+    let timeout = Duration::from_secs(2);
+    let node = tokio::time::timeout(
+        timeout,
+        NodeHandle::new(&config.master_uri, &config.node_name),
+    )
+    .await
+    .map_err(|_| "the master did not answer".to_string())?
+    .map_err(io_error)?;
+    let node_name = if config.node_name.starts_with('/') {
+        config.node_name.clone()
+    } else {
+        format!("/{}", config.node_name)
+    };
+    let client_uri = node.get_client_uri().await.map_err(io_error)?;
+    let master = MasterClient::new(&config.master_uri, client_uri, node_name.clone())
+        .await
+        .map_err(io_error)?;
+    let depth = config.queue_depth;
+    let mut tasks = Vec::new();
+
+    // pose: either message type, decoded here
+    let mut pose = node
+        .subscribe_any(&topics.measured_cp, depth)
+        .await
+        .map_err(io_error)?;
+    tasks.push(tokio::spawn({
+        let link = link.clone();
+        async move {
+            while let Some(message) = pose.next().await {
+                let received_at = Instant::now();
+                match message {
+                    Ok(bytes) => match decode_pose(&bytes) {
+                        Some(input) => {
+                            let _ = link.push(input, received_at);
+                        }
+                        None => link.reject_malformed(),
+                    },
+                    Err(e) => note_subscriber_error(&link, &e),
+                }
+            }
+        }
+    }));
+    let mut gripper = node
+        .subscribe::<sensor_msgs::JointState>(&topics.gripper_measured_js, depth)
+        .await
+        .map_err(io_error)?;
+    tasks.push(tokio::spawn({
+        let link = link.clone();
+        async move {
+            while let Some(message) = gripper.next().await {
+                let received_at = Instant::now();
+                match message {
+                    Ok(m) => match decode_gripper(&m) {
+                        Some(input) => {
+                            let _ = link.push(input, received_at);
+                        }
+                        None => link.reject_malformed(),
+                    },
+                    Err(e) => note_subscriber_error(&link, &e),
+                }
+            }
+        }
+    }));
+    for (pedal, topic) in [
+        (Pedal::Clutch, &topics.clutch),
+        (Pedal::OperatorPresent, &topics.operator_present),
+    ] {
+        let mut joy = node
+            .subscribe::<sensor_msgs::Joy>(topic, 16)
+            .await
+            .map_err(io_error)?;
+        tasks.push(tokio::spawn({
+            let link = link.clone();
+            async move {
+                while let Some(message) = joy.next().await {
+                    let received_at = Instant::now();
+                    match message {
+                        Ok(m) => {
+                            if let Some(input) = decode_pedal(pedal, &m) {
+                                let _ = link.push(input, received_at);
+                            }
+                        }
+                        Err(e) => note_subscriber_error(&link, &e),
+                    }
+                }
+            }
+        }));
+    }
+    // latched, so the console gets it whenever it connects
+    let gravity = if config.request_gravity_compensation {
+        let publisher = node
+            .advertise::<std_msgs::Bool>(&topics.use_gravity_compensation, 1, true)
+            .await
+            .map_err(io_error)?;
+        publisher
+            .publish(&std_msgs::Bool { data: true })
+            .await
+            .map_err(io_error)?;
+        Some(publisher)
+    } else {
+        None
+    };
+    let wrench = node
+        .advertise::<geometry_msgs::WrenchStamped>(&topics.body_servo_cf, 1, false)
+        .await
+        .map_err(io_error)?;
+    Ok(Session {
+        node,
+        node_name,
+        master,
+        tasks,
+        _gravity: gravity,
+        wrench,
+        pose_topic: topics.measured_cp.clone(),
+    })
+}
+
+async fn supervise(
+    config: RosConfig,
+    link: Arc<InputLink>,
+    mut stop: watch::Receiver<bool>,
+    mut wrench: mpsc::Receiver<WrenchCommand>,
+) {
+    let topics = config.resolved_topics();
+    let period = Duration::from_secs_f64(config.master_check_period_secs);
+    let uri = config.master_uri.clone();
+    while !*stop.borrow() {
+        link.set_connected(false);
+        link.set_detail(format!("connecting to the ROS master at {uri}"));
+        let attempt = tokio::select! {
+            _ = stop.changed() => return,
+            attempt = connect(&config, &topics, &link) => attempt,
+        };
+        let session = match attempt {
+            Ok(session) => session,
+            Err(why) => {
+                link.set_detail(format!("ROS master at {uri}: {why}; retrying"));
+                tokio::select! {
+                    _ = stop.changed() => return,
+                    _ = tokio::time::sleep(period) => continue,
+                }
+            }
+        };
+        link.set_connected(true);
+        link.set_detail(format!(
+            "connected to {uri}, subscribed to {}",
+            topics.measured_cp
+        ));
+        let mut check = tokio::time::interval(period);
+        check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+        loop {
+            tokio::select! {
+                _ = stop.changed() => return,
+                _ = check.tick() => {
+                    if !session.still_registered().await {
+                        link.set_detail(format!("lost the ROS master at {uri}; reconnecting"));
+                        break;
+                    }
+                }
+                Some(command) = wrench.recv() => session.publish_wrench(command).await,
+            }
+        }
+        drop(session);
+    }
+}

@@ -1,0 +1,488 @@
+//! The `ros2` backend: pure-Rust DDS through ros2-client (RustDDS), the same CRTK topics and
+//! types as ROS 2's (`geometry_msgs::msg::dds_::PoseStamped_` on `rt/MTML/measured_cp`).
+//!
+//! QoS: a reliable reader never matches a best-effort writer (silently), and a transient-local
+//! reader never matches a volatile writer, so the data readers are best-effort + volatile, which
+//! match every writer. Pedal topics, which the console latches (transient-local), get a second,
+//! reliable transient-local reader so their current state arrives on connect. Discovery and data
+//! stay on 127.0.0.1 when `loopback_only` is set.
+
+use std::collections::HashMap;
+use std::net::{IpAddr, Ipv4Addr};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::config::RosConfig;
+use super::device::{DeviceError, MasterDevice};
+use super::input::{InputLink, Pedal, RawInput};
+use nalgebra::Vector3;
+use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
+use ros2_client::dds::{Context, Node, Publisher, Subscription};
+use ros2_client::qos::{Durability, History, Reliability, WhenFull};
+use ros2_client::{Gid, MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+
+/// ROS 2 message layouts (CDR field order as in the .msg files).
+pub mod msgs {
+    use serde::{Deserialize, Serialize};
+
+    /// builtin_interfaces/Time
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Time {
+        pub sec: i32,
+        pub nanosec: u32,
+    }
+
+    impl Time {
+        pub fn secs(&self) -> f64 {
+            f64::from(self.sec) + f64::from(self.nanosec) * 1e-9
+        }
+
+        pub fn now() -> Self {
+            let t = super::super::input::wall_clock_secs();
+            Self {
+                sec: t.floor() as i32,
+                nanosec: ((t - t.floor()) * 1e9) as u32,
+            }
+        }
+    }
+
+    /// std_msgs/Header
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Header {
+        pub stamp: Time,
+        pub frame_id: String,
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Point {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Quaternion {
+        pub x: f64,
+        pub y: f64,
+        pub z: f64,
+        pub w: f64,
+    }
+
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Pose {
+        pub position: Point,
+        pub orientation: Quaternion,
+    }
+
+    /// geometry_msgs/PoseStamped
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct PoseStamped {
+        pub header: Header,
+        pub pose: Pose,
+    }
+
+    /// sensor_msgs/JointState
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct JointState {
+        pub header: Header,
+        pub name: Vec<String>,
+        pub position: Vec<f64>,
+        pub velocity: Vec<f64>,
+        pub effort: Vec<f64>,
+    }
+
+    /// sensor_msgs/Joy
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Joy {
+        pub header: Header,
+        pub axes: Vec<f32>,
+        pub buttons: Vec<i32>,
+    }
+
+    /// std_msgs/Bool
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Bool {
+        pub data: bool,
+    }
+
+    /// geometry_msgs/Vector3 (same layout as Point)
+    pub type Vector3 = Point;
+
+    /// geometry_msgs/Wrench
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Wrench {
+        pub force: Vector3,
+        pub torque: Vector3,
+    }
+
+    /// geometry_msgs/WrenchStamped
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct WrenchStamped {
+        pub header: Header,
+        pub wrench: Wrench,
+    }
+}
+
+/// A reader QoS every writer matches: best-effort, volatile, keep the last `depth`.
+pub fn accept_all_reader_qos(depth: usize) -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth })
+}
+
+/// The reader QoS that receives a latched (transient-local, reliable) writer's last sample.
+pub fn latched_reader_qos() -> QosProfile {
+    QosProfile::subscription_default()
+        .reliability(Reliability::Reliable {
+            when_full: WhenFull::DEFAULT,
+        })
+        .durability(Durability::TransientLocal)
+        .history(History::KeepLast { depth: 1 })
+}
+
+fn create_error(e: impl std::fmt::Display) -> DeviceError {
+    DeviceError::Backend(format!("ros2: {e}"))
+}
+
+fn topic_name(topic: &str) -> Result<Name, DeviceError> {
+    Name::parse(topic).map_err(|e| DeviceError::Backend(format!("ros2 topic '{topic}': {e}")))
+}
+
+/// A DDS participant on the master's topics, read on a thread named `teleop-ros2`.
+pub struct Ros2Master {
+    link: Arc<InputLink>,
+    stop: Arc<AtomicBool>,
+    wrench: Mutex<Publisher<msgs::WrenchStamped>>,
+    _gravity: Option<Publisher<msgs::Bool>>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Ros2Master {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ros2Master").finish()
+    }
+}
+
+struct Readers {
+    pose: Subscription<msgs::PoseStamped>,
+    gripper: Subscription<msgs::JointState>,
+    pedals: Vec<(Pedal, Subscription<msgs::Joy>)>,
+}
+
+const POSE: Token = Token(0);
+const GRIPPER: Token = Token(1);
+const PEDAL_BASE: usize = 10;
+
+impl Ros2Master {
+    pub fn open(config: &RosConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        let topics = config.resolved_topics();
+        let mut builder = DomainParticipantBuilder::new(config.domain_id);
+        if config.loopback_only {
+            builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+        }
+        let participant = builder.build().map_err(create_error)?;
+        let context = Context::from_domain_participant(participant).map_err(create_error)?;
+        let node_name = NodeName::new("/", &config.node_name).map_err(create_error)?;
+        let mut node: Node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(create_error)?;
+        let depth = config.queue_depth;
+        let data_qos = accept_all_reader_qos(depth);
+        let pose_topic = node
+            .create_topic(
+                &topic_name(&topics.measured_cp)?,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &data_qos,
+            )
+            .map_err(create_error)?;
+        let gripper_topic = node
+            .create_topic(
+                &topic_name(&topics.gripper_measured_js)?,
+                MessageTypeName::new("sensor_msgs", "JointState"),
+                &data_qos,
+            )
+            .map_err(create_error)?;
+        let pose = node
+            .create_subscription(&pose_topic, Some(data_qos.clone()))
+            .map_err(create_error)?;
+        let gripper = node
+            .create_subscription(&gripper_topic, Some(data_qos.clone()))
+            .map_err(create_error)?;
+        let mut pedals = Vec::new();
+        for (pedal, topic) in [
+            (Pedal::Clutch, &topics.clutch),
+            (Pedal::OperatorPresent, &topics.operator_present),
+        ] {
+            let joy_topic = node
+                .create_topic(
+                    &topic_name(topic)?,
+                    MessageTypeName::new("sensor_msgs", "Joy"),
+                    &accept_all_reader_qos(16),
+                )
+                .map_err(create_error)?;
+            for qos in [accept_all_reader_qos(16), latched_reader_qos()] {
+                pedals.push((
+                    pedal,
+                    node.create_subscription(&joy_topic, Some(qos))
+                        .map_err(create_error)?,
+                ));
+            }
+        }
+        let writer_qos = QosProfile::publisher_default();
+        let wrench_topic = node
+            .create_topic(
+                &topic_name(&topics.body_servo_cf)?,
+                MessageTypeName::new("geometry_msgs", "WrenchStamped"),
+                &writer_qos,
+            )
+            .map_err(create_error)?;
+        let wrench = node
+            .create_publisher(&wrench_topic, Some(writer_qos.clone()))
+            .map_err(create_error)?;
+        let gravity = if config.request_gravity_compensation {
+            let latched = writer_qos
+                .clone()
+                .durability(Durability::TransientLocal)
+                .history(History::KeepLast { depth: 1 });
+            let topic = node
+                .create_topic(
+                    &topic_name(&topics.use_gravity_compensation)?,
+                    MessageTypeName::new("std_msgs", "Bool"),
+                    &latched,
+                )
+                .map_err(create_error)?;
+            let publisher: Publisher<msgs::Bool> = node
+                .create_publisher(&topic, Some(latched))
+                .map_err(create_error)?;
+            publisher
+                .publish(msgs::Bool { data: true })
+                .map_err(create_error)?;
+            Some(publisher)
+        } else {
+            None
+        };
+        link.set_detail(format!(
+            "DDS domain {}{}, reading {}",
+            config.domain_id,
+            if config.loopback_only {
+                " (loopback only)"
+            } else {
+                ""
+            },
+            topics.measured_cp
+        ));
+        let stop = Arc::new(AtomicBool::new(false));
+        let readers = Readers {
+            pose,
+            gripper,
+            pedals,
+        };
+        let thread = std::thread::Builder::new()
+            .name("teleop-ros2".into())
+            .spawn({
+                let (link, stop) = (link.clone(), stop.clone());
+                move || read_loop(node, context, readers, &link, &stop)
+            })?;
+        Ok(Self {
+            link,
+            stop,
+            wrench: Mutex::new(wrench),
+            _gravity: gravity,
+            thread: Some(thread),
+        })
+    }
+}
+
+/// Counts samples missing from each writer's sequence numbers (lost before we read them).
+#[derive(Default)]
+struct GapCounter {
+    last: HashMap<Gid, i64>,
+}
+
+impl GapCounter {
+    fn gap(&mut self, writer: Gid, sequence: i64) -> u64 {
+        match self.last.insert(writer, sequence) {
+            Some(previous) if sequence > previous + 1 => (sequence - previous - 1) as u64,
+            _ => 0,
+        }
+    }
+}
+
+fn read_loop(
+    node: Node,
+    context: Context,
+    mut readers: Readers,
+    link: &InputLink,
+    stop: &AtomicBool,
+) {
+    // node and context live as long as the readers
+    let _keep = (node, context);
+    let mut poll = match Poll::new() {
+        Ok(poll) => poll,
+        Err(e) => {
+            link.set_detail(format!("ros2: cannot poll: {e}"));
+            return;
+        }
+    };
+    let mut ok = poll
+        .registry()
+        .register(&mut readers.pose, POSE, Interest::READABLE)
+        .is_ok()
+        && poll
+            .registry()
+            .register(&mut readers.gripper, GRIPPER, Interest::READABLE)
+            .is_ok();
+    for (i, (_, reader)) in readers.pedals.iter_mut().enumerate() {
+        ok &= poll
+            .registry()
+            .register(reader, Token(PEDAL_BASE + i), Interest::READABLE)
+            .is_ok();
+    }
+    if !ok {
+        link.set_detail("ros2: cannot register the readers");
+        return;
+    }
+    let mut events = Events::with_capacity(16);
+    let mut gaps = GapCounter::default();
+    let mut last_pose: Option<Instant> = None;
+    while !stop.load(Ordering::Relaxed) {
+        if poll
+            .poll(&mut events, Some(Duration::from_millis(50)))
+            .is_err()
+        {
+            std::thread::sleep(Duration::from_millis(5));
+            continue;
+        }
+        // edge-triggered: drain every reader that may have data (cheap when empty)
+        loop {
+            match readers.pose.take() {
+                Ok(Some((m, info))) => {
+                    let received_at = Instant::now();
+                    last_pose = Some(received_at);
+                    link.set_connected(true);
+                    let lost = gaps.gap(info.publisher_gid(), info.sequence_number());
+                    if lost > 0 {
+                        link.note_lost(lost);
+                    }
+                    let p = &m.pose.position;
+                    let q = &m.pose.orientation;
+                    let _ = link.push(
+                        RawInput::pose_from_quaternion_xyzw(
+                            [p.x, p.y, p.z],
+                            [q.x, q.y, q.z, q.w],
+                            m.header.stamp.secs(),
+                        ),
+                        received_at,
+                    );
+                }
+                Ok(None) => break,
+                Err(_) => link.reject_malformed(),
+            }
+        }
+        loop {
+            match readers.gripper.take() {
+                Ok(Some((m, _))) => {
+                    let received_at = Instant::now();
+                    let index = m.name.iter().position(|n| n == "gripper").unwrap_or(0);
+                    match m.position.get(index) {
+                        Some(&angle_rad) => {
+                            let _ = link.push(
+                                RawInput::Gripper {
+                                    angle_rad,
+                                    stamp_secs: m.header.stamp.secs(),
+                                },
+                                received_at,
+                            );
+                        }
+                        None => link.reject_malformed(),
+                    }
+                }
+                Ok(None) => break,
+                Err(_) => link.reject_malformed(),
+            }
+        }
+        for (pedal, reader) in &readers.pedals {
+            loop {
+                match reader.take() {
+                    Ok(Some((m, _))) => {
+                        let pressed = match m.buttons.first() {
+                            Some(1) => Some(true),
+                            Some(0) => Some(false),
+                            _ => None,
+                        };
+                        if let Some(pressed) = pressed {
+                            let _ = link.push(
+                                RawInput::Pedal {
+                                    pedal: *pedal,
+                                    pressed,
+                                },
+                                Instant::now(),
+                            );
+                        }
+                    }
+                    Ok(None) => break,
+                    Err(_) => link.reject_malformed(),
+                }
+            }
+        }
+        if last_pose.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
+            link.set_connected(false);
+        }
+    }
+}
+
+impl MasterDevice for Ros2Master {
+    fn name(&self) -> &'static str {
+        "ros2"
+    }
+
+    fn link(&self) -> &Arc<InputLink> {
+        &self.link
+    }
+
+    fn send_body_wrench(
+        &self,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        if !(force_n
+            .iter()
+            .chain(torque_nm.iter())
+            .all(|v| v.is_finite()))
+        {
+            return Err(DeviceError::Backend("non-finite wrench".into()));
+        }
+        let v = |v: Vector3<f64>| msgs::Point {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        };
+        let message = msgs::WrenchStamped {
+            header: msgs::Header {
+                stamp: msgs::Time::now(),
+                frame_id: String::new(),
+            },
+            wrench: msgs::Wrench {
+                force: v(force_n),
+                torque: v(torque_nm),
+            },
+        };
+        let publisher = self
+            .wrench
+            .lock()
+            .map_err(|_| DeviceError::Backend("wrench publisher poisoned".into()))?;
+        publisher.publish(message).map_err(create_error)
+    }
+}
+
+impl Drop for Ros2Master {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}

@@ -1,0 +1,68 @@
+//! `Teleop`: a master device plus the mapping; the sim loop calls `update` once per physics step.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use super::config::TeleopConfig;
+use super::device::{DeviceError, MasterDevice, open_device};
+use super::input::LinkStatus;
+use super::mapping::{TeleopMapping, TeleopOutput};
+use crate::spatial::Se3;
+
+/// A running teleoperation input.
+#[derive(Debug)]
+pub struct Teleop {
+    device: Box<dyn MasterDevice>,
+    mapping: TeleopMapping,
+}
+
+impl Teleop {
+    /// Opens the configured backend and builds the mapping.
+    pub fn open(config: &TeleopConfig) -> Result<Self, DeviceError> {
+        let device = open_device(config)?;
+        Self::with_device(device, config)
+    }
+
+    /// The mapping over a device opened elsewhere.
+    pub fn with_device(
+        device: Box<dyn MasterDevice>,
+        config: &TeleopConfig,
+    ) -> Result<Self, DeviceError> {
+        let mapping = TeleopMapping::new(config.mapping.clone(), &config.limits)?;
+        Ok(Self { device, mapping })
+    }
+
+    /// One physics step: reads the newest master state (no waiting) and maps it, given the
+    /// robot's measured gripper pose `W_X_G`. Hand `world_from_gripper_goal` to
+    /// `OperationalSpaceController::set_goal` and `gripper_width_m` to the finger controller.
+    pub fn update(&mut self, now: Instant, robot_world_from_gripper: &Se3) -> TeleopOutput {
+        let master = self.device.link().take_for_step();
+        self.mapping.step(now, &master, robot_world_from_gripper)
+    }
+
+    pub fn status(&self, now: Instant) -> LinkStatus {
+        self.device.status(now)
+    }
+
+    pub fn device(&self) -> &dyn MasterDevice {
+        self.device.as_ref()
+    }
+
+    pub fn mapping(&self) -> &TeleopMapping {
+        &self.mapping
+    }
+
+    pub fn mapping_mut(&mut self) -> &mut TeleopMapping {
+        &mut self.mapping
+    }
+
+    /// Force feedback to the master (gripper contact force, N, in the master tip's body frame).
+    pub fn send_body_wrench(
+        &self,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        self.device.send_body_wrench(force_n, torque_nm)
+    }
+}

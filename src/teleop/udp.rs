@@ -1,0 +1,356 @@
+//! The `udp` backend: sawSocketStreamer's JSON datagrams (one key per datagram: `measured_cp`,
+//! `gripper/measured_js`, pedal events), received on a loopback port by a named thread.
+
+use std::net::{SocketAddr, UdpSocket};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+use nalgebra::Vector3;
+use serde_json::Value;
+
+use super::config::UdpConfig;
+use super::device::{DeviceError, MasterDevice};
+use super::input::{InputLink, Pedal, RawInput};
+
+/// What one datagram says, before validation.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Datagram {
+    Input(RawInput),
+    /// A key we do not use (other read commands the streamer is configured to send).
+    Ignored,
+}
+
+fn number(v: &Value) -> Option<f64> {
+    // serde_json has no NaN/inf; a streamer may write them as strings or null
+    match v {
+        Value::Number(n) => n.as_f64(),
+        Value::String(s) => s.trim().parse::<f64>().ok(),
+        Value::Null => Some(f64::NAN),
+        _ => None,
+    }
+}
+
+fn vector3(v: &Value) -> Option<[f64; 3]> {
+    let a = v.as_array()?;
+    if a.len() != 3 {
+        return None;
+    }
+    Some([number(&a[0])?, number(&a[1])?, number(&a[2])?])
+}
+
+fn stamp_and_validity(payload: &Value) -> Option<f64> {
+    let stamp = payload.get("Timestamp").map_or(Some(1.0), number)?;
+    // `Valid: false` is the dVRK's "no data", the same as a zero stamp
+    match payload.get("Valid") {
+        Some(Value::Bool(false)) => Some(0.0),
+        Some(Value::Bool(true)) | None => Some(stamp),
+        Some(_) => None,
+    }
+}
+
+fn pedal_state(payload: &Value) -> Option<bool> {
+    let word = match payload {
+        Value::Bool(b) => return Some(*b),
+        Value::Number(n) => {
+            let x = n.as_f64()?;
+            return if x == 1.0 {
+                Some(true)
+            } else if x == 0.0 {
+                Some(false)
+            } else {
+                None
+            };
+        }
+        Value::String(s) => s.as_str(),
+        Value::Object(_) => payload.get("Type")?.as_str()?,
+        _ => return None,
+    };
+    match word.to_ascii_uppercase().as_str() {
+        "PRESSED" => Some(true),
+        "RELEASED" => Some(false),
+        _ => None,
+    }
+}
+
+/// A datagram that is not JSON, or not the layout its key needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Malformed;
+
+/// Parses one datagram.
+pub fn parse_datagram(bytes: &[u8], config: &UdpConfig) -> Result<Datagram, Malformed> {
+    parse(bytes, config).ok_or(Malformed)
+}
+
+fn parse(bytes: &[u8], config: &UdpConfig) -> Option<Datagram> {
+    let value: Value = serde_json::from_slice(bytes).ok()?;
+    let object = value.as_object()?;
+    let mut entries = object.iter();
+    let (key, payload) = entries.next()?;
+    if entries.next().is_some() {
+        return None;
+    }
+    if *key == config.pose_key {
+        let position = payload.get("Position")?;
+        let rows = position.get("Rotation").and_then(Value::as_array)?;
+        if rows.len() != 3 {
+            return None;
+        }
+        let mut rotation_rows = [[0.0; 3]; 3];
+        for (i, row) in rows.iter().enumerate() {
+            rotation_rows[i] = vector3(row)?;
+        }
+        let translation_m = position.get("Translation").and_then(vector3)?;
+        let stamp_secs = stamp_and_validity(payload)?;
+        Some(Datagram::Input(RawInput::Pose {
+            rotation_rows,
+            translation_m,
+            stamp_secs,
+        }))
+    } else if *key == config.gripper_key {
+        let position = payload.get("Position").and_then(Value::as_array)?;
+        let angle_rad = number(position.first()?)?;
+        let stamp_secs = stamp_and_validity(payload)?;
+        Some(Datagram::Input(RawInput::Gripper {
+            angle_rad,
+            stamp_secs,
+        }))
+    } else if *key == config.clutch_key || *key == config.operator_present_key {
+        let pedal = if *key == config.clutch_key {
+            Pedal::Clutch
+        } else {
+            Pedal::OperatorPresent
+        };
+        let pressed = pedal_state(payload)?;
+        Some(Datagram::Input(RawInput::Pedal { pedal, pressed }))
+    } else {
+        Some(Datagram::Ignored)
+    }
+}
+
+/// A sawSocketStreamer receiver.
+pub struct UdpMaster {
+    link: Arc<InputLink>,
+    socket: UdpSocket,
+    local_addr: SocketAddr,
+    peer: Arc<Mutex<Option<SocketAddr>>>,
+    stop: Arc<AtomicBool>,
+    thread: Option<JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for UdpMaster {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("UdpMaster")
+            .field("local_addr", &self.local_addr)
+            .finish()
+    }
+}
+
+/// No datagram for this long: not connected.
+const UDP_SILENCE: Duration = Duration::from_secs(1);
+
+impl UdpMaster {
+    /// Binds `config.bind` (port 0 picks a free one; see `local_addr`) and starts the receiver.
+    pub fn open(config: &UdpConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        let socket = UdpSocket::bind(config.bind_addr()?)?;
+        socket.set_read_timeout(Some(Duration::from_millis(50)))?;
+        let local_addr = socket.local_addr()?;
+        let receiver = socket.try_clone()?;
+        let stop = Arc::new(AtomicBool::new(false));
+        let peer = Arc::new(Mutex::new(None));
+        link.set_detail(format!("listening on udp {local_addr}"));
+        let thread = std::thread::Builder::new()
+            .name("teleop-udp".into())
+            .spawn({
+                let (link, stop, peer, config) =
+                    (link.clone(), stop.clone(), peer.clone(), config.clone());
+                move || receive_loop(receiver, &config, &link, &stop, &peer)
+            })?;
+        Ok(Self {
+            link,
+            socket,
+            local_addr,
+            peer,
+            stop,
+            thread: Some(thread),
+        })
+    }
+
+    pub fn local_addr(&self) -> SocketAddr {
+        self.local_addr
+    }
+}
+
+fn receive_loop(
+    socket: UdpSocket,
+    config: &UdpConfig,
+    link: &InputLink,
+    stop: &AtomicBool,
+    peer: &Mutex<Option<SocketAddr>>,
+) {
+    // sawSocketStreamer datagrams are small; 64 KiB takes any UDP payload whole
+    let mut buffer = vec![0u8; 65_536];
+    let mut last_datagram: Option<Instant> = None;
+    while !stop.load(Ordering::Relaxed) {
+        match socket.recv_from(&mut buffer) {
+            Ok((len, from)) => {
+                let received_at = Instant::now();
+                if last_datagram.is_none() {
+                    link.set_detail(format!("receiving from {from}"));
+                }
+                last_datagram = Some(received_at);
+                link.set_connected(true);
+                if let Ok(mut p) = peer.lock() {
+                    *p = Some(from);
+                }
+                match parse_datagram(&buffer[..len], config) {
+                    Ok(Datagram::Input(input)) => {
+                        // rejections are counted by the link
+                        let _ = link.push(input, received_at);
+                    }
+                    Ok(Datagram::Ignored) => {}
+                    Err(Malformed) => link.reject_malformed(),
+                }
+            }
+            Err(e)
+                if matches!(
+                    e.kind(),
+                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+                ) =>
+            {
+                if last_datagram.is_some_and(|t| t.elapsed() > UDP_SILENCE) {
+                    link.set_connected(false);
+                }
+            }
+            Err(e) => {
+                // e.g. ICMP port unreachable after sending feedback to a gone streamer
+                tracing::debug!("udp receive: {e}");
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+    }
+}
+
+impl MasterDevice for UdpMaster {
+    fn name(&self) -> &'static str {
+        "udp"
+    }
+
+    fn link(&self) -> &Arc<InputLink> {
+        &self.link
+    }
+
+    /// Sends `{"body/servo_cf": {"Force": [fx, fy, fz, tx, ty, tz]}}` to the streamer (the last
+    /// sender), which calls the arm's `body/servo_cf` command.
+    fn send_body_wrench(
+        &self,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        let peer = self
+            .peer
+            .lock()
+            .ok()
+            .and_then(|p| *p)
+            .ok_or_else(|| DeviceError::Backend("no streamer has sent to us yet".into()))?;
+        let values = [
+            force_n.x,
+            force_n.y,
+            force_n.z,
+            torque_nm.x,
+            torque_nm.y,
+            torque_nm.z,
+        ];
+        if !values.iter().all(|v| v.is_finite()) {
+            return Err(DeviceError::Backend("non-finite wrench".into()));
+        }
+        let message = serde_json::json!({ "body/servo_cf": { "Force": values } });
+        self.socket.send_to(message.to_string().as_bytes(), peer)?;
+        Ok(())
+    }
+}
+
+impl Drop for UdpMaster {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn parses_streamer_pose_gripper_and_pedals_and_flags_bad_ones() {
+        let config = UdpConfig::default();
+        let pose = br#"{"measured_cp":{"AutomaticTimestamp":false,"MovingFrame":"MTML","Position":{"Rotation":[[1,0,0],[0,1,0],[0,0,1]],"Translation":[0.1,-0.2,0.3]},"ReferenceFrame":"MTML_base","Timestamp":12.5,"Valid":true}}"#;
+        match parse_datagram(pose, &config).unwrap() {
+            Datagram::Input(RawInput::Pose {
+                translation_m,
+                stamp_secs,
+                rotation_rows,
+            }) => {
+                assert_eq!(translation_m, [0.1, -0.2, 0.3]);
+                assert_eq!(stamp_secs, 12.5);
+                assert_eq!(rotation_rows[2], [0.0, 0.0, 1.0]);
+            }
+            other => panic!("{other:?}"),
+        }
+        let invalid = br#"{"measured_cp":{"Position":{"Rotation":[[1,0,0],[0,1,0],[0,0,1]],"Translation":[0,0,0]},"Timestamp":3.0,"Valid":false}}"#;
+        assert!(matches!(
+            parse_datagram(invalid, &config),
+            Ok(Datagram::Input(RawInput::Pose { stamp_secs, .. })) if stamp_secs == 0.0
+        ));
+        let gripper = br#"{"gripper/measured_js":{"Name":["gripper"],"Position":[0.52],"Velocity":[],"Effort":[],"Timestamp":1.0,"Valid":true}}"#;
+        assert_eq!(
+            parse_datagram(gripper, &config),
+            Ok(Datagram::Input(RawInput::Gripper {
+                angle_rad: 0.52,
+                stamp_secs: 1.0
+            }))
+        );
+        for (text, pressed) in [
+            (&br#"{"clutch":{"Type":"PRESSED"}}"#[..], true),
+            (br#"{"clutch":false}"#, false),
+            (br#"{"clutch":1}"#, true),
+        ] {
+            assert_eq!(
+                parse_datagram(text, &config),
+                Ok(Datagram::Input(RawInput::Pedal {
+                    pedal: Pedal::Clutch,
+                    pressed
+                }))
+            );
+        }
+        assert_eq!(
+            parse_datagram(br#"{"measured_js":{"Position":[1,2]}}"#, &config),
+            Ok(Datagram::Ignored)
+        );
+        for bad in [
+            &b"{not json"[..],
+            b"[1,2,3]",
+            b"{}",
+            br#"{"measured_cp":{"Position":{"Rotation":[[1,0,0],[0,1,0]],"Translation":[0,0,0]}}}"#,
+            br#"{"measured_cp":{"Position":{"Rotation":[[1,0,0],[0,1,0],[0,0,1]],"Translation":[0,"x",0]}}}"#,
+            br#"{"gripper/measured_js":{"Position":[]}}"#,
+            br#"{"clutch":"maybe"}"#,
+        ] {
+            assert_eq!(
+                parse_datagram(bad, &config),
+                Err(Malformed),
+                "{}",
+                String::from_utf8_lossy(bad)
+            );
+        }
+        // NaN written as a string parses to NaN, which validation then rejects
+        let nan = br#"{"measured_cp":{"Position":{"Rotation":[[1,0,0],[0,1,0],[0,0,1]],"Translation":["NaN",0,0]},"Timestamp":1.0}}"#;
+        assert!(matches!(
+            parse_datagram(nan, &config),
+            Ok(Datagram::Input(RawInput::Pose { translation_m, .. })) if translation_m[0].is_nan()
+        ));
+    }
+}
