@@ -226,6 +226,7 @@ struct LinkState {
     detail: String,
     recorder: Option<Recorder>,
     oldest_unapplied: Option<Instant>,
+    receipt_log: Option<Vec<(u64, Instant)>>,
 }
 
 /// Writes raw input as JSON lines, `{"t_secs": <since the first>, "input": <RawInput>}`.
@@ -321,6 +322,7 @@ impl InputLink {
                 detail: String::new(),
                 recorder: None,
                 oldest_unapplied: None,
+                receipt_log: None,
             }),
             connected: AtomicBool::new(false),
             lost_in_queue: AtomicU64::new(0),
@@ -486,6 +488,7 @@ impl InputLink {
         }
         // project onto the rotations (the check allowed a small error)
         let rotation = quaternion_wxyz_to_matrix(matrix_to_quaternion_wxyz(&rotation));
+        let previous_received_at = state.snapshot.pose.map(|p| p.received_at);
         let sequence = state.snapshot.counters.poses_accepted + 1;
         state.snapshot.counters.poses_accepted = sequence;
         state.snapshot.pose = Some(PoseSample {
@@ -496,7 +499,21 @@ impl InputLink {
         });
         state.last_accepted_translation = Some(translation);
         state.oldest_unapplied.get_or_insert(received_at);
-        // rate and transport latency over one-second windows
+        if let Some(log) = state.receipt_log.as_mut() {
+            // allocated once; a full log stops growing
+            if log.len() < log.capacity() {
+                log.push((sequence, received_at));
+            }
+        }
+        // rate and transport latency over one-second windows (a pause starts a new window)
+        if previous_received_at
+            .is_none_or(|t| received_at.saturating_duration_since(t) > Duration::from_secs(1))
+        {
+            state.rate_window_start = None;
+            state.rate_window_count = 0;
+            state.latency_window_sum = 0.0;
+            state.latency_window_count = 0;
+        }
         let start = *state.rate_window_start.get_or_insert(received_at);
         state.rate_window_count += 1;
         // stamps within a day of the wall clock are wall-clock stamps (ROS headers)
@@ -523,6 +540,22 @@ impl InputLink {
         let mut snapshot = self.lock().snapshot;
         snapshot.counters.lost_in_queue = self.lost_in_queue.load(Ordering::Relaxed);
         snapshot
+    }
+
+    /// Instrumentation: from now on log (sequence, receive time) of up to `capacity` accepted
+    /// poses, for measuring each sample's receive-to-target latency.
+    pub fn enable_receipt_log(&self, capacity: usize) {
+        self.lock().receipt_log = Some(Vec::with_capacity(capacity));
+    }
+
+    /// The receipt log so far (and a fresh one of the same capacity).
+    pub fn take_receipt_log(&self) -> Vec<(u64, Instant)> {
+        let mut state = self.lock();
+        let capacity = state.receipt_log.as_ref().map_or(0, Vec::capacity);
+        state
+            .receipt_log
+            .replace(Vec::with_capacity(capacity))
+            .unwrap_or_default()
     }
 
     /// The newest state for one control step: like `snapshot`, plus the receive time of the

@@ -90,6 +90,8 @@ pub struct TeleopOutput {
     /// receive-to-target latency of any pose this step applied or superseded.
     pub oldest_unapplied_age_secs: Option<f64>,
     pub sample_sequence: u64,
+    /// The device's stamp of that pose (s).
+    pub sample_stamp_secs: Option<f64>,
     pub input: InputCounters,
     pub mapping: MappingCounters,
 }
@@ -417,6 +419,7 @@ impl TeleopMapping {
                 .oldest_unapplied_received_at
                 .and_then(|t| now.map(|n| n.saturating_duration_since(t).as_secs_f64())),
             sample_sequence: master.pose.map_or(0, |p| p.sequence),
+            sample_stamp_secs: master.pose.map(|p| p.stamp_secs),
             input: master.counters,
             mapping: self.counters,
         }

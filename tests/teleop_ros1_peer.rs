@@ -1,0 +1,165 @@
+//! The `ros1` backend against real ROS 1 peers: Debian's `roscore` and a `rospy` MTM stand-in
+//! (system python3) on 127.0.0.1 stream the scripted trajectory at 1 kHz. The backend receives
+//! every sample (none lost to our queues), the mapping tracks the hand-computed map, the Python
+//! side receives the gravity-compensation request, and after roscore is stopped and started
+//! again the backend reconnects by itself.
+
+mod support;
+
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ds4d::teleop::{BackendKind, OperatorPresence, Teleop, TeleopConfig, TeleopState};
+use support::GroupChild;
+
+fn roscore(port: u16, ros_home: &std::path::Path) -> GroupChild {
+    GroupChild::spawn(
+        "roscore",
+        Command::new("roscore")
+            .args(["-p", &port.to_string()])
+            .env("ROS_HOSTNAME", "localhost")
+            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
+            .env("ROS_HOME", ros_home)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null()),
+    )
+}
+
+fn mtm_stand_in(port: u16, ros_home: &std::path::Path, seconds: &str) -> GroupChild {
+    GroupChild::spawn(
+        "ros1_mtm.py",
+        Command::new("/usr/bin/python3")
+            .arg(support::peers_dir().join("ros1_mtm.py"))
+            .args(["1000", seconds])
+            .env("ROS_HOSTNAME", "localhost")
+            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
+            .env("ROS_HOME", ros_home)
+            .env_remove("PYTHONPATH")
+            .env_remove("PYTHONHOME")
+            .stdout(Stdio::piped())
+            .stderr(Stdio::null()),
+    )
+}
+
+fn summary(mut peer: GroupChild) -> serde_json::Value {
+    let mut text = String::new();
+    if let Some(mut out) = peer.child.stdout.take() {
+        use std::io::Read;
+        let _ = out.read_to_string(&mut text);
+    }
+    let status = peer.child.wait().unwrap();
+    assert!(status.success(), "ros1_mtm.py failed: {text}");
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
+}
+
+fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
+    let start = Instant::now();
+    while !ok() {
+        assert!(start.elapsed() < limit, "timed out waiting for {what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+#[test]
+fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
+    // SAFETY: the only test in this binary; set before any thread of ours reads the environment.
+    unsafe { std::env::set_var("ROS_HOSTNAME", "localhost") };
+    let port = support::free_port();
+    let ros_home = std::env::temp_dir().join(format!("ds4d-ros1-test-{}", std::process::id()));
+    std::fs::create_dir_all(&ros_home).unwrap();
+    let mut core = roscore(port, &ros_home);
+
+    let mut config = TeleopConfig::default();
+    config.backend.kind = BackendKind::Ros1;
+    config.backend.ros.master_uri = format!("http://localhost:{port}");
+    config.backend.ros.master_check_period_secs = 0.2;
+    config.mapping.scale = 0.5;
+    config.mapping.alignment_rate_rad_per_s = 20.0;
+    config.mapping.operator_presence = OperatorPresence::Pedal;
+    let mut teleop = Teleop::open(&config).unwrap();
+    teleop.device().link().enable_receipt_log(20_000);
+    wait_for("the backend to connect", Duration::from_secs(20), || {
+        teleop.status(Instant::now()).connected
+    });
+
+    let mut peer = mtm_stand_in(port, &ros_home, "3");
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_| {
+        matches!(peer.child.try_wait(), Ok(Some(_)))
+    });
+    stats.attribute(&teleop.device().link().take_receipt_log());
+    let sent = summary(peer);
+    support::report("ros1", &stats);
+    let counters = teleop.device().link().counters();
+    println!("ros1 counters: {counters:?}; peer: {sent}");
+    let sent_poses = sent["poses"].as_u64().unwrap();
+    assert_eq!(sent_poses, 3000);
+    assert_eq!(counters.poses_accepted, sent_poses, "every sample received");
+    assert_eq!(counters.lost_in_queue, 0);
+    assert_eq!(counters.rejected_total(), 0);
+    assert!(sent["gravity_requests"].as_u64().unwrap() >= 1);
+    assert_eq!(sent["gravity_value"], serde_json::Value::Bool(true));
+    assert!(stats.following_steps > 1000, "{stats:?}");
+    assert!(
+        stats.max_position_error_m < 1e-6,
+        "{}",
+        stats.max_position_error_m
+    );
+    assert!(stats.max_rotation_error_rad < 1e-6);
+    let rate = support::percentile(&stats.rates_hz, 50.0);
+    assert!((900.0..1100.0).contains(&rate), "rate {rate} Hz");
+    // every pose is applied by the first physics step after it arrived (99 % at least: a pose
+    // that lands between a step's start and its read of the link waits one more step)
+    // (the latency itself is printed: bounded by the loop's step interval, which a loaded
+    // machine stretches)
+    let applied = stats.applied_next_step as f64 / stats.logged_samples as f64;
+    assert!(
+        applied >= 0.99,
+        "{applied} of the poses applied by the next step"
+    );
+    assert_eq!(stats.logged_samples, counters.poses_accepted);
+    let status = teleop.status(Instant::now());
+    let latency = status
+        .transport_latency_secs
+        .expect("stamped messages give a latency");
+    println!(
+        "ros1 publish->receive latency (mean of the last second) {:.3} ms",
+        latency * 1e3
+    );
+    assert!(latency < 0.01);
+
+    // the master goes away: the backend notices and the robot holds
+    core.stop(Duration::from_secs(10));
+    wait_for(
+        "the backend to notice the master is gone",
+        Duration::from_secs(10),
+        || !teleop.status(Instant::now()).connected,
+    );
+    let out = support::drive(&mut teleop, Duration::from_millis(200), |_| false)
+        .last
+        .unwrap();
+    assert_eq!(out.state, TeleopState::InputStale);
+
+    // and comes back: reconnect without a restart, and the new stream arrives
+    let _core = roscore(port, &ros_home);
+    wait_for("the backend to reconnect", Duration::from_secs(30), || {
+        teleop.status(Instant::now()).connected
+    });
+    let mut peer = mtm_stand_in(port, &ros_home, "1");
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_| {
+        matches!(peer.child.try_wait(), Ok(Some(_)))
+    });
+    stats.attribute(&teleop.device().link().take_receipt_log());
+    let sent_again = summary(peer);
+    support::report("ros1 after restart", &stats);
+    let counters = teleop.device().link().counters();
+    println!("ros1 counters after restart: {counters:?}");
+    assert_eq!(counters.connects, 2);
+    assert_eq!(
+        counters.poses_accepted,
+        sent_poses + sent_again["poses"].as_u64().unwrap()
+    );
+    assert_eq!(counters.lost_in_queue, 0);
+    assert!(stats.following_steps > 300);
+    assert!(stats.max_position_error_m < 1e-6);
+    let _ = std::fs::remove_dir_all(&ros_home);
+}

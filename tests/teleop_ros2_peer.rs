@@ -1,0 +1,142 @@
+//! The `ros2` backend against a real DDS peer: a Cyclone DDS (PyPI) MTM stand-in with ROS 2's
+//! type names streams the scripted trajectory at 1 kHz with a reliable writer (our reader is
+//! best-effort, which must still match), inside a private network namespace (`unshare -n`,
+//! loopback only) so no discovery traffic leaves the machine. The backend receives every
+//! sample, the mapping tracks the hand-computed map, the peer gets the gravity-compensation
+//! request, and a peer that goes away and comes back is picked up again without a restart.
+
+mod support;
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use ds4d::teleop::{BackendKind, OperatorPresence, Teleop, TeleopConfig, TeleopState};
+use support::GroupChild;
+
+const TEST_NAME: &str = "cyclonedds_mtm_at_1khz_in_a_private_network_namespace";
+
+fn venv_python() -> PathBuf {
+    let python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run scripts/install-deps.sh",
+        python.display()
+    );
+    python
+}
+
+/// Cyclone DDS on loopback only, with 127.0.0.1 as a unicast discovery peer.
+const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
+    <NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>true</AllowMulticast></General>\
+    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
+    </Discovery></Domain></CycloneDDS>";
+
+fn mtm_stand_in(seconds: &str) -> GroupChild {
+    GroupChild::spawn(
+        "ros2_mtm.py",
+        Command::new(venv_python())
+            .arg(support::peers_dir().join("ros2_mtm.py"))
+            .args(["1000", seconds])
+            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit()),
+    )
+}
+
+fn summary(mut peer: GroupChild) -> serde_json::Value {
+    let mut text = String::new();
+    if let Some(mut out) = peer.child.stdout.take() {
+        use std::io::Read;
+        let _ = out.read_to_string(&mut text);
+    }
+    let status = peer.child.wait().unwrap();
+    assert!(status.success(), "ros2_mtm.py failed: {text}");
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
+}
+
+#[test]
+fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
+    if std::env::var_os("DS4D_IN_NETNS").is_none() {
+        // re-run this test alone inside a new network namespace with only loopback up
+        let exe = std::env::current_exe().unwrap();
+        let script = "ip link set lo up && ip link set lo multicast on && \
+                      ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+        let status = Command::new("unshare")
+            .args(["-n", "--", "sh", "-c", script])
+            .arg(exe)
+            .args(["--exact", TEST_NAME, "--nocapture", "--test-threads=1"])
+            .env("DS4D_IN_NETNS", "1")
+            .status()
+            .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
+        assert!(status.success(), "the test failed inside the namespace");
+        return;
+    }
+
+    let mut config = TeleopConfig::default();
+    config.backend.kind = BackendKind::Ros2;
+    config.backend.ros.loopback_only = true;
+    config.mapping.scale = 0.5;
+    config.mapping.alignment_rate_rad_per_s = 20.0;
+    config.mapping.operator_presence = OperatorPresence::Pedal;
+    let mut teleop = Teleop::open(&config).unwrap();
+    teleop.device().link().enable_receipt_log(20_000);
+
+    let mut peer = mtm_stand_in("3");
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_| {
+        matches!(peer.child.try_wait(), Ok(Some(_)))
+    });
+    stats.attribute(&teleop.device().link().take_receipt_log());
+    let sent = summary(peer);
+    support::report("ros2", &stats);
+    let counters = teleop.device().link().counters();
+    println!("ros2 counters: {counters:?}; peer: {sent}");
+    let sent_poses = sent["poses"].as_u64().unwrap();
+    assert_eq!(sent_poses, 3000);
+    assert_eq!(counters.poses_accepted, sent_poses, "every sample received");
+    assert_eq!(counters.lost_in_queue, 0);
+    assert_eq!(counters.rejected_total(), 0);
+    assert!(counters.pedal_events >= 2, "latched pedals arrive");
+    assert!(sent["gravity_requests"].as_u64().unwrap() >= 1);
+    assert_eq!(sent["gravity_value"], serde_json::Value::Bool(true));
+    assert!(stats.following_steps > 1000, "{stats:?}");
+    assert!(
+        stats.max_position_error_m < 1e-6,
+        "{}",
+        stats.max_position_error_m
+    );
+    assert!(stats.max_rotation_error_rad < 1e-6);
+    let rate = support::percentile(&stats.rates_hz, 50.0);
+    assert!((900.0..1100.0).contains(&rate), "rate {rate} Hz");
+    // every pose is applied by the first physics step after it arrived (99 % at least: a pose
+    // that lands between a step's start and its read of the link waits one more step)
+    // (the latency itself is printed: bounded by the loop's step interval, which a loaded
+    // machine stretches)
+    let applied = stats.applied_next_step as f64 / stats.logged_samples as f64;
+    assert!(
+        applied >= 0.99,
+        "{applied} of the poses applied by the next step"
+    );
+    assert_eq!(stats.logged_samples, counters.poses_accepted);
+
+    // the peer is gone: the robot holds; a new peer is matched without restarting anything
+    let out = support::drive(&mut teleop, Duration::from_millis(300), |_| false)
+        .last
+        .unwrap();
+    assert_eq!(out.state, TeleopState::InputStale);
+    let mut peer = mtm_stand_in("1");
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_| {
+        matches!(peer.child.try_wait(), Ok(Some(_)))
+    });
+    stats.attribute(&teleop.device().link().take_receipt_log());
+    let sent_again = summary(peer);
+    support::report("ros2 after the peer came back", &stats);
+    let counters = teleop.device().link().counters();
+    assert_eq!(
+        counters.poses_accepted,
+        sent_poses + sent_again["poses"].as_u64().unwrap()
+    );
+    assert_eq!(counters.lost_in_queue, 0);
+    assert!(stats.following_steps > 300);
+    assert!(teleop.status(Instant::now()).counters.connects >= 1);
+}
