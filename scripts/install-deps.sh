@@ -1,19 +1,39 @@
 #!/usr/bin/env bash
-# Installs the Debian 12 packages ds4d needs to build and test, skipping those already present.
+# Installs the Debian 12 packages ds4d needs to build and test, skipping those already present,
+# and the project-local Python venv for the ROS 2 peer test (.venv-dds).
 # Runs apt-get as root, or through sudo when started as a normal user.
 set -euo pipefail
+cd "$(dirname "$0")/.."
 
 # build: a C toolchain and linker for Rust, pkg-config for -sys crates
 packages=(build-essential pkg-config)
+# build, features gamepad (gilrs) and spacemouse (hidapi): libudev
+packages+=(libudev-dev)
+# build, feature ros1 (roslibrust's HTTP client links OpenSSL)
+packages+=(libssl-dev)
+# tests: the ROS 1 peers (roscore and rospy with the message packages, on Debian's python3)
+packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs
+           python3-std-msgs python3-geometry-msgs python3-sensor-msgs)
+# tests: a private network namespace for the DDS test (unshare, ip), and the venv for cyclonedds
+packages+=(util-linux iproute2 python3-venv)
 
 missing=()
 for p in "${packages[@]}"; do
     dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
 done
-if [ ${#missing[@]} -eq 0 ]; then
-    exit 0
+if [ ${#missing[@]} -gt 0 ]; then
+    echo "installing Debian packages: ${missing[*]}" >&2
+    if [ "$(id -u)" -eq 0 ]; then sudo=(); else sudo=(sudo); fi
+    "${sudo[@]}" apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
-echo "installing Debian packages: ${missing[*]}" >&2
-if [ "$(id -u)" -eq 0 ]; then sudo=(); else sudo=(sudo); fi
-"${sudo[@]}" apt-get update -qq
-DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
+
+# tests: Cyclone DDS for Python (PyPI) in a venv of Debian's python3; rospy never uses it
+requirements=tests/peers/requirements-dds.txt
+stamp=.venv-dds/.installed
+if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
+    echo "installing Python packages into .venv-dds: $(grep -v '^#' "$requirements" | xargs)" >&2
+    /usr/bin/python3 -m venv .venv-dds
+    .venv-dds/bin/pip install -q --disable-pip-version-check -r "$requirements"
+    cp "$requirements" "$stamp"
+fi
