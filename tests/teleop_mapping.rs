@@ -424,3 +424,15 @@ fn non_finite_robot_pose_never_panics_and_holds() {
         1e-12,
     );
 }
+
+#[test]
+fn world_contact_force_maps_to_the_master_tip_frame() {
+    // identity camera and operator frames; the master tip turned 90 deg about z
+    let rig = Rig::new(identity_config(1.0));
+    let base_r_tip = rotation_about_axis(&Vector3::z(), std::f64::consts::FRAC_PI_2);
+    // F_M = Rz(90)^T (2, 0, 0) * 0.5 = (0, -1, 0)
+    let f = rig
+        .mapping
+        .tip_force_from_world_force(&base_r_tip, &Vector3::new(2.0, 0.0, 0.0), 0.5);
+    assert_vec(&f, [0.0, -1.0, 0.0], 1e-12);
+}

@@ -4,6 +4,8 @@
 //! side receives the gravity-compensation request, and after roscore is stopped and started
 //! again the backend reconnects by itself.
 
+#![cfg(feature = "ros1")]
+
 mod support;
 
 use std::process::{Command, Stdio};
@@ -83,7 +85,19 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     });
 
     let mut peer = mtm_stand_in(port, &ros_home, "3");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_| {
+    let mut steps = 0u64;
+    let mut wrenches_sent = 0u64;
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |teleop, out| {
+        // force feedback: a 2 N world-frame contact force, every 100 steps while following
+        steps += 1;
+        if out.state == TeleopState::Following
+            && steps % 100 == 0
+            && teleop
+                .send_world_force(ds4d::spatial::Vector3::new(0.0, 0.0, 2.0), 1.0)
+                .is_ok()
+        {
+            wrenches_sent += 1;
+        }
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());
@@ -98,6 +112,11 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     assert_eq!(counters.rejected_total(), 0);
     assert!(sent["gravity_requests"].as_u64().unwrap() >= 1);
     assert_eq!(sent["gravity_value"], serde_json::Value::Bool(true));
+    // body/servo_cf reached the Python side, as a 2 N force in the tip frame
+    assert!(wrenches_sent >= 5, "{wrenches_sent}");
+    assert!(sent["wrenches"].as_u64().unwrap() >= 1, "{sent}");
+    let norm = sent["last_force_norm_n"].as_f64().unwrap();
+    assert!((norm - 2.0).abs() < 1e-9, "{norm}");
     assert!(stats.following_steps > 1000, "{stats:?}");
     assert!(
         stats.max_position_error_m < 1e-6,
@@ -134,7 +153,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         Duration::from_secs(10),
         || !teleop.status(Instant::now()).connected,
     );
-    let out = support::drive(&mut teleop, Duration::from_millis(200), |_| false)
+    let out = support::drive(&mut teleop, Duration::from_millis(200), |_, _| false)
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);
@@ -145,7 +164,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         teleop.status(Instant::now()).connected
     });
     let mut peer = mtm_stand_in(port, &ros_home, "1");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_| {
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());

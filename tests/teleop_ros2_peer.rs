@@ -5,6 +5,8 @@
 //! sample, the mapping tracks the hand-computed map, the peer gets the gravity-compensation
 //! request, and a peer that goes away and comes back is picked up again without a restart.
 
+#![cfg(feature = "ros2")]
+
 mod support;
 
 use std::path::PathBuf;
@@ -83,7 +85,7 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     teleop.device().link().enable_receipt_log(20_000);
 
     let mut peer = mtm_stand_in("3");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_| {
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());
@@ -120,12 +122,12 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     assert_eq!(stats.logged_samples, counters.poses_accepted);
 
     // the peer is gone: the robot holds; a new peer is matched without restarting anything
-    let out = support::drive(&mut teleop, Duration::from_millis(300), |_| false)
+    let out = support::drive(&mut teleop, Duration::from_millis(300), |_, _| false)
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);
     let mut peer = mtm_stand_in("1");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_| {
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());

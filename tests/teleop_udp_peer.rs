@@ -27,7 +27,7 @@ fn udp_streamer_at_1khz_with_malformed_packets() {
         .stdout(Stdio::piped())
         .spawn()
         .expect("python3 runs tests/peers/udp_streamer.py");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(15), |_| {
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(15), |_, _| {
         matches!(streamer.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());
@@ -84,7 +84,7 @@ fn udp_streamer_at_1khz_with_malformed_packets() {
     assert_eq!(stats.logged_samples, counters.poses_accepted);
 
     // the stream stopped: the robot holds and says why
-    let out = support::drive(&mut teleop, Duration::from_millis(300), |_| false)
+    let out = support::drive(&mut teleop, Duration::from_millis(300), |_, _| false)
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);

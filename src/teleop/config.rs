@@ -284,10 +284,17 @@ impl Default for InputLimits {
 }
 
 impl InputLimits {
+    /// `input_timeout_secs` as a Duration (an unchecked bad value becomes 1 s, never a panic).
+    pub fn input_timeout(&self) -> std::time::Duration {
+        std::time::Duration::try_from_secs_f64(self.input_timeout_secs)
+            .unwrap_or(std::time::Duration::from_secs(1))
+            .min(std::time::Duration::from_secs(3600))
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
-        if !(self.input_timeout_secs.is_finite() && self.input_timeout_secs > 0.0) {
+        if !(self.input_timeout_secs > 0.0 && self.input_timeout_secs <= 3600.0) {
             return Err(ConfigError::Invalid(
-                "limits.input_timeout_secs must be > 0".into(),
+                "limits.input_timeout_secs must be in (0, 3600]".into(),
             ));
         }
         if !(self.max_jump_m.is_finite() && self.max_jump_m > 0.0) {
@@ -396,6 +403,8 @@ pub struct RosTopics {
     pub operator_present: String,
     pub use_gravity_compensation: String,
     pub body_servo_cf: String,
+    /// `body_servo_cf` takes a WrenchStamped (dVRK 2.x) rather than a Wrench (1.x).
+    pub body_servo_cf_stamped: bool,
 }
 
 impl Default for RosTopics {
@@ -421,6 +430,7 @@ impl RosTopics {
                 operator_present: "/dvrk/footpedals/coag".into(),
                 use_gravity_compensation: format!("/dvrk/{arm}/set_gravity_compensation"),
                 body_servo_cf: format!("/dvrk/{arm}/set_wrench_body"),
+                body_servo_cf_stamped: false,
             },
             TopicPreset::Dvrk2_0 => Self {
                 measured_cp: format!("/{arm}/measured_cp"),
@@ -429,6 +439,7 @@ impl RosTopics {
                 operator_present: "/footpedals/coag".into(),
                 use_gravity_compensation: format!("/{arm}/use_gravity_compensation"),
                 body_servo_cf: format!("/{arm}/body/servo_cf"),
+                body_servo_cf_stamped: true,
             },
             TopicPreset::Dvrk2_4 => Self {
                 measured_cp: format!("/{arm}/measured_cp"),
@@ -437,6 +448,7 @@ impl RosTopics {
                 operator_present: format!("/{console}/operator_present"),
                 use_gravity_compensation: format!("/{arm}/use_gravity_compensation"),
                 body_servo_cf: format!("/{arm}/body/servo_cf"),
+                body_servo_cf_stamped: true,
             },
         }
     }
@@ -528,11 +540,10 @@ impl TeleopConfig {
                 "backend.ros.queue_depth must be >= 1".into(),
             ));
         }
-        if !(self.backend.ros.master_check_period_secs.is_finite()
-            && self.backend.ros.master_check_period_secs > 0.0)
-        {
+        let period = self.backend.ros.master_check_period_secs;
+        if !(period > 0.0 && period <= 3600.0) {
             return Err(ConfigError::Invalid(
-                "backend.ros.master_check_period_secs must be > 0".into(),
+                "backend.ros.master_check_period_secs must be in (0, 3600]".into(),
             ));
         }
         Ok(())

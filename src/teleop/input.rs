@@ -22,6 +22,24 @@ pub enum Pedal {
     OperatorPresent,
 }
 
+/// serde_json writes NaN and infinities as `null`; a recording must replay bad samples as bad,
+/// so `null` reads back as NaN (rejected as non-finite, like the original).
+mod null_as_nan {
+    use serde::{Deserialize, Deserializer};
+
+    pub fn scalar<'de, D: Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+        Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+    }
+
+    pub fn vector3<'de, D: Deserializer<'de>>(d: D) -> Result<[f64; 3], D::Error> {
+        Ok(<[Option<f64>; 3]>::deserialize(d)?.map(|x| x.unwrap_or(f64::NAN)))
+    }
+
+    pub fn matrix3<'de, D: Deserializer<'de>>(d: D) -> Result<[[f64; 3]; 3], D::Error> {
+        Ok(<[[Option<f64>; 3]; 3]>::deserialize(d)?.map(|row| row.map(|x| x.unwrap_or(f64::NAN))))
+    }
+}
+
 /// One raw input event, as a device delivers it (before validation). This is also the record
 /// format of `teleop::replay`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -30,13 +48,18 @@ pub enum RawInput {
     /// `B_X_M`: the master tip in the MTM base frame (rotation rows, translation in metres) and
     /// the device's stamp (s; 0 means "invalid" in the dVRK's convention).
     Pose {
+        #[serde(deserialize_with = "null_as_nan::matrix3")]
         rotation_rows: [[f64; 3]; 3],
+        #[serde(deserialize_with = "null_as_nan::vector3")]
         translation_m: [f64; 3],
+        #[serde(deserialize_with = "null_as_nan::scalar")]
         stamp_secs: f64,
     },
     /// The master's gripper angle (rad, about 0 closed .. 1.047 open).
     Gripper {
+        #[serde(deserialize_with = "null_as_nan::scalar")]
         angle_rad: f64,
+        #[serde(deserialize_with = "null_as_nan::scalar")]
         stamp_secs: f64,
     },
     Pedal {
@@ -458,8 +481,7 @@ impl InputLink {
         let mut relocated = false;
         if let Some(last) = state.last_accepted_translation {
             let stale = state.snapshot.pose.is_none_or(|p| {
-                received_at.saturating_duration_since(p.received_at)
-                    > Duration::from_secs_f64(self.limits.input_timeout_secs)
+                received_at.saturating_duration_since(p.received_at) > self.limits.input_timeout()
             });
             if !stale && (translation - last).norm() > self.limits.max_jump_m {
                 let agreeing = match &state.jump_candidate {

@@ -135,7 +135,7 @@ impl TeleopMapping {
         let world_from_camera = config.world_from_camera.to_se3()?;
         let [roll, pitch, yaw] = config.tip_from_gripper_rpy_rad;
         Ok(Self {
-            input_timeout: Duration::from_secs_f64(limits.input_timeout_secs),
+            input_timeout: limits.input_timeout(),
             scale: config.scale,
             operator_from_base,
             world_from_camera,
@@ -207,6 +207,19 @@ impl TeleopMapping {
             + self.camera_from_world.rotation * world_p_gripper0
             + self.scale * (self.operator_from_base * (base_p_tip - base_p_tip0));
         self.world_from_camera.transform_point(&camera_p_gripper)
+    }
+
+    /// Force feedback: a force on the robot gripper in the world frame (N) as the force on the
+    /// master tip in its own (body) frame, `F_M = (W_R_C R_R_B B_R_M)^T F_W`, times `scale`.
+    pub fn tip_force_from_world_force(
+        &self,
+        base_r_tip: &Matrix3<f64>,
+        world_force_n: &Vector3<f64>,
+        scale: f64,
+    ) -> Vector3<f64> {
+        (self.world_from_camera.rotation * self.operator_from_base * base_r_tip).transpose()
+            * world_force_n
+            * scale
     }
 
     /// Gripper angle (rad) -> finger width (m), linear and clamped.

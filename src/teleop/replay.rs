@@ -32,9 +32,10 @@ pub fn read_recording(path: &Path) -> Result<Vec<RecordLine>, DeviceError> {
         }
         let record: RecordLine = serde_json::from_str(&line)
             .map_err(|e| DeviceError::Backend(format!("{}:{}: {e}", path.display(), index + 1)))?;
-        if !(record.t_secs.is_finite() && record.t_secs >= 0.0) {
+        // at most a year: a bigger value is a damaged file
+        if !(record.t_secs >= 0.0 && record.t_secs <= 3.2e7) {
             return Err(DeviceError::Backend(format!(
-                "{}:{}: t_secs must be >= 0",
+                "{}:{}: t_secs must be in [0, 3.2e7]",
                 path.display(),
                 index + 1
             )));
@@ -84,7 +85,9 @@ impl ReplayMaster {
                     link.set_connected(true);
                     let start = Instant::now();
                     for record in records {
-                        let due = start + Duration::from_secs_f64(record.t_secs);
+                        let offset =
+                            Duration::try_from_secs_f64(record.t_secs).unwrap_or(Duration::ZERO);
+                        let due = start.checked_add(offset).unwrap_or(start);
                         // sleep to within 1 ms, then spin: replay timing is what tests measure
                         loop {
                             if stop.load(Ordering::Relaxed) {

@@ -172,6 +172,12 @@ impl Drop for Ros1Master {
     }
 }
 
+/// dVRK 2.x takes a WrenchStamped on `body/servo_cf`, 1.x a Wrench on `set_wrench_body`.
+enum WrenchPublisher {
+    Stamped(Publisher<geometry_msgs::WrenchStamped>),
+    Plain(Publisher<geometry_msgs::Wrench>),
+}
+
 /// One live connection: the node, its subscriber tasks and publishers.
 struct Session {
     node: NodeHandle,
@@ -179,7 +185,7 @@ struct Session {
     master: MasterClient,
     tasks: Vec<tokio::task::JoinHandle<()>>,
     _gravity: Option<Publisher<std_msgs::Bool>>,
-    wrench: Publisher<geometry_msgs::WrenchStamped>,
+    wrench: WrenchPublisher,
     pose_topic: String,
 }
 
@@ -208,21 +214,29 @@ impl Session {
             y: v.y,
             z: v.z,
         };
-        let stamp =
-            roslibrust::codegen::integral_types::Time::try_from(std::time::SystemTime::now())
-                .unwrap_or_default();
-        let message = geometry_msgs::WrenchStamped {
-            header: std_msgs::Header {
-                seq: 0,
-                stamp,
-                frame_id: String::new(),
-            },
-            wrench: geometry_msgs::Wrench {
-                force: v(force),
-                torque: v(torque),
-            },
+        let wrench = geometry_msgs::Wrench {
+            force: v(force),
+            torque: v(torque),
         };
-        if let Err(e) = self.wrench.publish(&message).await {
+        let sent = match &self.wrench {
+            WrenchPublisher::Stamped(publisher) => {
+                let stamp = roslibrust::codegen::integral_types::Time::try_from(
+                    std::time::SystemTime::now(),
+                )
+                .unwrap_or_default();
+                let message = geometry_msgs::WrenchStamped {
+                    header: std_msgs::Header {
+                        seq: 0,
+                        stamp,
+                        frame_id: String::new(),
+                    },
+                    wrench,
+                };
+                publisher.publish(&message).await
+            }
+            WrenchPublisher::Plain(publisher) => publisher.publish(&wrench).await,
+        };
+        if let Err(e) = sent {
             tracing::debug!("body/servo_cf: {e}");
         }
     }
@@ -339,10 +353,19 @@ async fn connect(
     } else {
         None
     };
-    let wrench = node
-        .advertise::<geometry_msgs::WrenchStamped>(&topics.body_servo_cf, 1, false)
-        .await
-        .map_err(io_error)?;
+    let wrench = if topics.body_servo_cf_stamped {
+        WrenchPublisher::Stamped(
+            node.advertise(&topics.body_servo_cf, 1, false)
+                .await
+                .map_err(io_error)?,
+        )
+    } else {
+        WrenchPublisher::Plain(
+            node.advertise(&topics.body_servo_cf, 1, false)
+                .await
+                .map_err(io_error)?,
+        )
+    };
     Ok(Session {
         node,
         node_name,
@@ -361,7 +384,8 @@ async fn supervise(
     mut wrench: mpsc::Receiver<WrenchCommand>,
 ) {
     let topics = config.resolved_topics();
-    let period = Duration::from_secs_f64(config.master_check_period_secs);
+    let period = Duration::try_from_secs_f64(config.master_check_period_secs)
+        .unwrap_or(Duration::from_millis(500));
     let uri = config.master_uri.clone();
     while !*stop.borrow() {
         link.set_connected(false);
@@ -400,5 +424,110 @@ async fn supervise(
             }
         }
         drop(session);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use roslibrust::codegen::integral_types::Time;
+
+    fn header(frame: &str) -> std_msgs::Header {
+        std_msgs::Header {
+            seq: 7,
+            stamp: Time {
+                secs: 100,
+                nsecs: 500_000_000,
+            },
+            frame_id: frame.into(),
+        }
+    }
+
+    #[test]
+    fn measured_cp_decodes_as_pose_stamped_or_transform_stamped() {
+        let pose = geometry_msgs::PoseStamped {
+            header: header("MTML_base"),
+            pose: geometry_msgs::Pose {
+                position: geometry_msgs::Point {
+                    x: 0.1,
+                    y: -0.2,
+                    z: 0.3,
+                },
+                orientation: geometry_msgs::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                },
+            },
+        };
+        let bytes = roslibrust_serde_rosmsg::to_vec(&pose).unwrap();
+        match decode_pose(&bytes) {
+            Some(RawInput::Pose {
+                translation_m,
+                stamp_secs,
+                rotation_rows,
+            }) => {
+                assert_eq!(translation_m, [0.1, -0.2, 0.3]);
+                assert_eq!(stamp_secs, 100.5);
+                assert_eq!(rotation_rows[0], [1.0, 0.0, 0.0]);
+            }
+            other => panic!("{other:?}"),
+        }
+        let transform = geometry_msgs::TransformStamped {
+            header: header("MTML_base"),
+            child_frame_id: "MTML".into(),
+            transform: geometry_msgs::Transform {
+                translation: geometry_msgs::Vector3 {
+                    x: 0.4,
+                    y: 0.5,
+                    z: 0.6,
+                },
+                rotation: geometry_msgs::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 1.0,
+                    w: 0.0,
+                },
+            },
+        };
+        let bytes = roslibrust_serde_rosmsg::to_vec(&transform).unwrap();
+        match decode_pose(&bytes) {
+            Some(RawInput::Pose {
+                translation_m,
+                rotation_rows,
+                ..
+            }) => {
+                assert_eq!(translation_m, [0.4, 0.5, 0.6]);
+                // 180 deg about z
+                assert!((rotation_rows[0][0] + 1.0).abs() < 1e-12);
+            }
+            other => panic!("{other:?}"),
+        }
+        assert_eq!(decode_pose(&bytes[..bytes.len() - 3]), None);
+        assert_eq!(decode_pose(&[1, 2, 3]), None);
+    }
+
+    #[test]
+    fn pedals_and_queue_overflow_messages_decode() {
+        let joy = |b: Vec<i32>| sensor_msgs::Joy {
+            header: header(""),
+            axes: vec![],
+            buttons: b,
+        };
+        assert_eq!(
+            decode_pedal(Pedal::Clutch, &joy(vec![1])),
+            Some(RawInput::Pedal {
+                pedal: Pedal::Clutch,
+                pressed: true
+            })
+        );
+        assert_eq!(decode_pedal(Pedal::Clutch, &joy(vec![2])), None);
+        assert_eq!(decode_pedal(Pedal::Clutch, &joy(vec![])), None);
+        assert_eq!(
+            lagged_count("you are too slow, 12 messages were skipped"),
+            Some(12)
+        );
+        assert_eq!(lagged_count("serde_rosmsg Error: eof"), None);
     }
 }

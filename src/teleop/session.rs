@@ -57,6 +57,27 @@ impl Teleop {
         &mut self.mapping
     }
 
+    /// Force feedback from the sim: the gripper's contact force in the world frame (N), scaled
+    /// by `scale` and turned into the master tip's body frame (needs a master pose).
+    pub fn send_world_force(
+        &self,
+        world_force_n: Vector3<f64>,
+        scale: f64,
+    ) -> Result<(), DeviceError> {
+        let pose = self
+            .device
+            .link()
+            .snapshot()
+            .pose
+            .ok_or_else(|| DeviceError::Backend("no master pose yet".into()))?;
+        let tip_force = self.mapping.tip_force_from_world_force(
+            &pose.base_from_tip.rotation,
+            &world_force_n,
+            scale,
+        );
+        self.device.send_body_wrench(tip_force, Vector3::zeros())
+    }
+
     /// Force feedback to the master (gripper contact force, N, in the master tip's body frame).
     pub fn send_body_wrench(
         &self,

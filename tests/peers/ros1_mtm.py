@@ -1,7 +1,7 @@
 """A dVRK MTM stand-in for ROS 1 (rospy, Debian's system python3): streams /MTML/measured_cp
 (PoseStamped) and /MTML/gripper/measured_js along the scripted trajectory, latches the pedals
 (coag pressed = operator present, clutch released), and records whether someone asked for
-gravity compensation on /MTML/use_gravity_compensation.
+gravity compensation on /MTML/use_gravity_compensation and what arrived on /MTML/body/servo_cf.
 
 Usage: ros1_mtm.py RATE_HZ DURATION_S  (ROS_MASTER_URI, ROS_HOSTNAME from the environment;
 prints a JSON summary)
@@ -12,7 +12,7 @@ import sys
 import time
 
 import rospy
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
 
@@ -29,6 +29,14 @@ def main():
         gravity["value"] = bool(msg.data)
 
     rospy.Subscriber("/MTML/use_gravity_compensation", Bool, on_gravity)
+    wrench = {"count": 0, "norm": None}
+
+    def on_wrench(msg):
+        f = msg.wrench.force
+        wrench["count"] += 1
+        wrench["norm"] = (f.x * f.x + f.y * f.y + f.z * f.z) ** 0.5
+
+    rospy.Subscriber("/MTML/body/servo_cf", WrenchStamped, on_wrench)
     pose_pub = rospy.Publisher("/MTML/measured_cp", PoseStamped, queue_size=None)
     gripper_pub = rospy.Publisher("/MTML/gripper/measured_js", JointState, queue_size=None)
     coag = rospy.Publisher("/footpedals/coag", Joy, queue_size=1, latch=True)
@@ -70,7 +78,8 @@ def main():
     while gravity["requests"] == 0 and time.time() < deadline:
         time.sleep(0.01)
     print(json.dumps({"poses": sent, "gravity_requests": gravity["requests"],
-                      "gravity_value": gravity["value"]}), flush=True)
+                      "gravity_value": gravity["value"], "wrenches": wrench["count"],
+                      "last_force_norm_n": wrench["norm"]}), flush=True)
     rospy.signal_shutdown("done")
     return 0
 

@@ -91,14 +91,14 @@ pub fn percentile(values: &[f64], p: f64) -> f64 {
     sorted[index.min(sorted.len() - 1)]
 }
 
-/// Runs a 2 ms loop until `done()` (checked each step) or `max` elapses. The robot is ideal (its
+/// Runs a 2 ms loop until `done(teleop, output)` (called each step) or `max` elapses. The robot is ideal (its
 /// gripper is where the last goal put it). While following, each goal is compared with the
 /// seed paper's map of the trajectory sample it used:
 /// `W_p_G = W_p_G0 + W_R_C lambda R_R_B (p(stamp) - p(stamp0))`, `W_R_G = W_R_C R_R_B R(stamp)`.
 pub fn drive(
     teleop: &mut Teleop,
     max: Duration,
-    mut done: impl FnMut(&TeleopOutput) -> bool,
+    mut done: impl FnMut(&Teleop, &TeleopOutput) -> bool,
 ) -> DriveStats {
     let mut stats = DriveStats::default();
     let start = Instant::now();
@@ -165,7 +165,7 @@ pub fn drive(
                 stats.rates_hz.push(status.message_rate_hz);
             }
         }
-        let finished = done(&out);
+        let finished = done(&*teleop, &out);
         stats.last = Some(out);
         if finished {
             break;
