@@ -2,6 +2,7 @@
 
 mod bench_cmd;
 mod model_cmd;
+mod teleop_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,6 +28,48 @@ pub enum Command {
     /// Speed measurements (medians, with ratios against the references).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Teleoperation input: settings, frame check, live monitor of a master backend.
+    #[command(subcommand)]
+    Teleop(TeleopCommand),
+}
+
+/// Where the teleoperation settings come from (shared by the `teleop` commands).
+#[derive(Debug, clap::Args)]
+pub struct TeleopSettings {
+    /// A TOML file like config/teleop.toml; the defaults when omitted.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one setting: a dotted KEY=VALUE, e.g. mapping.scale=0.5,
+    /// mapping.operator_frame=identity, backend.kind=ros1, backend.ros.preset=dvrk2-4.
+    /// Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum TeleopCommand {
+    /// Print the settings in effect, R_R_B, W_X_C and where a master motion along each MTM
+    /// base axis moves the gripper in the world.
+    Config {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Open the configured backend and print its state twice a second: connection, rate,
+    /// last-message age, latency, rejections, and the mapping's state against an ideal robot.
+    Monitor {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        /// Stop after this many seconds (0: run until interrupted).
+        #[arg(long, default_value_t = 0.0)]
+        duration_secs: f64,
+        /// Record the raw input stream (JSON lines) for `backend.kind=replay`.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -90,5 +133,18 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calls,
             json,
         }) => bench_cmd::dynamics(samples, calls, json),
+        Command::Teleop(TeleopCommand::Config { settings, json }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::show_config(&config, json)
+        }
+        Command::Teleop(TeleopCommand::Monitor {
+            settings,
+            duration_secs,
+            record,
+            json,
+        }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
+        }
     }
 }

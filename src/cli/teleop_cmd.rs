@@ -1,0 +1,200 @@
+//! `ds4d teleop ...`: show the resolved teleoperation settings and frame check, and monitor a
+//! master backend live (state, rate, age, latency, rejections), optionally recording its stream.
+
+use std::path::Path;
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use nalgebra::{Matrix3, Vector3};
+
+use crate::spatial::Se3;
+use crate::teleop::{Recorder, Teleop, TeleopConfig, TeleopMapping};
+
+/// The config file (or the defaults) with command-line overrides applied.
+pub fn load_config(path: Option<&Path>, overrides: &[String]) -> anyhow::Result<TeleopConfig> {
+    let mut config = match path {
+        Some(path) => TeleopConfig::from_toml_file(path)?,
+        None => TeleopConfig::default(),
+    };
+    config.apply_overrides(overrides)?;
+    Ok(config)
+}
+
+fn rows(m: &Matrix3<f64>) -> String {
+    (0..3)
+        .map(|i| format!("[{:7.4}, {:7.4}, {:7.4}]", m[(i, 0)], m[(i, 1)], m[(i, 2)]))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn axis_name(v: &Vector3<f64>) -> String {
+    let names = ["x", "y", "z"];
+    let (k, value) = v
+        .iter()
+        .enumerate()
+        .max_by(|a, b| a.1.abs().total_cmp(&b.1.abs()))
+        .map(|(k, x)| (k, *x))
+        .unwrap_or((0, 0.0));
+    format!(
+        "{}{} ({:+.3}, {:+.3}, {:+.3})",
+        if value < 0.0 { "-" } else { "+" },
+        names[k],
+        v.x,
+        v.y,
+        v.z
+    )
+}
+
+/// `ds4d teleop config`: the settings in effect, `R_R_B`, `W_X_C`, and where a master motion
+/// along each base axis moves the gripper in the world (the "robot moves opposite" check).
+pub fn show_config(config: &TeleopConfig, json: bool) -> anyhow::Result<ExitCode> {
+    let mapping = TeleopMapping::new(config.mapping.clone(), &config.limits)?;
+    let operator_r_base = mapping.operator_from_base();
+    let world_from_camera = mapping.world_from_camera();
+    let directions: Vec<(String, Vector3<f64>)> = ["x", "y", "z"]
+        .iter()
+        .enumerate()
+        .map(|(k, name)| {
+            let mut e = Vector3::zeros();
+            e[k] = 1.0;
+            (
+                format!("+{name}"),
+                world_from_camera.rotation * (operator_r_base * e),
+            )
+        })
+        .collect();
+    if json {
+        let value = serde_json::json!({
+            "config": config,
+            "operator_from_base": operator_r_base.transpose().as_slice(),
+            "world_from_camera_rotation": world_from_camera.rotation.transpose().as_slice(),
+            "topics": config.backend.ros.resolved_topics(),
+            "master_axis_to_world": directions
+                .iter()
+                .map(|(k, v)| (k.clone(), vec![v.x, v.y, v.z]))
+                .collect::<std::collections::BTreeMap<_, _>>(),
+        });
+        println!("{}", serde_json::to_string_pretty(&value)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    print!("{}", toml::to_string_pretty(config)?);
+    println!("\n# resolved");
+    println!("R_R_B (rows): {}", rows(&operator_r_base));
+    println!("W_R_C (rows): {}", rows(&world_from_camera.rotation));
+    println!(
+        "W_p_C: ({:.3}, {:.3}, {:.3}) m",
+        world_from_camera.translation.x,
+        world_from_camera.translation.y,
+        world_from_camera.translation.z
+    );
+    let topics = config.backend.ros.resolved_topics();
+    println!(
+        "ROS topics: pose {}, gripper {}, clutch {}, operator present {}, gravity {}, wrench {}",
+        topics.measured_cp,
+        topics.gripper_measured_js,
+        topics.clutch,
+        topics.operator_present,
+        topics.use_gravity_compensation,
+        topics.body_servo_cf
+    );
+    println!("master motion along the MTM base axis -> gripper motion in the world:");
+    for (name, v) in &directions {
+        println!("  {name:>2} -> {}", axis_name(&(v * config.mapping.scale)));
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// `ds4d teleop monitor`: runs the backend and the mapping at 500 Hz against an ideal robot
+/// (its gripper goes where the goal says), printing the state twice a second.
+pub fn monitor(
+    config: &TeleopConfig,
+    duration_secs: f64,
+    record: Option<&Path>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    let mut teleop = Teleop::open(config)?;
+    if let Some(path) = record {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        teleop
+            .device()
+            .link()
+            .set_recorder(Some(Recorder::new(Box::new(std::io::BufWriter::new(file)))));
+    }
+    // an ideal robot, gripper pointing down above the table
+    let mut robot = Se3::new(
+        Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0)),
+        Vector3::new(0.0, 0.0, 1.0),
+    );
+    let start = Instant::now();
+    let step = Duration::from_millis(2);
+    let mut next = start;
+    let mut next_print = start;
+    let forever = !(duration_secs.is_finite() && duration_secs > 0.0);
+    loop {
+        let now = Instant::now();
+        if !forever && now.duration_since(start).as_secs_f64() >= duration_secs {
+            break;
+        }
+        let out = teleop.update(now, &robot);
+        robot = out.world_from_gripper_goal;
+        if now >= next_print {
+            next_print += Duration::from_millis(500);
+            let status = teleop.status(now);
+            if json {
+                let line = serde_json::json!({
+                    "t_secs": now.duration_since(start).as_secs_f64(),
+                    "state": out.state,
+                    "reason": out.state.reason(),
+                    "goal_position_m": [robot.translation.x, robot.translation.y, robot.translation.z],
+                    "gripper_width_m": out.gripper_width_m,
+                    "status": status,
+                    "mapping": out.mapping,
+                });
+                println!("{line}");
+            } else {
+                let c = &status.counters;
+                println!(
+                    "{:7.2}s {} | {} | {:.0} Hz, age {}, latency {} | goal ({:+.3}, {:+.3}, {:+.3}) m, \
+                     width {:.3} m | accepted {}, rejected {} (malformed {}, non-finite {}, \
+                     not orthonormal {}, invalid {}, jump {}), lost {} | {}",
+                    now.duration_since(start).as_secs_f64(),
+                    if status.connected {
+                        "connected"
+                    } else {
+                        "not connected"
+                    },
+                    out.state.reason(),
+                    status.message_rate_hz,
+                    status
+                        .last_message_age_secs
+                        .map_or("-".into(), |a| format!("{:.1} ms", a * 1e3)),
+                    status
+                        .transport_latency_secs
+                        .map_or("-".into(), |a| format!("{:.2} ms", a * 1e3)),
+                    robot.translation.x,
+                    robot.translation.y,
+                    robot.translation.z,
+                    out.gripper_width_m,
+                    c.poses_accepted,
+                    c.rejected_total(),
+                    c.rejected_malformed,
+                    c.rejected_non_finite,
+                    c.rejected_not_orthonormal,
+                    c.rejected_invalid,
+                    c.rejected_jump,
+                    c.lost_in_queue,
+                    status.detail,
+                );
+            }
+        }
+        next += step;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        }
+    }
+    teleop.device().link().flush_recorder();
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,162 @@
+//! Recording and replay: a raw input stream recorded through the link plays back at its own
+//! timing and gives the same accepted/rejected counts and the same mapped goals; and the
+//! `ds4d teleop` commands (config with its frame check, monitor over a replay) as a user runs them.
+
+mod support;
+
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+use ds4d::spatial::Se3;
+use ds4d::teleop::replay::{ReplayMaster, read_recording};
+use ds4d::teleop::{
+    InputLimits, InputLink, OperatorFramePreset, OperatorPresence, Pedal, RawInput, Recorder,
+    Teleop, TeleopConfig, TeleopState,
+};
+
+fn scratch(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ds4d-replay-test-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir.join(name)
+}
+
+/// Records a 0.5 s stream at 1 kHz (with a NaN sample and a pedal event) to `path`.
+fn record(path: &std::path::Path) -> ds4d::teleop::InputCounters {
+    let link = InputLink::new(InputLimits::default());
+    let file = std::fs::File::create(path).unwrap();
+    link.set_recorder(Some(Recorder::new(Box::new(std::io::BufWriter::new(file)))));
+    let t0 = Instant::now();
+    link.push(
+        RawInput::Pedal {
+            pedal: Pedal::OperatorPresent,
+            pressed: true,
+        },
+        t0,
+    )
+    .unwrap();
+    for k in 0..500u64 {
+        let stamp = 10.0 + k as f64 * 1e-3;
+        let pose = Se3::new(
+            support::trajectory_rotation(stamp),
+            support::trajectory_position_m(stamp),
+        );
+        let at = t0 + Duration::from_millis(k + 1);
+        let _ = link.push(RawInput::pose(&pose, stamp), at);
+        if k == 250 {
+            let mut bad = RawInput::pose(&pose, stamp);
+            if let RawInput::Pose { translation_m, .. } = &mut bad {
+                translation_m[2] = f64::NAN;
+            }
+            let _ = link.push(bad, at);
+        }
+    }
+    link.set_recorder(None);
+    link.counters()
+}
+
+#[test]
+fn a_recorded_stream_replays_at_its_own_timing_with_the_same_counts_and_goals() {
+    let path = scratch("stream.jsonl");
+    let recorded = record(&path);
+    assert_eq!(recorded.poses_accepted, 500);
+    assert_eq!(recorded.rejected_non_finite, 1);
+    let records = read_recording(&path).unwrap();
+    assert_eq!(records.len(), 502);
+    assert!((records.last().unwrap().t_secs - 0.500).abs() < 1e-9);
+
+    let mut config = TeleopConfig::default();
+    config.mapping.operator_frame = OperatorFramePreset::Identity;
+    config.mapping.operator_presence = OperatorPresence::Pedal;
+    config.mapping.alignment_rate_rad_per_s = 50.0;
+    let link = InputLink::new(config.limits.clone());
+    link.enable_receipt_log(1000);
+    let started = Instant::now();
+    let replay = ReplayMaster::play(records, link.clone()).unwrap();
+    let mut teleop = Teleop::with_device(Box::new(replay), &config).unwrap();
+    let mut stats = support::drive(&mut teleop, Duration::from_secs(5), |_, out| {
+        out.sample_sequence == 500
+    });
+    stats.attribute(&link.take_receipt_log());
+    let counters = link.counters();
+    assert_eq!(counters.poses_accepted, 500);
+    assert_eq!(counters.rejected_non_finite, 1);
+    assert_eq!(counters.pedal_events, 1);
+    support::report("replay", &stats);
+    // played at its own timing: the 500th pose came ~0.5 s after the start
+    let receipts_span = stats.steps_log.last().unwrap().0.duration_since(started);
+    assert!(
+        receipts_span >= Duration::from_millis(495),
+        "{receipts_span:?}"
+    );
+    assert!(stats.following_steps > 150, "{stats:?}");
+    assert!(stats.max_position_error_m < 1e-12);
+    assert_eq!(stats.applied_next_step, stats.logged_samples);
+}
+
+fn ds4d(args: &[&str]) -> (i32, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_ds4d"))
+        .args(args)
+        .output()
+        .expect("ds4d runs");
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stdout).into(),
+        String::from_utf8_lossy(&out.stderr).into(),
+    )
+}
+
+#[test]
+fn teleop_config_shows_the_frames_and_the_direction_check_and_rejects_bad_overrides() {
+    let config = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/teleop.toml");
+    let (code, stdout, stderr) = ds4d(&[
+        "teleop",
+        "config",
+        "--config",
+        config.to_str().unwrap(),
+        "--set",
+        "mapping.scale=0.5",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let value: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(value["config"]["mapping"]["scale"], 0.5);
+    // with the HRSV preset and the front camera, master +x (operator's right) -> world +y
+    let x = &value["master_axis_to_world"]["+x"];
+    assert!((x[1].as_f64().unwrap() - 1.0).abs() < 1e-12, "{x}");
+    assert_eq!(value["topics"]["measured_cp"], "/MTML/measured_cp");
+
+    let (code, _, stderr) = ds4d(&["teleop", "config", "--set", "mapping.scale=-2"]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("mapping.scale"), "{stderr}");
+}
+
+#[test]
+fn teleop_monitor_over_a_replay_reports_state_rate_and_counts() {
+    let path = scratch("monitor.jsonl");
+    record(&path);
+    let (code, stdout, stderr) = ds4d(&[
+        "teleop",
+        "monitor",
+        "--set",
+        "backend.kind=replay",
+        "--set",
+        &format!("backend.replay_file=\"{}\"", path.display()),
+        "--set",
+        "mapping.operator_frame=identity",
+        "--duration-secs",
+        "1.2",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let lines: Vec<serde_json::Value> = stdout
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() >= 2, "{stdout}");
+    let last = lines.last().unwrap();
+    assert_eq!(last["status"]["counters"]["poses_accepted"], 500);
+    assert_eq!(last["status"]["counters"]["rejected_non_finite"], 1);
+    // the stream ended: the robot holds and the monitor says why
+    assert_eq!(last["state"], "input-stale");
+    assert_eq!(last["reason"], TeleopState::InputStale.reason());
+}
