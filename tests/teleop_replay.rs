@@ -160,3 +160,37 @@ fn teleop_monitor_over_a_replay_reports_state_rate_and_counts() {
     assert_eq!(last["state"], "input-stale");
     assert_eq!(last["reason"], TeleopState::InputStale.reason());
 }
+
+#[test]
+fn teleop_delta_replays_a_recorded_comparison_device_stream() {
+    let path = scratch("delta.jsonl");
+    std::fs::write(
+        &path,
+        concat!(
+            r#"{"t_secs":0.0,"input":{"kind":"delta","arm":[0.5,0,0,0,0,0],"gripper":-1.0,"reset":false}}"#,
+            "\n",
+            r#"{"t_secs":0.1,"input":{"kind":"delta","arm":[0,0,-0.25,0,0,0.1],"gripper":1.0,"reset":false}}"#,
+            "\n",
+        ),
+    )
+    .unwrap();
+    let (code, stdout, stderr) = ds4d(&[
+        "teleop",
+        "delta",
+        "--device",
+        "replay",
+        "--replay-file",
+        path.to_str().unwrap(),
+        "--duration-secs",
+        "0.3",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(
+        stdout.contains("arm [+0.500, +0.000, +0.000, +0.000, +0.000, +0.000] gripper -1"),
+        "{stdout}"
+    );
+    assert!(
+        stdout.contains("arm [+0.000, +0.000, -0.250, +0.000, +0.000, +0.100] gripper +1"),
+        "{stdout}"
+    );
+}

@@ -70,6 +70,27 @@ pub enum TeleopCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Read a comparison device (SpaceMouse, gamepad, or a recording) at the 20 Hz control rate
+    /// and print its robosuite-style delta actions (entries in [-1, 1]; 1 = 0.05 m or 0.5 rad).
+    Delta {
+        #[arg(long, value_enum)]
+        device: teleop_cmd::DeltaDeviceKind,
+        /// For `--device replay`: a file written with `--record`.
+        #[arg(long)]
+        replay_file: Option<PathBuf>,
+        /// robosuite's pos_sensitivity.
+        #[arg(long, default_value_t = 1.0)]
+        pos_sensitivity: f64,
+        /// robosuite's rot_sensitivity.
+        #[arg(long, default_value_t = 1.0)]
+        rot_sensitivity: f64,
+        /// Stop after this many seconds (0: run until interrupted).
+        #[arg(long, default_value_t = 0.0)]
+        duration_secs: f64,
+        /// Record the actions (JSON lines) for `--device replay`.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -146,5 +167,22 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
         }
+        Command::Teleop(TeleopCommand::Delta {
+            device,
+            replay_file,
+            pos_sensitivity,
+            rot_sensitivity,
+            duration_secs,
+            record,
+        }) => teleop_cmd::delta(
+            device,
+            replay_file.as_deref(),
+            crate::teleop::delta::Sensitivity {
+                position: pos_sensitivity,
+                rotation: rot_sensitivity,
+            },
+            duration_secs,
+            record.as_deref(),
+        ),
     }
 }

@@ -198,3 +198,85 @@ pub fn monitor(
     teleop.device().link().flush_recorder();
     Ok(ExitCode::SUCCESS)
 }
+
+/// Which comparison device `ds4d teleop delta` reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum DeltaDeviceKind {
+    Spacemouse,
+    Gamepad,
+    /// A recording made with `--record` (played at its own timing).
+    Replay,
+}
+
+/// `ds4d teleop delta`: reads a comparison device at the 20 Hz control rate and prints its
+/// robosuite-style delta actions (optionally recording them for replay).
+pub fn delta(
+    kind: DeltaDeviceKind,
+    replay_file: Option<&Path>,
+    sensitivity: crate::teleop::delta::Sensitivity,
+    duration_secs: f64,
+    record: Option<&Path>,
+) -> anyhow::Result<ExitCode> {
+    use crate::teleop::delta::{DeltaDevice, DeltaReplay, RecordingDevice};
+    let device: Box<dyn DeltaDevice> = match kind {
+        #[cfg(feature = "spacemouse")]
+        DeltaDeviceKind::Spacemouse => {
+            use crate::teleop::delta::spacemouse::{
+                PRODUCT_ID_SPACEMOUSE_COMPACT, SpaceMouse, VENDOR_ID_3DCONNEXION,
+            };
+            Box::new(SpaceMouse::open(
+                VENDOR_ID_3DCONNEXION,
+                PRODUCT_ID_SPACEMOUSE_COMPACT,
+                sensitivity,
+            )?)
+        }
+        #[cfg(not(feature = "spacemouse"))]
+        DeltaDeviceKind::Spacemouse => anyhow::bail!("built without the spacemouse feature"),
+        #[cfg(feature = "gamepad")]
+        DeltaDeviceKind::Gamepad => {
+            Box::new(crate::teleop::delta::gamepad::Gamepad::open(sensitivity)?)
+        }
+        #[cfg(not(feature = "gamepad"))]
+        DeltaDeviceKind::Gamepad => anyhow::bail!("built without the gamepad feature"),
+        DeltaDeviceKind::Replay => {
+            let path = replay_file.context("--device replay needs --replay-file FILE")?;
+            Box::new(DeltaReplay::open(path)?)
+        }
+    };
+    let mut device: Box<dyn DeltaDevice> = match record {
+        Some(path) => {
+            let file = std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?;
+            Box::new(RecordingDevice::new(
+                device,
+                Recorder::new(Box::new(std::io::BufWriter::new(file))),
+            ))
+        }
+        None => device,
+    };
+    let period = Duration::from_millis(50);
+    let start = Instant::now();
+    let mut next = start;
+    while duration_secs <= 0.0 || start.elapsed().as_secs_f64() < duration_secs {
+        let a = device.take_action();
+        println!(
+            "{:7.2}s {} arm [{:+.3}, {:+.3}, {:+.3}, {:+.3}, {:+.3}, {:+.3}] gripper {:+.0}{}",
+            start.elapsed().as_secs_f64(),
+            device.name(),
+            a.arm[0],
+            a.arm[1],
+            a.arm[2],
+            a.arm[3],
+            a.arm[4],
+            a.arm[5],
+            a.gripper,
+            if a.reset { " reset" } else { "" }
+        );
+        next += period;
+        let now = Instant::now();
+        if next > now {
+            std::thread::sleep(next - now);
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -66,6 +66,13 @@ pub enum RawInput {
         pedal: Pedal,
         pressed: bool,
     },
+    /// A comparison device's delta action for one control step (see `teleop::delta`); a master
+    /// link does not take these (they count as malformed there).
+    Delta {
+        arm: [f64; 6],
+        gripper: f64,
+        reset: bool,
+    },
 }
 
 impl RawInput {
@@ -276,7 +283,8 @@ impl Recorder {
         }
     }
 
-    fn write(&mut self, input: &RawInput, received_at: Instant) {
+    /// Appends one event received at `received_at` (times are relative to the first).
+    pub fn write(&mut self, input: &RawInput, received_at: Instant) {
         if self.failed {
             return;
         }
@@ -293,7 +301,7 @@ impl Recorder {
         }
     }
 
-    fn flush(&mut self) {
+    pub fn flush(&mut self) {
         if self.out.flush().is_err() {
             self.failed = true;
         }
@@ -433,6 +441,7 @@ impl InputLink {
                     Ok(())
                 }
             }
+            RawInput::Delta { .. } => Err(Rejection::Malformed),
             RawInput::Pedal { pedal, pressed } => {
                 match pedal {
                     Pedal::Clutch => state.snapshot.clutch_pressed = pressed,

@@ -41,7 +41,7 @@ impl GamepadState {
         // the robot faces +x with +y on its left: stick up -> +x, stick right -> -y
         let dpos = [
             dead_zone(self.left_y) * s_p,
-            -dead_zone(self.left_x) * s_p,
+            (0.0 - dead_zone(self.left_x)) * s_p,
             (self.l1 - self.l2) * s_p,
         ];
         let drot = [
@@ -81,6 +81,9 @@ impl Gamepad {
     pub fn open(sensitivity: Sensitivity) -> Result<Self, crate::teleop::DeviceError> {
         let gilrs = gilrs::Gilrs::new()
             .map_err(|e| crate::teleop::DeviceError::Backend(format!("gilrs: {e}")))?;
+        if gilrs.gamepads().next().is_none() {
+            tracing::warn!("no gamepad connected yet: actions are zero until one is");
+        }
         Ok(Self { gilrs, sensitivity })
     }
 
