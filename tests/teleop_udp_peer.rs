@@ -88,7 +88,8 @@ fn udp_streamer_at_1khz_with_malformed_packets() {
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);
-    assert!(
-        !teleop.status(std::time::Instant::now()).connected || out.sample_age_secs.unwrap() > 0.1
-    );
+    assert!(out.sample_age_secs.unwrap() > 0.1);
+    assert_eq!(out.state.reason(), "holding: no recent master input");
+    let status = teleop.status(std::time::Instant::now());
+    assert!(status.last_message_age_secs.unwrap() > 0.1);
 }

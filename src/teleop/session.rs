@@ -10,7 +10,22 @@ use super::input::LinkStatus;
 use super::mapping::{TeleopMapping, TeleopOutput};
 use crate::spatial::Se3;
 
-/// A running teleoperation input.
+/// A running teleoperation input. In the sim loop, once per physics step (2 ms):
+///
+/// ```no_run
+/// # use ds4d::spatial::Se3;
+/// # use ds4d::teleop::{Teleop, TeleopConfig};
+/// # fn measured_world_from_gripper() -> Se3 { Se3::identity() }
+/// let mut teleop = Teleop::open(&TeleopConfig::default())?;
+/// let now = std::time::Instant::now(); // wall clock: input arrives in real time
+/// let out = teleop.update(now, &measured_world_from_gripper());
+/// // osc.set_goal(out.world_from_gripper_goal); gripper target: out.gripper_width_m;
+/// // the UI shows out.state.reason() and teleop.status(now)
+/// # Ok::<(), ds4d::teleop::DeviceError>(())
+/// ```
+///
+/// `now` must be the wall clock (`Instant::now()`): staleness compares it with receive times,
+/// and the alignment and gripper rate limits use the time between successive calls.
 #[derive(Debug)]
 pub struct Teleop {
     device: Box<dyn MasterDevice>,
