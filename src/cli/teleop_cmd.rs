@@ -210,6 +210,11 @@ pub enum DeltaDeviceKind {
 
 /// `ds4d teleop delta`: reads a comparison device at the 20 Hz control rate and prints its
 /// robosuite-style delta actions (optionally recording them for replay).
+// built without both device features, only replay is left and `sensitivity` goes unused
+#[cfg_attr(
+    not(any(feature = "spacemouse", feature = "gamepad")),
+    allow(unused_variables)
+)]
 pub fn delta(
     kind: DeltaDeviceKind,
     replay_file: Option<&Path>,
