@@ -1,15 +1,24 @@
 #!/usr/bin/env bash
 # Installs what ds4d needs to build and test on Debian 12, skipping what is already present:
-# Debian packages (apt-get as root, or through sudo), then the Python test peers (h5py, ...)
-# into the project's own virtual environment .venv, made from Debian's python3.
+# Debian packages (apt-get as root, or through sudo), then the Python test peers into
+# project-local virtual environments made from Debian's python3: .venv (h5py, numpy) and
+# .venv-dds (cyclonedds for the ROS 2 peer test). rospy uses Debian's python3 directly.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-packages=(
-    build-essential pkg-config # a C toolchain and linker for Rust, pkg-config for -sys crates
-    libhdf5-dev                # robomimic datasets (hdf5-metno on the system libhdf5)
-    python3 python3-venv       # the Python test peers' virtual environment
-)
+# build: a C toolchain and linker for Rust, pkg-config for -sys crates
+packages=(build-essential pkg-config)
+# build: robomimic datasets (hdf5-metno on the system libhdf5)
+packages+=(libhdf5-dev)
+# build, features gamepad (gilrs) and spacemouse (hidapi): libudev
+packages+=(libudev-dev)
+# build, feature ros1 (roslibrust's HTTP client links OpenSSL)
+packages+=(libssl-dev)
+# tests: the ROS 1 peers (roscore and rospy with the message packages, on Debian's python3)
+packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs
+           python3-std-msgs python3-geometry-msgs python3-sensor-msgs)
+# tests: a private network namespace for the DDS test (unshare, ip), Python venvs for the peers
+packages+=(util-linux iproute2 python3 python3-venv)
 
 missing=()
 for p in "${packages[@]}"; do
@@ -29,5 +38,15 @@ if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
     echo "installing Python test peers into .venv" >&2
     [ -x .venv/bin/python ] || /usr/bin/python3 -m venv .venv
     .venv/bin/python -m pip install -q --disable-pip-version-check -r "$requirements"
+    cp "$requirements" "$stamp"
+fi
+
+# tests: Cyclone DDS for Python (PyPI) in a venv of Debian's python3; rospy never uses it
+requirements=tests/peers/requirements-dds.txt
+stamp=.venv-dds/.installed
+if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
+    echo "installing Python packages into .venv-dds: $(grep -v '^#' "$requirements" | xargs)" >&2
+    /usr/bin/python3 -m venv .venv-dds
+    .venv-dds/bin/pip install -q --disable-pip-version-check -r "$requirements"
     cp "$requirements" "$stamp"
 fi

@@ -9,3 +9,4 @@ pub mod record;
 pub mod sim;
 pub mod spatial;
 pub mod tasks;
+pub mod teleop;

@@ -2,6 +2,7 @@
 
 mod bench_cmd;
 mod model_cmd;
+mod teleop_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,6 +28,69 @@ pub enum Command {
     /// Speed measurements (medians, with ratios against the references).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Teleoperation input: settings, frame check, live monitor of a master backend.
+    #[command(subcommand)]
+    Teleop(TeleopCommand),
+}
+
+/// Where the teleoperation settings come from (shared by the `teleop` commands).
+#[derive(Debug, clap::Args)]
+pub struct TeleopSettings {
+    /// A TOML file like config/teleop.toml; the defaults when omitted.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Override one setting: a dotted KEY=VALUE, e.g. mapping.scale=0.5,
+    /// mapping.operator_frame=identity, backend.kind=ros1, backend.ros.preset=dvrk2-4.
+    /// Repeatable.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    overrides: Vec<String>,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum TeleopCommand {
+    /// Print the settings in effect, R_R_B, W_X_C and where a master motion along each MTM
+    /// base axis moves the gripper in the world.
+    Config {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Open the configured backend and print its state twice a second: connection, rate,
+    /// last-message age, latency, rejections, and the mapping's state against an ideal robot.
+    Monitor {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        /// Stop after this many seconds (0: run until interrupted).
+        #[arg(long, default_value_t = 0.0)]
+        duration_secs: f64,
+        /// Record the raw input stream (JSON lines) for `backend.kind=replay`.
+        #[arg(long)]
+        record: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Read a comparison device (SpaceMouse, gamepad, or a recording) at the 20 Hz control rate
+    /// and print its robosuite-style delta actions (entries in [-1, 1]; 1 = 0.05 m or 0.5 rad).
+    Delta {
+        #[arg(long, value_enum)]
+        device: teleop_cmd::DeltaDeviceKind,
+        /// For `--device replay`: a file written with `--record`.
+        #[arg(long)]
+        replay_file: Option<PathBuf>,
+        /// robosuite's pos_sensitivity.
+        #[arg(long, default_value_t = 1.0)]
+        pos_sensitivity: f64,
+        /// robosuite's rot_sensitivity.
+        #[arg(long, default_value_t = 1.0)]
+        rot_sensitivity: f64,
+        /// Stop after this many seconds (0: run until interrupted).
+        #[arg(long, default_value_t = 0.0)]
+        duration_secs: f64,
+        /// Record the actions (JSON lines) for `--device replay`.
+        #[arg(long)]
+        record: Option<PathBuf>,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -90,5 +154,35 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calls,
             json,
         }) => bench_cmd::dynamics(samples, calls, json),
+        Command::Teleop(TeleopCommand::Config { settings, json }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::show_config(&config, json)
+        }
+        Command::Teleop(TeleopCommand::Monitor {
+            settings,
+            duration_secs,
+            record,
+            json,
+        }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
+        }
+        Command::Teleop(TeleopCommand::Delta {
+            device,
+            replay_file,
+            pos_sensitivity,
+            rot_sensitivity,
+            duration_secs,
+            record,
+        }) => teleop_cmd::delta(
+            device,
+            replay_file.as_deref(),
+            crate::teleop::delta::Sensitivity {
+                position: pos_sensitivity,
+                rotation: rot_sensitivity,
+            },
+            duration_secs,
+            record.as_deref(),
+        ),
     }
 }

@@ -1,0 +1,104 @@
+//! `Teleop`: a master device plus the mapping; the sim loop calls `update` once per physics step.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+
+use super::config::TeleopConfig;
+use super::device::{DeviceError, MasterDevice, open_device};
+use super::input::LinkStatus;
+use super::mapping::{TeleopMapping, TeleopOutput};
+use crate::spatial::Se3;
+
+/// A running teleoperation input. In the sim loop, once per physics step (2 ms):
+///
+/// ```no_run
+/// # use ds4d::spatial::Se3;
+/// # use ds4d::teleop::{Teleop, TeleopConfig};
+/// # fn measured_world_from_gripper() -> Se3 { Se3::identity() }
+/// let mut teleop = Teleop::open(&TeleopConfig::default())?;
+/// let now = std::time::Instant::now(); // wall clock: input arrives in real time
+/// let out = teleop.update(now, &measured_world_from_gripper());
+/// // osc.set_goal(out.world_from_gripper_goal); gripper target: out.gripper_width_m;
+/// // the UI shows out.state.reason() and teleop.status(now)
+/// # Ok::<(), ds4d::teleop::DeviceError>(())
+/// ```
+///
+/// `now` must be the wall clock (`Instant::now()`): staleness compares it with receive times,
+/// and the alignment and gripper rate limits use the time between successive calls.
+#[derive(Debug)]
+pub struct Teleop {
+    device: Box<dyn MasterDevice>,
+    mapping: TeleopMapping,
+}
+
+impl Teleop {
+    /// Opens the configured backend and builds the mapping.
+    pub fn open(config: &TeleopConfig) -> Result<Self, DeviceError> {
+        let device = open_device(config)?;
+        Self::with_device(device, config)
+    }
+
+    /// The mapping over a device opened elsewhere.
+    pub fn with_device(
+        device: Box<dyn MasterDevice>,
+        config: &TeleopConfig,
+    ) -> Result<Self, DeviceError> {
+        let mapping = TeleopMapping::new(config.mapping.clone(), &config.limits)?;
+        Ok(Self { device, mapping })
+    }
+
+    /// One physics step: reads the newest master state (no waiting) and maps it, given the
+    /// robot's measured gripper pose `W_X_G`. Hand `world_from_gripper_goal` to
+    /// `OperationalSpaceController::set_goal` and `gripper_width_m` to the finger controller.
+    pub fn update(&mut self, now: Instant, robot_world_from_gripper: &Se3) -> TeleopOutput {
+        let master = self.device.link().take_for_step();
+        self.mapping.step(now, &master, robot_world_from_gripper)
+    }
+
+    pub fn status(&self, now: Instant) -> LinkStatus {
+        self.device.status(now)
+    }
+
+    pub fn device(&self) -> &dyn MasterDevice {
+        self.device.as_ref()
+    }
+
+    pub fn mapping(&self) -> &TeleopMapping {
+        &self.mapping
+    }
+
+    pub fn mapping_mut(&mut self) -> &mut TeleopMapping {
+        &mut self.mapping
+    }
+
+    /// Force feedback from the sim: the gripper's contact force in the world frame (N), scaled
+    /// by `scale` and turned into the master tip's body frame (needs a master pose).
+    pub fn send_world_force(
+        &self,
+        world_force_n: Vector3<f64>,
+        scale: f64,
+    ) -> Result<(), DeviceError> {
+        let pose = self
+            .device
+            .link()
+            .snapshot()
+            .pose
+            .ok_or_else(|| DeviceError::Backend("no master pose yet".into()))?;
+        let tip_force = self.mapping.tip_force_from_world_force(
+            &pose.base_from_tip.rotation,
+            &world_force_n,
+            scale,
+        );
+        self.device.send_body_wrench(tip_force, Vector3::zeros())
+    }
+
+    /// Force feedback to the master (gripper contact force, N, in the master tip's body frame).
+    pub fn send_body_wrench(
+        &self,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
+    ) -> Result<(), DeviceError> {
+        self.device.send_body_wrench(force_n, torque_nm)
+    }
+}
