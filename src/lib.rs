@@ -4,7 +4,9 @@
 pub mod bench;
 pub mod cli;
 pub mod control;
+pub mod env;
 pub mod model;
+pub mod policy;
 pub mod record;
 pub mod sim;
 pub mod spatial;

@@ -2,6 +2,7 @@
 //! with ratios against the reference each issue names.
 
 pub mod dynamics;
+pub mod env;
 mod timing;
 
 pub use timing::{Summary, measure};

@@ -13,3 +13,14 @@ pub fn dynamics(samples: usize, calls: usize, json: bool) -> anyhow::Result<Exit
     }
     Ok(ExitCode::SUCCESS)
 }
+
+pub fn env(task: &str, steps: usize, samples: usize, json: bool) -> anyhow::Result<ExitCode> {
+    let spec = super::headless_cmd::task_spec(task)?;
+    let report = bench::env::run(spec, steps, samples)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print!("{}", report.to_text());
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,6 +1,7 @@
 //! The `ds4d` command line: argument parsing (clap) and the commands, each printing text or JSON.
 
 mod bench_cmd;
+mod headless_cmd;
 mod model_cmd;
 mod teleop_cmd;
 
@@ -31,6 +32,31 @@ pub enum Command {
     /// Teleoperation input: settings, frame check, live monitor of a master backend.
     #[command(subcommand)]
     Teleop(TeleopCommand),
+    /// Run whole episodes of a policy without a window; prints the success rate, mean episode
+    /// length and wall time.
+    Headless {
+        /// Task name (lift, stack, pick_place_can, nut_assembly_square, nut_assembly_round, door)
+        /// or a task file.
+        #[arg(long)]
+        task: String,
+        /// Which policy acts: the task's scripted expert.
+        #[arg(long, value_enum, default_value_t = PolicyKind::Scripted)]
+        policy: PolicyKind,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// Seed of the first episode; episode k uses seed + k.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// Policies `ds4d headless` can run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PolicyKind {
+    /// The waypoint expert of the task (policy::scripted).
+    Scripted,
 }
 
 /// Where the teleoperation settings come from (shared by the `teleop` commands).
@@ -135,6 +161,21 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Environment steps per second (20 Hz steps: 25 physics substeps with the controllers, no
+    /// rendering) and physics microseconds per 2 ms step, against robosuite on MuJoCo.
+    Env {
+        /// Task name or file.
+        #[arg(long)]
+        task: String,
+        /// Control steps per timed sample (the scripted expert acts, episodes restart as needed).
+        #[arg(long, default_value_t = 200)]
+        steps: usize,
+        /// Number of timed samples.
+        #[arg(long, default_value_t = 7)]
+        samples: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Runs a parsed command; errors are printed by the caller.
@@ -154,6 +195,19 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calls,
             json,
         }) => bench_cmd::dynamics(samples, calls, json),
+        Command::Bench(BenchCommand::Env {
+            task,
+            steps,
+            samples,
+            json,
+        }) => bench_cmd::env(&task, steps, samples, json),
+        Command::Headless {
+            task,
+            policy: PolicyKind::Scripted,
+            episodes,
+            seed,
+            json,
+        } => headless_cmd::run(&task, episodes, seed, json),
         Command::Teleop(TeleopCommand::Config { settings, json }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::show_config(&config, json)

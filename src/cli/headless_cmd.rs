@@ -1,0 +1,73 @@
+//! `ds4d headless`: episodes of a policy without a window, with their success rate.
+
+use std::process::ExitCode;
+
+use anyhow::{Context, bail};
+
+use crate::env::{Env, EnvConfig};
+use crate::policy::episodes::run_batch;
+use crate::policy::{Plan, ScriptedExpert};
+use crate::tasks::{TaskSpec, builtin_tasks, load_builtin, load_task};
+
+/// A builtin task by name, or a task file by path.
+pub fn task_spec(task: &str) -> anyhow::Result<TaskSpec> {
+    if builtin_tasks().iter().any(|t| t.name == task) {
+        return load_builtin(task).with_context(|| format!("builtin task {task}"));
+    }
+    let path = std::path::Path::new(task);
+    if path.exists() {
+        return Ok(load_task(path)?);
+    }
+    let names: Vec<_> = builtin_tasks().iter().map(|t| t.name).collect();
+    bail!(
+        "no task '{task}': not a file, and the builtin tasks are {}",
+        names.join(", ")
+    )
+}
+
+pub fn run(task: &str, episodes: usize, seed: u64, json: bool) -> anyhow::Result<ExitCode> {
+    let spec = task_spec(task)?;
+    let plan = Plan::for_task(&spec.name)
+        .with_context(|| format!("task '{}' has no scripted expert (there are experts for lift, stack, pick_place_can, nut_assembly_square, nut_assembly_round)", spec.name))?;
+    let name = spec.name.clone();
+    let mut env = Env::new(spec, EnvConfig::default(), seed)?;
+    let mut expert = ScriptedExpert::new(plan);
+    let (results, wall_secs) = run_batch(&mut env, &mut expert, seed, episodes)?;
+    let successes = results.iter().filter(|r| r.success).count();
+    let rate = successes as f64 / episodes.max(1) as f64;
+    let total_steps: usize = results.iter().map(|r| r.steps).sum();
+    let mean_steps = total_steps as f64 / episodes.max(1) as f64;
+    let divergences: usize = results.iter().map(|r| r.divergences).sum();
+    let failed: Vec<u64> = results
+        .iter()
+        .filter(|r| !r.success)
+        .map(|r| r.seed)
+        .collect();
+    if json {
+        let out = serde_json::json!({
+            "task": name, "policy": "scripted", "episodes": episodes, "first_seed": seed,
+            "successes": successes, "success_rate": rate, "mean_episode_steps": mean_steps,
+            "wall_secs": wall_secs, "env_steps_per_sec": total_steps as f64 / wall_secs.max(1e-9),
+            "divergences": divergences, "failed_seeds": failed, "episodes_detail": results,
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{name}: scripted expert, {episodes} episodes from seed {seed}");
+        println!("success rate {:.1}% ({successes}/{episodes})", 100.0 * rate);
+        println!(
+            "mean episode length {mean_steps:.1} control steps ({:.2} s simulated)",
+            mean_steps / 20.0
+        );
+        println!(
+            "wall time {wall_secs:.2} s ({:.0} env steps/s)",
+            total_steps as f64 / wall_secs.max(1e-9)
+        );
+        if divergences > 0 {
+            println!("simulation divergences: {divergences} (each ended its episode as a failure)");
+        }
+        if !failed.is_empty() {
+            println!("failed seeds: {failed:?}");
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}

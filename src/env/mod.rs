@@ -1,0 +1,451 @@
+//! The environment: one task in a simulated world, stepped at the policy rate (20 Hz, 25 physics
+//! substeps of 2 ms with the operational-space and finger controllers at every substep), with
+//! robosuite's actions (normalised delta or absolute pose), robomimic's observations, rewards,
+//! success, the full state as a flat vector, and recovery from a diverged simulation.
+
+mod build;
+mod observation;
+
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
+use crate::control::{
+    ARM_DOF, GripperConfig, GripperController, OperationalSpaceController, OscConfig,
+    PANDA_REST_POSTURE,
+};
+use crate::model::Model;
+use crate::sim::{BodyId as SimBody, SimConfig, SimError, World};
+use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle};
+use crate::tasks::{BodyId, JointId, TaskSpec};
+use crate::tasks::{Layout, sample_layout};
+use crate::tasks::{RewardShaping, SuccessTracker, TaskScene};
+
+pub use build::SceneHandles;
+pub use observation::{LOW_DIM_KEYS, Observations};
+
+/// Control rate and substeps (robosuite: control_freq 20, timestep 0.002).
+pub const CONTROL_RATE_HZ: f64 = 20.0;
+pub const SUBSTEPS_PER_CONTROL_STEP: usize = 25;
+
+/// What an action asks for.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Action {
+    /// robosuite's normalised delta: dx, dy, dz (x 0.05 m), axis-angle (x 0.5 rad), gripper
+    /// (-1 open .. +1 closed); each clipped to [-1, 1].
+    Delta([f64; 7]),
+    /// The gripper frame's goal placement in the world, and the gripper command (-1 .. +1).
+    Absolute {
+        world_from_gripper_goal: Se3,
+        gripper: f64,
+    },
+}
+
+#[derive(Clone, Debug)]
+pub struct EnvConfig {
+    pub osc: OscConfig,
+    pub gripper: GripperConfig,
+    pub sim: SimConfig,
+    /// Standard deviation of the start posture's gaussian noise, rad (robosuite: 0.02).
+    pub joint_noise_rad: f64,
+    pub reward_shaping: RewardShaping,
+    pub reward_scale: f64,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        // two solver iterations per 2 ms step: 34 us instead of 57 us per physics step, at the
+        // price of a 0.03 mm stand-off in a 20 N pinch (the sim's measured trade-off)
+        let sim = SimConfig {
+            solver_iterations: 2,
+            ..SimConfig::default()
+        };
+        let model = Model::panda_full9();
+        let armature = sim.armature_for(&model);
+        let osc = OscConfig {
+            joint_armature: armature[..ARM_DOF].to_vec(),
+            ..OscConfig::default()
+        };
+        Self {
+            osc,
+            gripper: GripperConfig::default(),
+            sim,
+            joint_noise_rad: 0.02,
+            reward_shaping: RewardShaping::Shaped,
+            reward_scale: 1.0,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum EnvError {
+    #[error("simulation: {0}")]
+    Sim(#[from] SimError),
+    #[error("placement: {0}")]
+    Placement(String),
+    #[error("controller: {0}")]
+    Control(#[from] crate::control::ControlError),
+    #[error("invalid action: {0}")]
+    InvalidAction(String),
+    #[error("the state vector has {got} values, this task's world has {expected}")]
+    StateLength { got: usize, expected: usize },
+}
+
+/// What a step produced.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct StepInfo {
+    pub reward: f64,
+    /// The success check holds now.
+    pub success: bool,
+    /// The success check has held for the task's `success_hold_steps` in a row.
+    pub success_held: bool,
+    /// The horizon was reached.
+    pub horizon_reached: bool,
+    /// The simulation diverged during this step; the episode was reset to its seed.
+    pub diverged: bool,
+}
+
+/// One task's environment.
+pub struct Env {
+    spec: TaskSpec,
+    config: EnvConfig,
+    model: Model,
+    world: World,
+    handles: SceneHandles,
+    layout: Layout,
+    osc: OperationalSpaceController,
+    gripper: GripperController,
+    success: SuccessTracker,
+    seed: u64,
+    steps: usize,
+    /// Target finger opening, m.
+    gripper_width_m: f64,
+    last_action_abs: [f64; 7],
+    efforts: Vec<f64>,
+    obs: Observations,
+    /// Divergences seen since this env was made (each one reset the episode).
+    pub divergences: usize,
+}
+
+impl std::fmt::Debug for Env {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Env")
+            .field("task", &self.spec.name)
+            .field("seed", &self.seed)
+            .field("steps", &self.steps)
+            .finish_non_exhaustive()
+    }
+}
+
+/// Keeps the start-posture noise independent of the placement draws of the same seed.
+const START_NOISE_STREAM: u64 = 0x5eed_0f9a_1d00_0001;
+
+/// The start posture for a seed: robosuite's joints plus gaussian noise, fingers open.
+fn start_configuration(seed: u64, noise_rad: f64) -> Vec<f64> {
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ START_NOISE_STREAM);
+    let normal = Normal::new(0.0, noise_rad.max(0.0))
+        .unwrap_or_else(|_| Normal::new(0.0, 0.0).expect("zero std is valid"));
+    let mut q: Vec<f64> = PANDA_REST_POSTURE
+        .iter()
+        .map(|q| q + normal.sample(&mut rng))
+        .collect();
+    q.extend([0.04, 0.04]);
+    q
+}
+
+impl Env {
+    pub fn new(spec: TaskSpec, config: EnvConfig, seed: u64) -> Result<Env, EnvError> {
+        let model = Model::panda_full9();
+        let layout = sample_layout(&spec, seed).map_err(|e| EnvError::Placement(e.to_string()))?;
+        let (world, handles) = build::build_world(&model, &config.sim, &spec, &layout)?;
+        let mut osc = OperationalSpaceController::new(model.clone(), config.osc.clone())?;
+        osc.set_world_from_base(spec.robot.world_from_base)?;
+        let gripper = GripperController::new(config.gripper.clone());
+        let success = SuccessTracker::new(&spec);
+        let obs = Observations::new(&spec);
+        let mut env = Env {
+            spec,
+            config,
+            model,
+            world,
+            handles,
+            layout,
+            osc,
+            gripper,
+            success,
+            seed,
+            steps: 0,
+            gripper_width_m: 0.08,
+            last_action_abs: [0.0; 7],
+            efforts: vec![0.0; 9],
+            obs,
+            divergences: 0,
+        };
+        env.reset(seed)?;
+        Ok(env)
+    }
+
+    /// Starts a new episode: objects placed for `seed`, the robot at its noisy start posture.
+    pub fn reset(&mut self, seed: u64) -> Result<(), EnvError> {
+        if seed != self.seed || self.steps > 0 || self.world.divergence().is_some() {
+            self.layout =
+                sample_layout(&self.spec, seed).map_err(|e| EnvError::Placement(e.to_string()))?;
+            let (world, handles) =
+                build::build_world(&self.model, &self.config.sim, &self.spec, &self.layout)?;
+            self.world = world;
+            self.handles = handles;
+        }
+        self.seed = seed;
+        let q = start_configuration(seed, self.config.joint_noise_rad);
+        self.world.set_robot_state(&q, &[0.0; 9])?;
+        self.osc.clear_goal();
+        self.gripper_width_m = self.config.gripper.max_width_m;
+        self.success.reset();
+        self.steps = 0;
+        let world_from_ee = self.osc.ee_pose(&q)?;
+        self.last_action_abs = absolute_action(&world_from_ee, -1.0);
+        self.obs.update(&self.world, &self.spec, &self.handles)?;
+        Ok(())
+    }
+
+    pub fn spec(&self) -> &TaskSpec {
+        &self.spec
+    }
+
+    pub fn seed(&self) -> u64 {
+        self.seed
+    }
+
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn observations(&self) -> &Observations {
+        &self.obs
+    }
+
+    /// The gripper frame (the controlled TCP) in the world.
+    pub fn world_from_gripper(&self) -> Se3 {
+        self.obs.world_from_gripper
+    }
+
+    /// The last action as an absolute pose: goal position (3), goal axis-angle (3), gripper.
+    pub fn last_action_abs(&self) -> [f64; 7] {
+        self.last_action_abs
+    }
+
+    /// The normalised delta action that commands `world_from_gripper_goal` from the current
+    /// pose (clipped to [-1, 1]: a goal further than one step away is approached step by step).
+    pub fn delta_action_toward(&self, world_from_gripper_goal: &Se3, gripper: f64) -> [f64; 7] {
+        let current = self.obs.world_from_gripper;
+        let c = &self.config.osc;
+        let dp =
+            (world_from_gripper_goal.translation - current.translation) / c.max_delta_position_m;
+        let dr = matrix_to_axis_angle(
+            &(world_from_gripper_goal.rotation * current.rotation.transpose()),
+        ) / c.max_delta_rotation_rad;
+        let clip = |x: f64| x.clamp(-1.0, 1.0);
+        [
+            clip(dp.x),
+            clip(dp.y),
+            clip(dp.z),
+            clip(dr.x),
+            clip(dr.y),
+            clip(dr.z),
+            clip(gripper),
+        ]
+    }
+
+    /// One control step: the action sets the goal, then 25 physics substeps with the
+    /// controllers recomputing torques at each. A diverged simulation resets the episode.
+    pub fn step(&mut self, action: &Action) -> Result<StepInfo, EnvError> {
+        let q = self.world.robot_q().to_vec();
+        let gripper_command = match *action {
+            Action::Delta(a) => {
+                if a.iter().any(|x| !x.is_finite()) {
+                    return Err(EnvError::InvalidAction("delta action is not finite".into()));
+                }
+                let goal = self
+                    .osc
+                    .set_goal_from_delta_action(&q, &[a[0], a[1], a[2], a[3], a[4], a[5]])?;
+                self.last_action_abs = absolute_action(&goal, a[6]);
+                a[6]
+            }
+            Action::Absolute {
+                world_from_gripper_goal,
+                gripper,
+            } => {
+                if !gripper.is_finite() {
+                    return Err(EnvError::InvalidAction(
+                        "gripper command is not finite".into(),
+                    ));
+                }
+                self.osc
+                    .set_goal(world_from_gripper_goal)
+                    .map_err(|e| EnvError::InvalidAction(e.to_string()))?;
+                self.last_action_abs = absolute_action(&world_from_gripper_goal, gripper);
+                gripper
+            }
+        };
+        self.gripper_width_m = self.gripper.width_from_action(gripper_command);
+        let mut diverged = false;
+        for _ in 0..SUBSTEPS_PER_CONTROL_STEP {
+            if let Err(error) = self.substep() {
+                tracing::warn!(task = %self.spec.name, seed = self.seed, step = self.steps, %error, "simulation diverged; resetting the episode");
+                diverged = true;
+                break;
+            }
+        }
+        if diverged {
+            self.divergences += 1;
+            let seed = self.seed;
+            self.steps = 1;
+            self.reset(seed)?;
+            return Ok(StepInfo {
+                reward: 0.0,
+                success: false,
+                success_held: false,
+                horizon_reached: false,
+                diverged: true,
+            });
+        }
+        self.steps += 1;
+        self.obs.update(&self.world, &self.spec, &self.handles)?;
+        let scene = self.scene();
+        let success = self.spec.is_success(&scene);
+        let reward = self
+            .spec
+            .reward(&scene, self.config.reward_shaping, self.config.reward_scale);
+        let success_held = self.success.update(success);
+        Ok(StepInfo {
+            reward,
+            success,
+            success_held,
+            horizon_reached: self.steps >= self.spec.horizon_steps as usize,
+            diverged: false,
+        })
+    }
+
+    fn substep(&mut self) -> Result<(), EnvError> {
+        let q = self.world.robot_q();
+        let qd = self.world.robot_qd();
+        let torques = *self.osc.compute_torques(q, qd)?;
+        let fingers = self
+            .gripper
+            .finger_forces(self.gripper_width_m, [q[7], q[8]]);
+        self.efforts[..ARM_DOF].copy_from_slice(&torques);
+        self.efforts[7] = fingers[0];
+        self.efforts[8] = fingers[1];
+        self.world.set_joint_efforts(&self.efforts)?;
+        self.world.step()?;
+        Ok(())
+    }
+
+    /// The full state (the world's physics state) as a flat vector.
+    pub fn state(&self) -> Vec<f64> {
+        self.world.state()
+    }
+
+    /// Restores a state from `state()` of this task and seed exactly.
+    pub fn set_state(&mut self, state: &[f64]) -> Result<(), EnvError> {
+        let expected = self.world.state_len();
+        if state.len() != expected {
+            return Err(EnvError::StateLength {
+                got: state.len(),
+                expected,
+            });
+        }
+        self.world.set_state(state)?;
+        self.osc.clear_goal();
+        self.obs.update(&self.world, &self.spec, &self.handles)?;
+        Ok(())
+    }
+
+    /// The task's view of the world (success, reward, `object` observation).
+    pub fn scene(&self) -> EnvScene<'_> {
+        EnvScene {
+            world: &self.world,
+            handles: &self.handles,
+            world_from_gripper: self.obs.world_from_gripper,
+        }
+    }
+
+    pub fn is_success(&self) -> bool {
+        self.spec.is_success(&self.scene())
+    }
+}
+
+fn absolute_action(world_from_gripper: &Se3, gripper: f64) -> [f64; 7] {
+    let p = world_from_gripper.translation;
+    let r = matrix_to_axis_angle(&world_from_gripper.rotation);
+    [p.x, p.y, p.z, r.x, r.y, r.z, gripper.clamp(-1.0, 1.0)]
+}
+
+/// The goal pose an absolute action vector (`actions_abs` row) commands.
+pub fn pose_from_absolute_action(action_abs: &[f64; 7]) -> Se3 {
+    let r = nalgebra::Vector3::new(action_abs[3], action_abs[4], action_abs[5]);
+    Se3::new(
+        axis_angle_to_matrix(&r),
+        nalgebra::Vector3::new(action_abs[0], action_abs[1], action_abs[2]),
+    )
+}
+
+/// `TaskScene` over a world: index lookups into the handles built with it.
+#[derive(Debug)]
+pub struct EnvScene<'a> {
+    world: &'a World,
+    handles: &'a SceneHandles,
+    world_from_gripper: Se3,
+}
+
+const LEFT_FINGER_BODY: usize = 8;
+const RIGHT_FINGER_BODY: usize = 9;
+
+impl TaskScene for EnvScene<'_> {
+    fn world_from_body(&self, body: BodyId) -> Se3 {
+        let handle = self.handles.bodies[body.0];
+        let world_from_frame = self.world.object_pose(handle).unwrap_or_default();
+        world_from_frame * self.handles.joint_frame_from_link[body.0]
+    }
+
+    fn world_from_gripper(&self) -> Se3 {
+        self.world_from_gripper
+    }
+
+    fn in_contact(&self, a: BodyId, b: BodyId) -> bool {
+        let (a, b) = (
+            SimBody::Object(self.handles.bodies[a.0]),
+            SimBody::Object(self.handles.bodies[b.0]),
+        );
+        self.world.in_contact(a, b).unwrap_or(false)
+    }
+
+    fn is_grasped(&self, body: BodyId) -> bool {
+        let object = SimBody::Object(self.handles.bodies[body.0]);
+        let left = self
+            .world
+            .in_contact(SimBody::Robot(LEFT_FINGER_BODY), object)
+            .unwrap_or(false);
+        let right = self
+            .world
+            .in_contact(SimBody::Robot(RIGHT_FINGER_BODY), object)
+            .unwrap_or(false);
+        left && right
+    }
+
+    fn joint_position_rad(&self, joint: JointId) -> f64 {
+        let (handle, index) = self.handles.joints[joint.0];
+        self.world
+            .articulated_q(handle)
+            .ok()
+            .and_then(|q| q.get(index).copied())
+            .unwrap_or(0.0)
+    }
+}

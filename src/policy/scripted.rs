@@ -1,0 +1,535 @@
+//! Scripted experts: a waypoint plan per task, driven only through the environment's delta
+//! actions (they read object poses the way a state-based policy would). They prove each task
+//! solvable in our physics and give a reproducible baseline for recording.
+
+use nalgebra::{Matrix3, Vector3};
+
+use crate::env::{Action, Env};
+use crate::spatial::{Se3, rotation_about_axis};
+use crate::tasks::BodyId;
+
+/// Which plan a task needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Plan {
+    /// Grasp `object` and lift it.
+    Lift,
+    /// Grasp cubeA and put it on cubeB.
+    Stack,
+    /// Grasp the can and drop it in the target compartment.
+    PickPlace,
+    /// Grasp the nut's handle and lower it over the peg.
+    NutAssembly,
+}
+
+impl Plan {
+    pub fn for_task(task: &str) -> Option<Plan> {
+        Some(match task {
+            "lift" => Plan::Lift,
+            "stack" => Plan::Stack,
+            "pick_place_can" => Plan::PickPlace,
+            "nut_assembly_square" | "nut_assembly_round" => Plan::NutAssembly,
+            // the door (turn the latch handle, then pull along the hinge arc) has no expert yet
+            _ => return None,
+        })
+    }
+}
+
+/// Gripper pointing straight down, fingers opening along world axis (cos yaw, sin yaw, 0) rotated
+/// by 90 degrees: the TCP's x axis at `yaw`, z axis down.
+fn downward(yaw: f64) -> Matrix3<f64> {
+    rotation_about_axis(&Vector3::z(), yaw) * Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0))
+}
+
+/// Yaw of a downward-pointing gripper frame (its x axis in the world's xy plane).
+fn yaw_of(rotation: &Matrix3<f64>) -> f64 {
+    rotation[(1, 0)].atan2(rotation[(0, 0)])
+}
+
+/// Of `yaw + k * period`, the one closest to `current`.
+fn nearest_yaw(yaw: f64, period: f64, current: f64) -> f64 {
+    let k = ((current - yaw) / period).round();
+    yaw + k * period
+}
+
+fn object_yaw(world_from_object: &Se3) -> f64 {
+    yaw_of(&world_from_object.rotation)
+}
+
+/// A scripted expert for one episode. `act` is called once per control step.
+#[derive(Clone, Debug)]
+pub struct ScriptedExpert {
+    plan: Plan,
+    phase: usize,
+    phase_steps: usize,
+    /// Gripper yaw chosen at grasp time, kept through transport.
+    yaw: f64,
+    /// Gripper command while open: wide enough for the object plus a margin, no wider, so the
+    /// open fingers do not land on a neighbouring object.
+    open_command: f64,
+    /// Largest normalised step while moving (1 = 5 cm per control step).
+    speed: f64,
+    /// Gripper yaw with the last wrist joint at the middle of its range (set on the first act).
+    wrist_center_yaw: f64,
+    /// Nut: the gripper yaw to carry the nut at (handle turned toward the robot).
+    carry_yaw: f64,
+    /// Nut: times the nut caught on the peg top and was lifted to try again.
+    retries: usize,
+}
+
+/// Step limits so a stuck phase never hangs the expert.
+const MAX_PHASE_STEPS: usize = 150;
+
+impl ScriptedExpert {
+    pub fn new(plan: Plan) -> Self {
+        Self {
+            plan,
+            phase: 0,
+            phase_steps: 0,
+            yaw: 0.0,
+            open_command: -1.0,
+            speed: 0.5,
+            wrist_center_yaw: f64::NAN,
+            carry_yaw: 0.0,
+            retries: 0,
+        }
+    }
+
+    pub fn plan(&self) -> Plan {
+        self.plan
+    }
+
+    pub fn reset(&mut self) {
+        *self = Self::new(self.plan);
+    }
+
+    pub fn phase(&self) -> usize {
+        self.phase
+    }
+
+    fn advance(&mut self) {
+        self.phase += 1;
+        self.phase_steps = 0;
+    }
+
+    /// The next action for `env`.
+    pub fn act(&mut self, env: &Env) -> Action {
+        if self.wrist_center_yaw.is_nan() {
+            self.wrist_center_yaw = wrist_center_yaw(env);
+        }
+        self.phase_steps += 1;
+        if self.phase_steps > MAX_PHASE_STEPS {
+            self.advance();
+        }
+        // full speed while travelling, half speed for the approach and grasp (phases 0-2)
+        self.speed = if self.phase <= 2 { 0.5 } else { 1.0 };
+        if self.plan == Plan::NutAssembly && self.phase == 5 {
+            self.speed = 0.3;
+        }
+        let (goal, gripper) = match self.plan {
+            Plan::Lift => self.lift(env),
+            Plan::Stack => self.stack(env),
+            Plan::PickPlace => self.pick_place(env),
+            Plan::NutAssembly => self.nut(env),
+        };
+        Action::Delta(toward(env, &goal, gripper, self.speed))
+    }
+
+    /// Opens to `width_m` (clamped to the gripper's range) instead of fully.
+    fn set_open_width(&mut self, width_m: f64) {
+        self.open_command = (1.0 - 2.0 * width_m / 0.08).clamp(-1.0, 1.0);
+    }
+
+    fn body(env: &Env, name: &str) -> Option<BodyId> {
+        env.spec().body_id(name)
+    }
+
+    fn pose(env: &Env, name: &str) -> Se3 {
+        Self::body(env, name)
+            .map(|b| env.spec().world_from_body(&env.scene(), b))
+            .unwrap_or_default()
+    }
+
+    /// Shared grasp sequence: hover above `target` at the chosen yaw, descend, close.
+    /// Returns the goal and gripper command while the sequence runs; `None` once it is done.
+    fn grasp_phases(
+        &mut self,
+        env: &Env,
+        grasp_point: Vector3<f64>,
+        yaw: f64,
+        hover_m: f64,
+    ) -> Option<(Se3, f64)> {
+        self.grasp_phases_with(
+            env,
+            grasp_point,
+            yaw,
+            std::f64::consts::FRAC_PI_2,
+            self.wrist_center_yaw,
+            hover_m,
+        )
+    }
+
+    /// `grasp_phases` with the grasp yaw chosen among `yaw + k * period` nearest `preferred_yaw`.
+    fn grasp_phases_with(
+        &mut self,
+        env: &Env,
+        grasp_point: Vector3<f64>,
+        yaw: f64,
+        period: f64,
+        preferred_yaw: f64,
+        hover_m: f64,
+    ) -> Option<(Se3, f64)> {
+        let current = env.world_from_gripper();
+        let open = self.open_command;
+        match self.phase {
+            0 => {
+                if self.phase_steps == 1 {
+                    self.yaw = nearest_yaw(yaw, period, preferred_yaw);
+                }
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    grasp_point + Vector3::new(0.0, 0.0, hover_m),
+                );
+                if reached(&current, &goal, 0.01, 0.05) {
+                    self.advance();
+                }
+                Some((goal, open))
+            }
+            1 => {
+                let goal = Se3::new(downward(self.yaw), grasp_point);
+                if reached(&current, &goal, 0.004, 0.05) {
+                    self.advance();
+                }
+                Some((goal, open))
+            }
+            2 => {
+                let goal = Se3::new(downward(self.yaw), grasp_point);
+                if self.phase_steps >= 8 {
+                    self.advance();
+                }
+                Some((goal, 1.0))
+            }
+            _ => None,
+        }
+    }
+
+    fn lift(&mut self, env: &Env) -> (Se3, f64) {
+        let cube = Self::pose(env, "cube");
+        self.set_open_width(0.07);
+        if let Some(step) = self.grasp_phases(env, cube.translation, object_yaw(&cube), 0.08) {
+            return step;
+        }
+        let current = env.world_from_gripper();
+        (
+            Se3::new(
+                downward(self.yaw),
+                Vector3::new(current.translation.x, current.translation.y, 1.0),
+            ),
+            1.0,
+        )
+    }
+
+    fn stack(&mut self, env: &Env) -> (Se3, f64) {
+        let a = Self::pose(env, "cubeA");
+        let b = Self::pose(env, "cubeB");
+        self.set_open_width(0.065);
+        // the fingers open along the gripper's y axis: keep that axis across the line to cubeB,
+        // so an open finger cannot land on it
+        let to_b = b.translation - a.translation;
+        let across_b = to_b.y.atan2(to_b.x);
+        let yaw_a = object_yaw(&a);
+        let face_yaw = (0..4)
+            .map(|k| yaw_a + k as f64 * std::f64::consts::FRAC_PI_2)
+            .max_by(|y1, y2| {
+                let along = |y: f64| (y - across_b).cos().abs();
+                along(*y1).total_cmp(&along(*y2))
+            })
+            .unwrap_or(yaw_a);
+        if let Some(step) = self.grasp_phases(env, a.translation, face_yaw, 0.08) {
+            return step;
+        }
+        let current = env.world_from_gripper();
+        let b_top = b.translation.z + 0.025;
+        let offset = current.translation - a.translation;
+        match self.phase {
+            3 => {
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(current.translation.x, current.translation.y, b_top + 0.08),
+                );
+                if current.translation.z > b_top + 0.06 {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            4 => {
+                let over_b = Vector3::new(
+                    b.translation.x + offset.x,
+                    b.translation.y + offset.y,
+                    b_top + 0.08,
+                );
+                let goal = Se3::new(downward(self.yaw), over_b);
+                if reached(&current, &goal, 0.006, 0.05) {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            5 => {
+                let down = Vector3::new(
+                    b.translation.x + offset.x,
+                    b.translation.y + offset.y,
+                    b_top + 0.02 + offset.z + 0.004,
+                );
+                let goal = Se3::new(downward(self.yaw), down);
+                if reached(&current, &goal, 0.004, 0.05) {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            6 => {
+                if self.phase_steps >= 6 {
+                    self.advance();
+                }
+                (Se3::new(downward(self.yaw), current.translation), -1.0)
+            }
+            _ => (
+                Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(current.translation.x, current.translation.y, b_top + 0.15),
+                ),
+                -1.0,
+            ),
+        }
+    }
+
+    fn pick_place(&mut self, env: &Env) -> (Se3, f64) {
+        let can = Self::pose(env, "can");
+        self.set_open_width(0.08);
+        // the can's origin is 0.06 above its bottom; grip 3 cm below its top (0.04 above the origin)
+        let grasp = can.translation + Vector3::new(0.0, 0.0, 0.01);
+        if let Some(step) =
+            self.grasp_phases(env, grasp, yaw_of(&env.world_from_gripper().rotation), 0.1)
+        {
+            return step;
+        }
+        let current = env.world_from_gripper();
+        let target_xy = Vector3::new(0.1975, 0.4025, 0.0);
+        let carry_z = 1.02;
+        match self.phase {
+            3 => {
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(current.translation.x, current.translation.y, carry_z),
+                );
+                if current.translation.z > carry_z - 0.02 {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            4 => {
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(target_xy.x, target_xy.y, carry_z),
+                );
+                if reached(&current, &goal, 0.01, 0.05) {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            5 => {
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(target_xy.x, target_xy.y, 0.93),
+                );
+                if reached(&current, &goal, 0.01, 0.05) {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            6 => {
+                if self.phase_steps >= 6 {
+                    self.advance();
+                }
+                (Se3::new(downward(self.yaw), current.translation), -1.0)
+            }
+            _ => (
+                Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(target_xy.x, target_xy.y, 1.05),
+                ),
+                -1.0,
+            ),
+        }
+    }
+
+    fn nut(&mut self, env: &Env) -> (Se3, f64) {
+        let square = env.spec().object("square_nut").is_some();
+        let (nut_name, peg_name, handle_m) = if square {
+            ("square_nut", "peg_square", 0.054)
+        } else {
+            ("round_nut", "peg_round", 0.06)
+        };
+        let nut = Self::pose(env, nut_name);
+        let handle = nut.transform_point(&Vector3::new(handle_m, 0.0, 0.0));
+        self.set_open_width(0.065);
+        // the pegs are near the edge of the arm's reach: the nut is carried with its handle
+        // turned toward the robot, so the gripper stays on the near side of the peg. The grasp
+        // yaw (fingers across the handle, either way round) is the one that needs the least
+        // wrist travel for the grasp and the turn together.
+        if self.phase == 0 && self.phase_steps <= 1 {
+            let handle_angle = object_yaw(&nut);
+            let turn = if handle_angle.cos() > -0.2 {
+                let target = if handle_angle.sin() >= 0.0 {
+                    1.85
+                } else {
+                    -1.85
+                };
+                wrap_angle(target - handle_angle)
+            } else {
+                0.0
+            };
+            let grasp_yaw = nearest_yaw(
+                handle_angle,
+                std::f64::consts::PI,
+                self.wrist_center_yaw - 0.5 * turn,
+            );
+            self.carry_yaw = grasp_yaw + turn;
+        }
+        if let Some(step) = self.grasp_phases_with(
+            env,
+            handle + Vector3::new(0.0, 0.0, 0.004),
+            object_yaw(&nut),
+            std::f64::consts::PI,
+            self.carry_yaw - 0.0,
+            0.08,
+        ) {
+            return step;
+        }
+        let current = env.world_from_gripper();
+        let peg = env
+            .spec()
+            .fixture(peg_name)
+            .map(|f| f.world_from_fixture.translation)
+            .unwrap_or_default();
+        // the gripper's offset from the nut's centre now (the nut may have turned in the grasp)
+        let offset = current.translation - nut.translation;
+        let carry_z = 1.0;
+        let over_peg = Vector3::new(peg.x + offset.x, peg.y + offset.y, carry_z);
+        match self.phase {
+            3 => {
+                let goal = Se3::new(
+                    downward(self.yaw),
+                    Vector3::new(current.translation.x, current.translation.y, carry_z),
+                );
+                if current.translation.z > carry_z - 0.02 {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            4 => {
+                // turn while travelling; the target follows the nut's handle offset
+                let goal = Se3::new(downward(self.carry_yaw), over_peg);
+                if reached(&current, &goal, 0.004, 0.04) {
+                    self.advance();
+                }
+                (goal, 1.0)
+            }
+            5 => {
+                // lower the nut, still held and centred, until the peg is 3 cm into its hole
+                // (6.8 mm clearance per side for the square nut, 11 mm for the round one); a nut
+                // that catches on the peg top is lifted, re-centred and lowered again
+                let peg_top_z = peg.z + 0.1;
+                let nut_z_release = peg_top_z - 0.03;
+                let goal_z = current.translation.z + (nut_z_release - 0.01 - nut.translation.z);
+                let goal = Se3::new(
+                    downward(self.carry_yaw),
+                    Vector3::new(over_peg.x, over_peg.y, goal_z),
+                );
+                if nut.translation.z < nut_z_release + 0.005 {
+                    self.advance();
+                } else if self.phase_steps > 40
+                    && nut.translation.z > peg_top_z - 0.005
+                    && self.retries < 3
+                {
+                    self.retries += 1;
+                    self.phase = 4;
+                    self.phase_steps = 0;
+                }
+                (goal, 1.0)
+            }
+            6 => {
+                if self.phase_steps >= 6 {
+                    self.advance();
+                }
+                (
+                    Se3::new(downward(self.carry_yaw), current.translation),
+                    -1.0,
+                )
+            }
+            _ => (
+                Se3::new(
+                    downward(self.carry_yaw),
+                    Vector3::new(current.translation.x, current.translation.y, 1.0),
+                ),
+                -1.0,
+            ),
+        }
+    }
+}
+
+fn wrap_angle(angle: f64) -> f64 {
+    (angle + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
+}
+
+/// Yaw of the downward gripper at robosuite's start posture with the last wrist joint at 0, the
+/// middle of its range: grasps near this yaw leave the most wrist travel either way.
+fn wrist_center_yaw(env: &Env) -> f64 {
+    let model = crate::model::Model::panda_arm7();
+    let mut data = crate::model::Data::new(&model);
+    let mut q = crate::control::PANDA_REST_POSTURE;
+    q[6] = 0.0;
+    crate::model::algo::frames_forward_kinematics(&model, &mut data, &q);
+    let tcp = model
+        .frame_index("panda_hand_tcp")
+        .map_or(Se3::identity(), |f| data.world_from_frame[f]);
+    yaw_of(&(env.spec().robot.world_from_base * tcp).rotation)
+}
+
+fn reached(
+    current: &Se3,
+    goal: &Se3,
+    position_tolerance_m: f64,
+    rotation_tolerance_rad: f64,
+) -> bool {
+    let dp = (goal.translation - current.translation).norm();
+    let dr = crate::spatial::matrix_to_axis_angle(&(goal.rotation * current.rotation.transpose()))
+        .norm();
+    dp < position_tolerance_m && dr < rotation_tolerance_rad
+}
+
+/// A delta action toward `goal`: proportional (0.6 of the remaining error per step), capped at
+/// `speed` (normalised), so the gripper arrives without overshoot.
+fn toward(env: &Env, goal: &Se3, gripper: f64, speed: f64) -> [f64; 7] {
+    let mut a = env.delta_action_toward(goal, gripper);
+    for x in a.iter_mut().take(6) {
+        *x = (*x * 0.6).clamp(-speed, speed);
+    }
+    a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn yaw_helpers() {
+        assert!((yaw_of(&downward(0.3)) - 0.3).abs() < 1e-12);
+        assert!(
+            (nearest_yaw(0.1, std::f64::consts::FRAC_PI_2, 1.5)
+                - (0.1 + std::f64::consts::FRAC_PI_2))
+                .abs()
+                < 1e-12
+        );
+        let down = downward(0.0);
+        assert!((down * Vector3::z() + Vector3::z()).norm() < 1e-12);
+    }
+}

@@ -1,0 +1,232 @@
+//! The environment in closed loop: scripted experts solve the tasks through delta actions,
+//! observations have robomimic's keys and sizes, the same seed and actions give bit-identical
+//! states, states round-trip exactly, and bad actions are refused without a panic.
+
+use ds4d::env::{Action, Env, EnvConfig, LOW_DIM_KEYS};
+use ds4d::policy::episodes::run_batch;
+use ds4d::policy::{Plan, ScriptedExpert};
+use ds4d::record::ObsValue;
+use ds4d::tasks::load_builtin;
+
+fn env(task: &str) -> Env {
+    Env::new(load_builtin(task).unwrap(), EnvConfig::default(), 0).unwrap()
+}
+
+/// At least `min_successes` of `episodes` consecutive seeds succeed (success held 10 steps).
+fn expert_solves(task: &str, episodes: usize, min_successes: usize) {
+    let mut env = env(task);
+    let mut expert = ScriptedExpert::new(Plan::for_task(task).unwrap());
+    let (results, wall_secs) = run_batch(&mut env, &mut expert, 100, episodes).unwrap();
+    let successes = results.iter().filter(|r| r.success).count();
+    let mean_steps = results.iter().map(|r| r.steps).sum::<usize>() as f64 / episodes as f64;
+    eprintln!(
+        "{task}: {successes}/{episodes} successes, mean {mean_steps:.0} steps, {wall_secs:.1} s"
+    );
+    assert!(
+        successes >= min_successes,
+        "{task}: {successes}/{episodes} successes: {results:?}"
+    );
+    for r in results.iter().filter(|r| r.success) {
+        assert!(
+            r.steps < 1000,
+            "{task}: success must come before the horizon"
+        );
+    }
+}
+
+#[test]
+fn scripted_expert_lifts_the_cube() {
+    expert_solves("lift", 5, 5);
+}
+
+#[test]
+fn scripted_expert_stacks_the_cubes() {
+    expert_solves("stack", 4, 4);
+}
+
+#[test]
+fn scripted_expert_places_the_can_in_its_bin() {
+    expert_solves("pick_place_can", 3, 3);
+}
+
+#[test]
+fn scripted_expert_fits_the_nuts_on_their_pegs() {
+    expert_solves("nut_assembly_round", 4, 3);
+    expert_solves("nut_assembly_square", 4, 2);
+}
+
+#[test]
+fn observations_have_robomimics_keys_and_sizes() {
+    for (task, object_size) in [
+        ("lift", 10),
+        ("pick_place_can", 14),
+        ("nut_assembly_square", 14),
+        ("stack", 23),
+        ("door", 14),
+    ] {
+        let env = env(task);
+        let obs = env.observations().to_map();
+        let keys: Vec<&str> = obs.keys().map(String::as_str).collect();
+        for key in LOW_DIM_KEYS {
+            assert!(keys.contains(&key), "{task}: {key} missing");
+        }
+        let size = |key: &str| match &obs[key] {
+            ObsValue::LowDim(v) => v.len(),
+            ObsValue::Image { .. } => 0,
+        };
+        assert_eq!(size("object"), object_size, "{task}");
+        assert_eq!(size("robot0_eef_pos"), 3);
+        assert_eq!(size("robot0_eef_quat"), 4);
+        assert_eq!(size("robot0_joint_pos"), 7);
+        assert_eq!(size("robot0_gripper_qpos"), 2);
+        // robosuite's finger convention: open is about [0.04, -0.04]
+        let ObsValue::LowDim(fingers) = &obs["robot0_gripper_qpos"] else {
+            unreachable!()
+        };
+        assert!(
+            (fingers[0] - 0.04).abs() < 1e-6 && (fingers[1] + 0.04).abs() < 1e-6,
+            "{fingers:?}"
+        );
+        // the gripper starts above the table, pointing down
+        let ObsValue::LowDim(eef) = &obs["robot0_eef_pos"] else {
+            unreachable!()
+        };
+        assert!(eef[2] > 0.9 && eef[2] < 1.1, "{task}: eef z {}", eef[2]);
+        let down = env.world_from_gripper().rotation.column(2).into_owned();
+        assert!(
+            down.z < -0.95,
+            "{task}: the gripper z axis points down: {down:?}"
+        );
+    }
+}
+
+#[test]
+fn same_seed_and_actions_give_bit_identical_states() {
+    let actions: Vec<Action> = (0..30)
+        .map(|k| {
+            let t = k as f64 * 0.2;
+            Action::Delta([
+                0.3 * t.sin(),
+                0.3 * t.cos(),
+                -0.2,
+                0.05,
+                0.0,
+                0.1,
+                if k > 15 { 1.0 } else { -1.0 },
+            ])
+        })
+        .collect();
+    let run = || {
+        let mut env = env("lift");
+        env.reset(7).unwrap();
+        let mut states = vec![env.state()];
+        for a in &actions {
+            env.step(a).unwrap();
+            states.push(env.state());
+        }
+        states
+    };
+    let (first, second) = (run(), run());
+    assert_eq!(first.len(), second.len());
+    for (k, (a, b)) in first.iter().zip(&second).enumerate() {
+        assert!(
+            a.iter().zip(b).all(|(x, y)| x.to_bits() == y.to_bits()),
+            "step {k} differs"
+        );
+    }
+    // different seeds place the cube differently
+    let mut other = env("lift");
+    other.reset(8).unwrap();
+    assert_ne!(other.state(), first[0]);
+}
+
+#[test]
+fn the_state_round_trips_exactly_and_restores_the_observation() {
+    let mut env = env("pick_place_can");
+    env.reset(3).unwrap();
+    for _ in 0..10 {
+        env.step(&Action::Delta([0.2, -0.1, -0.3, 0.0, 0.0, 0.0, -1.0]))
+            .unwrap();
+    }
+    let state = env.state();
+    let eef = env.observations().world_from_gripper.translation;
+    let object = env.observations().object.clone();
+    for _ in 0..10 {
+        env.step(&Action::Delta([-0.5, 0.5, 0.5, 0.0, 0.0, 0.0, 1.0]))
+            .unwrap();
+    }
+    assert!((env.observations().world_from_gripper.translation - eef).norm() > 0.01);
+    env.set_state(&state).unwrap();
+    let restored = env.state();
+    assert!(
+        state
+            .iter()
+            .zip(&restored)
+            .all(|(a, b)| a.to_bits() == b.to_bits())
+    );
+    assert!((env.observations().world_from_gripper.translation - eef).norm() < 1e-12);
+    assert_eq!(env.observations().object, object);
+    assert!(env.set_state(&state[..state.len() - 1]).is_err());
+}
+
+#[test]
+fn bad_actions_are_refused_and_the_episode_goes_on() {
+    let mut env = env("lift");
+    let before = env.state();
+    assert!(
+        env.step(&Action::Delta([f64::NAN, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]))
+            .is_err()
+    );
+    assert!(
+        env.step(&Action::Delta([
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            f64::INFINITY
+        ]))
+        .is_err()
+    );
+    let mut goal = env.world_from_gripper();
+    goal.translation.x = f64::NAN;
+    assert!(
+        env.step(&Action::Absolute {
+            world_from_gripper_goal: goal,
+            gripper: 0.0
+        })
+        .is_err()
+    );
+    assert_eq!(env.state(), before, "a refused action changes nothing");
+    // out-of-range delta actions are clipped like robosuite's, not refused
+    let info = env
+        .step(&Action::Delta([5.0, 0.0, 0.0, 0.0, 0.0, 0.0, -3.0]))
+        .unwrap();
+    assert!(!info.diverged);
+    let moved = env.world_from_gripper().translation.x - before[0];
+    assert!(moved.is_finite());
+}
+
+#[test]
+fn absolute_actions_track_a_world_goal() {
+    let mut env = env("lift");
+    let start = env.world_from_gripper();
+    let mut goal = start;
+    goal.translation += ds4d::spatial::Vector3::new(0.05, -0.04, -0.06);
+    for _ in 0..40 {
+        env.step(&Action::Absolute {
+            world_from_gripper_goal: goal,
+            gripper: -1.0,
+        })
+        .unwrap();
+    }
+    let error = (env.world_from_gripper().translation - goal.translation).norm();
+    assert!(error < 0.003, "absolute goal tracked to {error} m");
+    assert!(
+        env.last_action_abs()[..3]
+            .iter()
+            .zip(goal.translation.iter())
+            .all(|(a, b)| (a - b).abs() < 1e-12)
+    );
+}
