@@ -129,7 +129,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     assert!((500.0..1100.0).contains(&rate), "rate {rate} Hz");
     // how many poses were applied by the first physics step after they arrived is printed
     // above, not asserted: it depends on how punctually this machine runs the 2 ms
-    // loop; the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
+    // loop (the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
     assert_eq!(stats.logged_samples, counters.poses_accepted);
     let status = teleop.status(Instant::now());
     let latency = status

@@ -113,7 +113,7 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     assert!((500.0..1100.0).contains(&rate), "rate {rate} Hz");
     // how many poses were applied by the first physics step after they arrived is printed
     // above, not asserted: it depends on how punctually this machine runs the 2 ms
-    // loop; the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
+    // loop (the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
     assert_eq!(stats.logged_samples, counters.poses_accepted);
 
     // the peer is gone: the robot holds; a new peer is matched without restarting anything

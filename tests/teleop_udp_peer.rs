@@ -75,7 +75,7 @@ fn udp_streamer_at_1khz_with_malformed_packets() {
     assert!((500.0..1100.0).contains(&rate), "rate {rate} Hz");
     // how many poses were applied by the first physics step after they arrived is printed
     // above, not asserted: it depends on how punctually this machine runs the 2 ms
-    // loop; the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
+    // loop (the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
     assert_eq!(stats.logged_samples, counters.poses_accepted);
 
     // the stream stopped: the robot holds and says why
