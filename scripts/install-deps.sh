@@ -9,6 +9,7 @@ packages=(
     build-essential pkg-config # a C toolchain and linker for Rust, pkg-config for -sys crates
     libhdf5-dev                # robomimic datasets (hdf5-metno on the system libhdf5)
     python3 python3-venv       # the Python test peers' virtual environment
+    mesa-vulkan-drivers libvulkan1 # the renderer without a GPU: Mesa's lavapipe (Vulkan) and the loader
 )
 
 missing=()

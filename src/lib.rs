@@ -6,5 +6,7 @@ pub mod cli;
 pub mod control;
 pub mod model;
 pub mod record;
+#[cfg(feature = "gui")]
+pub mod render;
 pub mod spatial;
 pub mod tasks;

@@ -2,6 +2,8 @@
 //! with ratios against the reference each issue names.
 
 pub mod dynamics;
+#[cfg(feature = "gui")]
+pub mod render;
 mod timing;
 
 pub use timing::{Summary, measure};

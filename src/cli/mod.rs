@@ -2,6 +2,8 @@
 
 mod bench_cmd;
 mod model_cmd;
+#[cfg(feature = "gui")]
+mod render_cmd;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -27,6 +29,29 @@ pub enum Command {
     /// Speed measurements (medians, with ratios against the references).
     #[command(subcommand)]
     Bench(BenchCommand),
+    /// Render one task camera to a PNG (rows top to bottom); exits 2 with the reason when no
+    /// GPU adapter (or lavapipe) is available.
+    #[cfg(feature = "gui")]
+    Screenshot {
+        /// A built-in task (lift, stack, pick_place_can, nut_assembly_square,
+        /// nut_assembly_round, door) or a task file.
+        #[arg(long)]
+        task: String,
+        /// One of the task's cameras.
+        #[arg(long, default_value = "agentview")]
+        camera: String,
+        /// Image size, WIDTHxHEIGHT pixels.
+        #[arg(long, default_value = "512x512")]
+        size: String,
+        /// Layout seed (object sizes and start poses).
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Draw the pointing-direction cue.
+        #[arg(long)]
+        pointing_cue: bool,
+        #[arg(long)]
+        out: PathBuf,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -71,6 +96,19 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// Frames per second of the monitor view (1280x720) and of two-camera 84x84 observations,
+    /// with the ratio to robosuite's 5.5-7.7 env steps/s.
+    #[cfg(feature = "gui")]
+    Render {
+        /// Number of timed batches.
+        #[arg(long, default_value_t = 5)]
+        samples: usize,
+        /// Monitor frames per batch (observation batches are 8 times longer).
+        #[arg(long, default_value_t = 20)]
+        frames: usize,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 /// Runs a parsed command; errors are printed by the caller.
@@ -90,5 +128,20 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calls,
             json,
         }) => bench_cmd::dynamics(samples, calls, json),
+        #[cfg(feature = "gui")]
+        Command::Bench(BenchCommand::Render {
+            samples,
+            frames,
+            json,
+        }) => render_cmd::bench_render(samples, frames, json),
+        #[cfg(feature = "gui")]
+        Command::Screenshot {
+            task,
+            camera,
+            size,
+            seed,
+            pointing_cue,
+            out,
+        } => render_cmd::screenshot(&task, &camera, &size, seed, pointing_cue, &out),
     }
 }
