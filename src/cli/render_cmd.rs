@@ -8,8 +8,8 @@ use anyhow::{Context, bail};
 use crate::control::PANDA_REST_POSTURE;
 use crate::model::Model;
 use crate::render::{
-    FrameOptions, Gpu, Offscreen, RenderScene, Renderer, RendererOptions, SceneGeometry,
-    SceneState, write_png,
+    COARSE_VIEWPORT_MAX_HEIGHT, FrameOptions, Gpu, Offscreen, RenderScene, Renderer,
+    RendererOptions, SceneGeometry, SceneState, write_png,
 };
 use crate::tasks::{self, TaskSpec, sample_layout};
 
@@ -66,13 +66,16 @@ pub fn screenshot(
     let view = geometry.camera_view(&state, camera)?;
     let gpu = Gpu::new()?;
     let scene = RenderScene::new(&gpu, geometry);
-    let mut renderer = Renderer::new(
-        &gpu,
+    // small images exactly as a dataset's observations are drawn
+    let renderer_options = if height <= COARSE_VIEWPORT_MAX_HEIGHT {
+        RendererOptions::observation(1)
+    } else {
         RendererOptions {
             max_viewports: 1,
             ..Default::default()
-        },
-    );
+        }
+    };
+    let mut renderer = Renderer::new(&gpu, renderer_options);
     let mut offscreen = Offscreen::new(&gpu, width, height, 1)?;
     let mut rgb = vec![0u8; offscreen.image_bytes()];
     let options = FrameOptions {

@@ -314,10 +314,12 @@ pub const FINE_DETAIL: Detail = Detail {
     triangle_fraction: 0.2,
     max_relative_error: 0.002,
 };
-/// Small images (84x84 observations) and the shadow map: about 3 % of the triangles.
+/// Small images (84x84 observations) and the shadow map: about 1.2 % of the triangles (2.8k
+/// for the whole arm), errors under 2 % of each link's size (under 3 mm: a fifth of an 84x84
+/// agentview pixel).
 pub const COARSE_DETAIL: Detail = Detail {
-    triangle_fraction: 0.03,
-    max_relative_error: 0.01,
+    triangle_fraction: 0.012,
+    max_relative_error: 0.02,
 };
 
 type CacheKey = (PathBuf, u32, u32);

@@ -31,7 +31,8 @@ pub use renderer::{
 };
 pub use scene::{
     Attachment, DrawItem, FLOOR_HALF_EXTENT_M, GRIPPER_FRAME, MOUNT_RADIUS_M, MeshId, RayHit,
-    RayTarget, SceneCamera, SceneGeometry, SceneState, Surface, UNIT_BOX, UNIT_CYLINDER, UNIT_DISK,
+    RayTarget, SceneCamera, SceneGeometry, SceneState, Surface, UNIT_BOX, UNIT_CYLINDER,
+    UNIT_CYLINDER_COARSE, UNIT_DISK,
 };
 
 /// The scene shader (WGSL), compiled into the binary.

@@ -22,41 +22,45 @@ pub const MAX_POINTING_DISTANCE_M: f64 = 2.0;
 /// The cue's line alternates colour every band, so distance can be counted: metres per band.
 pub const POINTING_BAND_M: f64 = 0.05;
 const MAX_CUE_INSTANCES: usize = (MAX_POINTING_DISTANCE_M / POINTING_BAND_M) as usize + 4;
-const CUE_LINE_RADIUS_M: f64 = 0.0018;
+const CUE_LINE_RADIUS_M: f64 = 0.0025;
 
-/// The pointing cue's distance code (linear RGB): green at contact, yellow at 0.10 m, blue at
-/// 0.30 m and beyond, interpolated in between.
+/// The pointing cue's distance code (linear RGB): green at contact, yellow at 5 cm, red at
+/// 15 cm, blue from 30 cm on, interpolated in between.
 pub fn pointing_distance_color(distance_m: f64) -> [f32; 3] {
-    let green = [0.0f32, 0.85, 0.15];
-    let yellow = [1.0f32, 0.75, 0.0];
-    let blue = [0.05f32, 0.3, 1.0];
-    let mix = |a: [f32; 3], b: [f32; 3], t: f64| {
-        let t = t.clamp(0.0, 1.0) as f32;
-        [0, 1, 2].map(|k| a[k] + (b[k] - a[k]) * t)
-    };
-    if distance_m <= 0.10 {
-        mix(green, yellow, distance_m / 0.10)
-    } else {
-        mix(yellow, blue, (distance_m - 0.10) / 0.20)
+    const STOPS: [(f64, [f32; 3]); 4] = [
+        (0.0, [0.0, 0.85, 0.15]),
+        (0.05, [1.0, 0.8, 0.0]),
+        (0.15, [1.0, 0.1, 0.0]),
+        (0.30, [0.1, 0.35, 1.0]),
+    ];
+    let d = distance_m.max(0.0);
+    for pair in STOPS.windows(2) {
+        let ((d0, c0), (d1, c1)) = (pair[0], pair[1]);
+        if d <= d1 {
+            let t = ((d - d0) / (d1 - d0)) as f32;
+            return [0, 1, 2].map(|k| c0[k] + (c1[k] - c0[k]) * t);
+        }
     }
+    STOPS[STOPS.len() - 1].1
 }
 
-/// Shadow-map side for observation renderers (84x84 images): 4.3 mm texels over the 2.2 m
-/// shadowed region, finer than an 84x84 agentview pixel (about 15 mm on the table).
-pub const OBSERVATION_SHADOW_MAP_SIZE: u32 = 512;
+/// Shadow-map side for observation renderers (84x84 images): 8.6 mm texels over the 2.2 m
+/// shadowed region, about half an 84x84 agentview pixel on the table (15 mm); 512 gives the
+/// same images at 84x84 and costs more on lavapipe.
+pub const OBSERVATION_SHADOW_MAP_SIZE: u32 = 256;
 
 /// Settings fixed for a renderer's lifetime.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RendererOptions {
-    /// Side of the square shadow map, texels (2048 for the monitor view; at 84x84 a pixel
-    /// spans more than 512 texels do, so `OBSERVATION_SHADOW_MAP_SIZE` suffices).
+    /// Side of the square shadow map, texels (2048 for the monitor view;
+    /// `OBSERVATION_SHADOW_MAP_SIZE` at 84x84).
     pub shadow_map_size: u32,
     /// Most viewports one frame may draw.
     pub max_viewports: usize,
 }
 
 impl RendererOptions {
-    /// For dataset observations: a 512-texel shadow map and `cameras` viewports.
+    /// For dataset observations: a 256-texel shadow map and `cameras` viewports.
     pub fn observation(cameras: usize) -> Self {
         Self {
             shadow_map_size: OBSERVATION_SHADOW_MAP_SIZE,
@@ -116,6 +120,8 @@ pub struct RenderScene {
     vertex_buffer: wgpu::Buffer,
     index_buffer: wgpu::Buffer,
     ranges: Vec<MeshRange>,
+    /// Per mesh: a bounding sphere (centre in mesh coordinates, radius), for view culling.
+    bounding_spheres: Vec<(Vector3<f64>, f64)>,
 }
 
 impl RenderScene {
@@ -124,7 +130,12 @@ impl RenderScene {
         let mut vertices: Vec<Vertex> = Vec::new();
         let mut indices: Vec<u32> = Vec::new();
         let mut ranges = Vec::with_capacity(geometry.meshes.len());
+        let mut bounding_spheres = Vec::with_capacity(geometry.meshes.len());
         for mesh in &geometry.meshes {
+            let (lo, hi) = mesh.bounds_m();
+            let lo = Vector3::new(lo[0] as f64, lo[1] as f64, lo[2] as f64);
+            let hi = Vector3::new(hi[0] as f64, hi[1] as f64, hi[2] as f64);
+            bounding_spheres.push(((lo + hi) / 2.0, (hi - lo).norm() / 2.0));
             ranges.push(MeshRange {
                 first_index: indices.len() as u32,
                 index_count: mesh.indices.len() as u32,
@@ -152,6 +163,7 @@ impl RenderScene {
             vertex_buffer,
             index_buffer,
             ranges,
+            bounding_spheres,
         }
     }
 }
@@ -261,6 +273,8 @@ pub struct Renderer {
     instances: Vec<Instance>,
     /// The mesh of each pointing-cue instance.
     cue_meshes: Vec<MeshId>,
+    /// Per scene item this frame: world bounding sphere (centre, radius), for view culling.
+    item_spheres: Vec<(Vector3<f64>, f64)>,
     depth_targets: Vec<DepthTarget>,
 }
 
@@ -501,6 +515,7 @@ impl Renderer {
             instance_capacity: 0,
             instances: Vec::new(),
             cue_meshes: Vec::new(),
+            item_spheres: Vec::new(),
             depth_targets: Vec::new(),
         }
     }
@@ -599,21 +614,24 @@ impl Renderer {
 
     /// Fills `self.instances` for the state: scene items, then (when asked) the pointing cue.
     /// Returns the number of scene items.
-    fn build_instances(
-        &mut self,
-        geometry: &SceneGeometry,
-        state: &SceneState,
-        cue: bool,
-    ) -> usize {
+    fn build_instances(&mut self, scene: &RenderScene, state: &SceneState, cue: bool) -> usize {
         self.instances.clear();
         self.cue_meshes.clear();
-        for item in &geometry.items {
+        self.item_spheres.clear();
+        for item in &scene.geometry.items {
             let world_from_attach = state.world_from(item.attachment);
             self.instances.push(item_instance(&world_from_attach, item));
+            let (centre, radius) = scene.bounding_spheres[item.mesh.0];
+            let world_from_mesh = world_from_attach * item.attach_from_mesh;
+            let scale = item.scale.abs().max();
+            self.item_spheres.push((
+                world_from_mesh.transform_point(&item.scale.component_mul(&centre)),
+                radius * scale,
+            ));
         }
         let scene_items = self.instances.len();
         if cue {
-            self.push_pointing_cue(geometry, state);
+            self.push_pointing_cue(&scene.geometry, state);
         }
         scene_items
     }
@@ -754,7 +772,7 @@ impl Renderer {
                 scene.geometry.initial_world_from_task_body.len()
             )));
         }
-        let scene_items = self.build_instances(&scene.geometry, state, options.pointing_cue);
+        let scene_items = self.build_instances(scene, state, options.pointing_cue);
         self.upload_instances(gpu);
         for (slot, v) in viewports.iter().enumerate() {
             let camera = CameraUniform {
@@ -847,10 +865,17 @@ impl Renderer {
                 );
                 pass.set_scissor_rect(v.x, v.y, v.width, v.height);
                 let coarse = v.height <= COARSE_VIEWPORT_MAX_HEIGHT;
-                // the robot's meshes two-sided, the closed primitives with back faces culled
+                let planes =
+                    frustum_planes(&v.camera.clip_from_world(v.width as f64 / v.height as f64));
+                // the robot's meshes two-sided, the closed primitives with back faces culled;
+                // items wholly outside the view are skipped
                 let mut culling = None;
                 for (k, item) in scene.geometry.items.iter().enumerate() {
-                    let closed = item.mesh == UNIT_BOX || item.mesh == UNIT_CYLINDER;
+                    let (centre, radius) = self.item_spheres[k];
+                    if planes.iter().any(|p| p.xyz().dot(&centre) + p.w < -radius) {
+                        continue;
+                    }
+                    let closed = matches!(item.mesh, UNIT_BOX | UNIT_CYLINDER);
                     if culling != Some(closed) {
                         pass.set_pipeline(if closed { culled } else { two_sided });
                         culling = Some(closed);
@@ -926,6 +951,17 @@ fn draw_iter(
     }
 }
 
+/// The six planes (a, b, c, d) of a clip transform's view volume (wgpu: depth in [0, 1]),
+/// normalised so a . p + d is the signed distance, positive inside.
+fn frustum_planes(clip_from_world: &Matrix4<f64>) -> [nalgebra::Vector4<f64>; 6] {
+    let row = |r: usize| clip_from_world.row(r).transpose();
+    let (r0, r1, r2, r3) = (row(0), row(1), row(2), row(3));
+    [r3 + r0, r3 - r0, r3 + r1, r3 - r1, r2, r3 - r2].map(|p| {
+        let n = p.xyz().norm();
+        if n > 0.0 { p / n } else { p }
+    })
+}
+
 fn vec4(v: &Vector3<f64>, w: f32) -> [f32; 4] {
     [v.x as f32, v.y as f32, v.z as f32, w]
 }
@@ -968,4 +1004,55 @@ fn unlit(mut instance: Instance) -> Instance {
     instance.flags[0] = 0.0;
     instance.flags[2] = 0.0;
     instance
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frustum_planes_keep_what_the_camera_sees() {
+        let camera = CameraView::look_at(
+            Vector3::new(1.0, 0.0, 1.0),
+            Vector3::new(0.0, 0.0, 1.0),
+            45.0,
+        );
+        let planes = frustum_planes(&camera.clip_from_world(1.0));
+        let inside =
+            |p: Vector3<f64>, r: f64| planes.iter().all(|pl| pl.xyz().dot(&p) + pl.w >= -r);
+        assert!(inside(Vector3::new(0.0, 0.0, 1.0), 0.0));
+        // behind the camera, and beside it beyond the 22.5 degree half angle at 1 m
+        assert!(!inside(Vector3::new(2.0, 0.0, 1.0), 0.1));
+        assert!(!inside(Vector3::new(0.0, 0.5, 1.0), 0.05));
+        // ... unless its bounding sphere reaches into the view
+        assert!(inside(Vector3::new(0.0, 0.5, 1.0), 0.2));
+        // distances are metric: the left plane is 1 * tan(22.5 deg) = 0.414 m from the axis at 1 m
+        let left_distance = planes
+            .iter()
+            .map(|pl| pl.xyz().dot(&Vector3::new(0.0, 0.0, 1.0)) + pl.w);
+        let nearest_side = left_distance.take(4).fold(f64::INFINITY, f64::min);
+        assert!(
+            (nearest_side - (22.5f64).to_radians().sin()).abs() < 1e-9,
+            "{nearest_side}"
+        );
+    }
+
+    #[test]
+    fn distance_code_runs_green_yellow_red_blue() {
+        let close = |a: [f32; 3], b: [f32; 3]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-6);
+        assert!(close(pointing_distance_color(0.0), [0.0, 0.85, 0.15]));
+        assert!(close(pointing_distance_color(0.05), [1.0, 0.8, 0.0]));
+        assert!(close(pointing_distance_color(0.15), [1.0, 0.1, 0.0]));
+        assert!(close(pointing_distance_color(0.30), [0.1, 0.35, 1.0]));
+        assert!(close(pointing_distance_color(5.0), [0.1, 0.35, 1.0]));
+        // half way from green to yellow
+        assert!(close(pointing_distance_color(0.025), [0.5, 0.825, 0.075]));
+        // never grey: some channel stays far from the others
+        for k in 0..=40 {
+            let c = pointing_distance_color(k as f64 * 0.01);
+            let spread = c.iter().cloned().fold(f32::MIN, f32::max)
+                - c.iter().cloned().fold(f32::MAX, f32::min);
+            assert!(spread > 0.25, "{c:?} at {k} cm");
+        }
+    }
 }

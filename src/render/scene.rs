@@ -24,6 +24,8 @@ pub const UNIT_BOX: MeshId = MeshId(0);
 pub const UNIT_CYLINDER: MeshId = MeshId(1);
 /// The generated unit disk (radius 1, z = 0, facing +z).
 pub const UNIT_DISK: MeshId = MeshId(2);
+/// The unit cylinder with 12 sides instead of 32: its coarse detail.
+pub const UNIT_CYLINDER_COARSE: MeshId = MeshId(3);
 
 /// The frame a draw item or ray target moves with.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -100,7 +102,8 @@ pub const MOUNT_RADIUS_M: f64 = 0.1;
 /// Everything needed to draw a task with the robot, built once per episode layout.
 #[derive(Clone, Debug)]
 pub struct SceneGeometry {
-    /// `meshes[id.0]`; the first three are `UNIT_BOX`, `UNIT_CYLINDER`, `UNIT_DISK`.
+    /// `meshes[id.0]`; the first four are `UNIT_BOX`, `UNIT_CYLINDER`, `UNIT_DISK`,
+    /// `UNIT_CYLINDER_COARSE`.
     pub meshes: Vec<Arc<MeshData>>,
     pub items: Vec<DrawItem>,
     pub ray_targets: Vec<RayTarget>,
@@ -157,6 +160,7 @@ impl SceneGeometry {
                 Arc::new(mesh::unit_box()),
                 Arc::new(mesh::unit_cylinder(32)),
                 Arc::new(mesh::unit_disk(24)),
+                Arc::new(mesh::unit_cylinder(12)),
             ],
             items: Vec::new(),
             ray_targets: Vec::new(),
@@ -200,18 +204,18 @@ impl SceneGeometry {
                 model::Shape::Box { half_extents } => (UNIT_BOX, UNIT_BOX, *half_extents),
                 model::Shape::Cylinder { radius, length } => (
                     UNIT_CYLINDER,
-                    UNIT_CYLINDER,
+                    UNIT_CYLINDER_COARSE,
                     Vector3::new(*radius, *radius, length / 2.0),
                 ),
                 // capsules and spheres are drawn as their bounding cylinders (the Panda has none)
                 model::Shape::Capsule { radius, length } => (
                     UNIT_CYLINDER,
-                    UNIT_CYLINDER,
+                    UNIT_CYLINDER_COARSE,
                     Vector3::new(*radius, *radius, length / 2.0 + radius),
                 ),
                 model::Shape::Sphere { radius } => (
                     UNIT_CYLINDER,
-                    UNIT_CYLINDER,
+                    UNIT_CYLINDER_COARSE,
                     Vector3::new(*radius, *radius, *radius),
                 ),
             };
@@ -246,7 +250,7 @@ impl SceneGeometry {
         if height_m > 0.0 {
             self.items.push(DrawItem {
                 mesh: UNIT_CYLINDER,
-                coarse_mesh: UNIT_CYLINDER,
+                coarse_mesh: UNIT_CYLINDER_COARSE,
                 casts_shadow: true,
                 attachment: Attachment::World,
                 attach_from_mesh: Se3::from_translation(Vector3::new(
@@ -287,8 +291,9 @@ impl SceneGeometry {
         shape: &tasks::Shape,
         color: [f32; 4],
     ) {
-        let (mesh, scale, ray) = match *shape {
+        let (mesh, coarse_mesh, scale, ray) = match *shape {
             tasks::Shape::Box { half_size_m } => (
+                UNIT_BOX,
                 UNIT_BOX,
                 half_size_m,
                 RayShape::Box {
@@ -300,6 +305,7 @@ impl SceneGeometry {
                 half_height_m,
             } => (
                 UNIT_CYLINDER,
+                UNIT_CYLINDER_COARSE,
                 Vector3::new(radius_m, radius_m, half_height_m),
                 RayShape::Cylinder {
                     radius_m,
@@ -309,7 +315,7 @@ impl SceneGeometry {
         };
         self.items.push(DrawItem {
             mesh,
-            coarse_mesh: mesh,
+            coarse_mesh,
             casts_shadow: true,
             attachment,
             attach_from_mesh: attach_from_geom,
@@ -721,9 +727,9 @@ mod tests {
         let (geometry, state, spec) = lift_scene();
         // 11 robot visuals, floor, mount, table top + 4 legs, cube
         assert_eq!(geometry.items.len(), 11 + 2 + 5 + 1);
-        // 10 distinct .dae files (the fingers share one) at two detail levels after the three
+        // 10 distinct .dae files (the fingers share one) at two detail levels after the four
         // primitives
-        assert_eq!(geometry.meshes.len(), 3 + 2 * 10);
+        assert_eq!(geometry.meshes.len(), 4 + 2 * 10);
         assert_eq!(
             geometry.camera_names().collect::<Vec<_>>(),
             ["agentview", "frontview", "birdview", "robot0_eye_in_hand"]
