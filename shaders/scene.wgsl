@@ -55,6 +55,8 @@ struct VertexOut {
     @location(1) normal_world: vec3<f32>,
     @location(2) @interpolate(flat) color: vec4<f32>,
     @location(3) @interpolate(flat) flags: vec4<f32>,
+    // the point, pushed off its surface by the normal offset, in the key light's clip space
+    @location(4) light_clip: vec3<f32>,
 };
 
 fn world_from_local(instance: InstanceIn) -> mat4x4<f32> {
@@ -77,18 +79,19 @@ fn vs_main(vertex: VertexIn, instance: InstanceIn) -> VertexOut {
     out.normal_world = normal_from_local * vertex.normal_local;
     out.color = vertex.color * instance.color;
     out.flags = instance.flags;
+    let offset_world = position_world.xyz + normalize(out.normal_world) * light.shadow_params.y;
+    out.light_clip = (light.light_clip_from_world * vec4<f32>(offset_world, 1.0)).xyz;
     return out;
 }
 
-// Fraction of the key light reaching a world point: one bilinear comparison tap (2x2 texels).
-fn key_visibility(position_world: vec3<f32>, normal_world: vec3<f32>) -> f32 {
-    let offset_world = position_world + normal_world * light.shadow_params.y;
-    let clip = light.light_clip_from_world * vec4<f32>(offset_world, 1.0);
-    let uv = vec2<f32>(clip.x * 0.5 + 0.5, 0.5 - clip.y * 0.5);
-    if (uv.x <= 0.0 || uv.x >= 1.0 || uv.y <= 0.0 || uv.y >= 1.0 || clip.z >= 1.0) {
+// Fraction of the key light reaching a point given in the light's clip space (orthographic:
+// no division): one bilinear comparison tap (2x2 texels).
+fn key_visibility(light_clip: vec3<f32>) -> f32 {
+    let uv = vec2<f32>(light_clip.x * 0.5 + 0.5, 0.5 - light_clip.y * 0.5);
+    if (uv.x <= 0.0 || uv.x >= 1.0 || uv.y <= 0.0 || uv.y >= 1.0 || light_clip.z >= 1.0) {
         return 1.0;
     }
-    return textureSampleCompareLevel(shadow_map, shadow_sampler, uv, clip.z);
+    return textureSampleCompareLevel(shadow_map, shadow_sampler, uv, light_clip.z);
 }
 
 @fragment
@@ -110,12 +113,13 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     if (dot(normal, to_eye) < 0.0) {
         normal = -normal;
     }
-    var visibility = 1.0;
-    if (in.flags.z > 0.5) {
-        visibility = key_visibility(in.position_world, normal);
-    }
     let to_key = light.to_key_world.xyz;
     let key_diffuse = max(dot(normal, to_key), 0.0);
+    // surfaces turned away from the key light need no shadow lookup
+    var visibility = 1.0;
+    if (in.flags.z > 0.5 && key_diffuse > 0.0) {
+        visibility = key_visibility(in.light_clip);
+    }
     let half_vector = normalize(to_key + to_eye);
     // (n.h)^32: five squarings are cheaper than pow on a software rasteriser
     var specular = max(dot(normal, half_vector), 0.0);

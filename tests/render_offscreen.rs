@@ -12,8 +12,8 @@ use std::sync::{Mutex, MutexGuard, OnceLock};
 use ds4d::control::PANDA_REST_POSTURE;
 use ds4d::model::Model;
 use ds4d::render::{
-    CameraView, FrameOptions, Gpu, Offscreen, RenderError, RenderScene, Renderer, RendererOptions,
-    SceneGeometry, SceneState, read_png, to_key_light, write_png,
+    CameraView, FrameOptions, Gpu, ObservationRenderer, Offscreen, RenderError, RenderScene,
+    Renderer, RendererOptions, SceneGeometry, SceneState, read_png, to_key_light, write_png,
 };
 use ds4d::spatial::{Se3, Vector3};
 use ds4d::tasks::{TaskSpec, load_builtin, sample_layout};
@@ -485,4 +485,43 @@ fn bad_requests_are_errors_not_panics() {
         )
         .unwrap();
     assert!(out.iter().any(|&b| b > 0));
+}
+
+#[test]
+fn observation_renderer_draws_the_recorded_state_each_step() {
+    let gpu = gpu();
+    let f = fixture(&gpu, "lift", 0);
+    let names = ["agentview", "robot0_eye_in_hand"];
+    let mut observer = ObservationRenderer::new(&gpu, &f.scene, &names, 84, 84).unwrap();
+    assert_eq!(observer.image_bytes(), 84 * 84 * 3);
+    let mut images = vec![0u8; 2 * observer.image_bytes()];
+    observer
+        .render(&gpu, &f.scene, &f.state, &mut images)
+        .unwrap();
+    // the same pixels as the offscreen target given the same cameras
+    let cameras = names.map(|n| f.scene.geometry.camera_view(&f.state, n).unwrap());
+    assert!(render(&gpu, &f, &cameras, 84, 84, false) == images);
+    // a lifted cube (as the simulator would report it) moves in the agentview image
+    let cube = f.spec.body_id("cube").unwrap();
+    let mut state = f.state.clone();
+    let lifted = Vector3::new(0.0, 0.0, 0.95);
+    state
+        .set_task_body(cube, Se3::from_translation(lifted))
+        .unwrap();
+    let mut after = vec![0u8; images.len()];
+    observer.render(&gpu, &f.scene, &state, &mut after).unwrap();
+    let p = pixel(
+        &after[..84 * 84 * 3],
+        84,
+        cameras[0].project_to_pixel(&lifted, 84, 84).unwrap(),
+    );
+    assert!(p[0] > 120 && p[1] < 60, "lifted cube {p:?}");
+    assert!(after != images);
+    // unknown cameras are refused up front
+    let error =
+        ObservationRenderer::new(&gpu, &f.scene, &["agentview", "wristcam"], 84, 84).unwrap_err();
+    assert!(
+        matches!(error, RenderError::UnknownCamera { .. }),
+        "{error}"
+    );
 }

@@ -10,7 +10,7 @@ use crate::control::PANDA_REST_POSTURE;
 use crate::model::algo::frames_forward_kinematics;
 use crate::model::{Data, Model};
 use crate::render::{
-    FrameOptions, Gpu, OFFSCREEN_FORMAT, Offscreen, RenderError, RenderScene, Renderer,
+    FrameOptions, Gpu, OFFSCREEN_FORMAT, ObservationRenderer, RenderError, RenderScene, Renderer,
     RendererOptions, SceneGeometry, SceneState,
 };
 use crate::tasks::{self, sample_layout};
@@ -197,27 +197,13 @@ pub fn run(batches: usize, frames: usize) -> Result<RenderReport, RenderError> {
     // observations: two 84x84 cameras per step, one submission, read back as RGB8
     let names = ["agentview", "robot0_eye_in_hand"];
     let (obs_width, obs_height) = (84, 84);
-    let mut observer = Renderer::new(&gpu, RendererOptions::observation(names.len()));
-    let mut offscreen = Offscreen::new(&gpu, obs_width, obs_height, names.len())?;
-    let mut images = vec![0u8; names.len() * offscreen.image_bytes()];
-    let observation_options = FrameOptions::default();
+    let mut observer = ObservationRenderer::new(&gpu, &scene, &names, obs_width, obs_height)?;
+    let mut images = vec![0u8; names.len() * observer.image_bytes()];
     let observations_per_s = rate(batches, frames * 8, |k| {
         moving_configuration(k, &mut q);
         frames_forward_kinematics(&model, &mut data, &q);
         state.set_robot(&scene.geometry, &data.world_from_body)?;
-        let cameras = [
-            scene.geometry.camera_view(&state, names[0])?,
-            scene.geometry.camera_view(&state, names[1])?,
-        ];
-        offscreen.render_rgb(
-            &gpu,
-            &mut observer,
-            &scene,
-            &state,
-            &cameras,
-            &observation_options,
-            &mut images,
-        )
+        observer.render(&gpu, &scene, &state, &mut images)
     })?;
 
     let software = gpu.is_software();

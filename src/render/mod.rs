@@ -23,7 +23,7 @@ mod scene;
 
 pub use camera::{CameraView, FAR_M, NEAR_M, to_columns_f32, to_matrix4};
 pub use gpu::Gpu;
-pub use offscreen::{OFFSCREEN_FORMAT, Offscreen, read_png, write_png};
+pub use offscreen::{OFFSCREEN_FORMAT, ObservationRenderer, Offscreen, read_png, write_png};
 pub use renderer::{
     COARSE_VIEWPORT_MAX_HEIGHT, FrameOptions, MAX_POINTING_DISTANCE_M, OBSERVATION_SHADOW_MAP_SIZE,
     POINTING_BAND_M, RenderScene, Renderer, RendererOptions, Viewport, pointing_distance_color,

@@ -261,3 +261,83 @@ pub fn read_png(path: &Path) -> Result<(u32, u32, Vec<u8>), RenderError> {
         .into_rgb8();
     Ok((image.width(), image.height(), image.into_raw()))
 }
+
+/// Dataset observations in one object: named task cameras at one size, drawn together each
+/// step from the state that is recorded (robomimic keys: `<camera>_image`).
+#[derive(Debug)]
+pub struct ObservationRenderer {
+    renderer: Renderer,
+    offscreen: Offscreen,
+    camera_names: Vec<String>,
+    /// This step's camera views (reused).
+    views: Vec<CameraView>,
+}
+
+impl ObservationRenderer {
+    /// Cameras by name (e.g. `["agentview", "robot0_eye_in_hand"]`), images width x height.
+    pub fn new(
+        gpu: &Gpu,
+        scene: &RenderScene,
+        camera_names: &[&str],
+        width: u32,
+        height: u32,
+    ) -> Result<ObservationRenderer, RenderError> {
+        // resolve every name now, so a typo fails here and not mid-episode
+        let known: Vec<&str> = scene.geometry.camera_names().collect();
+        for name in camera_names {
+            if !known.contains(name) {
+                return Err(RenderError::UnknownCamera {
+                    name: name.to_string(),
+                    known: known.iter().map(|k| k.to_string()).collect(),
+                });
+            }
+        }
+        Ok(ObservationRenderer {
+            renderer: Renderer::new(gpu, super::RendererOptions::observation(camera_names.len())),
+            offscreen: Offscreen::new(gpu, width, height, camera_names.len())?,
+            camera_names: camera_names.iter().map(|n| n.to_string()).collect(),
+            views: Vec::with_capacity(camera_names.len()),
+        })
+    }
+
+    pub fn camera_names(&self) -> &[String] {
+        &self.camera_names
+    }
+
+    /// Bytes of one camera's image (width * height * 3).
+    pub fn image_bytes(&self) -> usize {
+        self.offscreen.image_bytes()
+    }
+
+    pub fn width(&self) -> u32 {
+        self.offscreen.width()
+    }
+
+    pub fn height(&self) -> u32 {
+        self.offscreen.height()
+    }
+
+    /// Renders every camera for `state` into `out` (`camera_names().len() * image_bytes()`):
+    /// camera k at `k * image_bytes()`, rows top to bottom, RGB8. No pointing cue.
+    pub fn render(
+        &mut self,
+        gpu: &Gpu,
+        scene: &RenderScene,
+        state: &SceneState,
+        out: &mut [u8],
+    ) -> Result<(), RenderError> {
+        self.views.clear();
+        for name in &self.camera_names {
+            self.views.push(scene.geometry.camera_view(state, name)?);
+        }
+        self.offscreen.render_rgb(
+            gpu,
+            &mut self.renderer,
+            scene,
+            state,
+            &self.views,
+            &FrameOptions::default(),
+            out,
+        )
+    }
+}

@@ -52,19 +52,25 @@ pub const OBSERVATION_SHADOW_MAP_SIZE: u32 = 256;
 /// Settings fixed for a renderer's lifetime.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RendererOptions {
-    /// Side of the square shadow map, texels (2048 for the monitor view;
-    /// `OBSERVATION_SHADOW_MAP_SIZE` at 84x84).
+    /// Side of the square shadow map, texels (1024 for the monitor view: 2.1 mm texels, softened
+    /// by the bilinear comparison; `OBSERVATION_SHADOW_MAP_SIZE` at 84x84). On lavapipe a
+    /// 2048 map costs a third of a 1280x720 frame.
     pub shadow_map_size: u32,
     /// Most viewports one frame may draw.
     pub max_viewports: usize,
+    /// Draw the fine meshes into the shadow map (the monitor view: coarse casters put jagged
+    /// self-shadows on the fine surfaces); the coarse ones otherwise.
+    pub fine_shadow_casters: bool,
 }
 
 impl RendererOptions {
-    /// For dataset observations: a 256-texel shadow map and `cameras` viewports.
+    /// For dataset observations: a 256-texel shadow map of the coarse meshes and `cameras`
+    /// viewports.
     pub fn observation(cameras: usize) -> Self {
         Self {
             shadow_map_size: OBSERVATION_SHADOW_MAP_SIZE,
             max_viewports: cameras,
+            fine_shadow_casters: false,
         }
     }
 }
@@ -72,8 +78,9 @@ impl RendererOptions {
 impl Default for RendererOptions {
     fn default() -> Self {
         Self {
-            shadow_map_size: 2048,
+            shadow_map_size: 1024,
             max_viewports: 4,
+            fine_shadow_casters: true,
         }
     }
 }
