@@ -10,6 +10,8 @@ packages=(
     libhdf5-dev                # robomimic datasets (hdf5-metno on the system libhdf5)
     python3 python3-venv       # the Python test peers' virtual environment
     mesa-vulkan-drivers libvulkan1 # the renderer without a GPU: Mesa's lavapipe (Vulkan) and the loader
+    xvfb                       # the operator-window test: a virtual X server
+    libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0 # winit's X11 backend loads these
 )
 
 missing=()

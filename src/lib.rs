@@ -10,3 +10,5 @@ pub mod record;
 pub mod render;
 pub mod spatial;
 pub mod tasks;
+#[cfg(feature = "gui")]
+pub mod ui;

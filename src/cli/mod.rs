@@ -52,6 +52,27 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The operator window over a task (robot at rest until the simulator is wired in): the
+    /// monitor view with the overlay; keys and buttons select cameras and the pointing cue.
+    #[cfg(feature = "gui")]
+    View {
+        #[arg(long)]
+        task: String,
+        #[arg(long, default_value = "agentview")]
+        camera: String,
+        /// Window size, WIDTHxHEIGHT pixels.
+        #[arg(long, default_value = "1280x720")]
+        size: String,
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long)]
+        pointing_cue: bool,
+        /// Close after this many frames.
+        #[arg(long)]
+        frames: Option<u64>,
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 #[derive(Debug, Subcommand)]
@@ -143,5 +164,15 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             pointing_cue,
             out,
         } => render_cmd::screenshot(&task, &camera, &size, seed, pointing_cue, &out),
+        #[cfg(feature = "gui")]
+        Command::View {
+            task,
+            camera,
+            size,
+            seed,
+            pointing_cue,
+            frames,
+            json,
+        } => render_cmd::view(&task, &camera, &size, seed, pointing_cue, frames, json),
     }
 }

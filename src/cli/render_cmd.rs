@@ -12,6 +12,9 @@ use crate::render::{
     RendererOptions, SceneGeometry, SceneState, write_png,
 };
 use crate::tasks::{self, TaskSpec, sample_layout};
+use crate::ui::{
+    OperatorApp, OperatorView, RecordingState, TeleopState, UiCommand, WindowOptions, run_window,
+};
 
 /// Finger opening of the screenshot's robot (each finger, metres: fully open).
 const OPEN_FINGER_M: f64 = 0.04;
@@ -98,6 +101,136 @@ pub fn screenshot(
         spec.name,
         gpu.adapter_description()
     );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// The viewer's session: the task at its start layout with the robot at rest; a reset draws
+/// the next seed's layout. Recording needs the simulator, so the viewer says so.
+struct ViewerSession {
+    model: Model,
+    spec: TaskSpec,
+    seed: u64,
+    geometry: SceneGeometry,
+    state: SceneState,
+    new_scene: bool,
+    episode_time_s: f64,
+    status: String,
+}
+
+impl ViewerSession {
+    fn new(spec: TaskSpec, seed: u64) -> anyhow::Result<ViewerSession> {
+        let model = Model::panda_full9();
+        let layout = sample_layout(&spec, seed)?;
+        let geometry = SceneGeometry::new(&model, &spec, &layout)?;
+        let state = SceneState::for_configuration(&geometry, &model, &rest_configuration(&model))?;
+        Ok(ViewerSession {
+            model,
+            spec,
+            seed,
+            geometry,
+            state,
+            new_scene: false,
+            episode_time_s: 0.0,
+            status: format!("layout seed {seed}"),
+        })
+    }
+
+    fn reset(&mut self) -> anyhow::Result<()> {
+        let seed = self.seed + 1;
+        let layout = sample_layout(&self.spec, seed)?;
+        self.geometry = SceneGeometry::new(&self.model, &self.spec, &layout)?;
+        self.state = SceneState::for_configuration(
+            &self.geometry,
+            &self.model,
+            &rest_configuration(&self.model),
+        )?;
+        self.seed = seed;
+        self.new_scene = true;
+        self.episode_time_s = 0.0;
+        self.status = format!("layout seed {seed}");
+        Ok(())
+    }
+}
+
+impl OperatorApp for ViewerSession {
+    fn scene(&self) -> &SceneGeometry {
+        &self.geometry
+    }
+
+    fn take_new_scene(&mut self) -> bool {
+        std::mem::take(&mut self.new_scene)
+    }
+
+    fn frame(&mut self, dt_s: f64) -> (&SceneState, OperatorView) {
+        self.episode_time_s += dt_s;
+        let view = OperatorView {
+            task: self.spec.name.clone(),
+            teleop: TeleopState::Idle,
+            input: None,
+            episode_time_s: self.episode_time_s,
+            success: false,
+            success_hold: (0, self.spec.success_hold_steps),
+            recording: RecordingState::Off,
+            cameras: Vec::new(),
+            camera: String::new(),
+            pointing_cue: false,
+            status: self.status.clone(),
+        };
+        (&self.state, view)
+    }
+
+    fn apply(&mut self, command: UiCommand) {
+        match command {
+            UiCommand::ResetEpisode => {
+                if let Err(error) = self.reset() {
+                    self.status = format!("reset failed: {error:#}");
+                }
+            }
+            UiCommand::StartRecording | UiCommand::StopRecording | UiCommand::DiscardEpisode => {
+                self.status = "the viewer has no simulator: nothing to record".into();
+            }
+            UiCommand::SelectCamera(_) | UiCommand::SetPointingCue(_) | UiCommand::Quit => {}
+        }
+    }
+}
+
+/// `ds4d view`: the operator window over a task at rest.
+pub fn view(
+    task: &str,
+    camera: &str,
+    size: &str,
+    seed: u64,
+    pointing_cue: bool,
+    frames: Option<u64>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    let (width, height) = parse_size(size)?;
+    let spec = load_task(task)?;
+    let mut session = ViewerSession::new(spec, seed)?;
+    // refuse an unknown camera before opening a window
+    session.geometry.camera_view(&session.state, camera)?;
+    let options = WindowOptions {
+        title: format!("ds4d: {}", session.spec.name),
+        width,
+        height,
+        camera: camera.to_string(),
+        pointing_cue,
+        max_frames: frames,
+    };
+    let report = run_window(options, &mut session)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{} frames in {:.1} s ({:.1} fps) at {}x{} on {}",
+            report.frames,
+            report.seconds,
+            report.frames as f64 / report.seconds.max(1e-9),
+            report.width,
+            report.height,
+            report.adapter
+        );
+    }
     Ok(ExitCode::SUCCESS)
 }
 
