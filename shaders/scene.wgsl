@@ -35,7 +35,8 @@ struct VertexIn {
 };
 
 // Per draw: world_from_local (columns), the normal matrix (inverse transpose, columns), the
-// colour multiplier and flags (x: lit, y: checker pattern, z: receives shadows).
+// colour multiplier and flags (x: lit, y: checker pattern, z: receives shadows, w: four
+// shadow taps instead of one, for the robot's curved surfaces).
 struct InstanceIn {
     @location(3) model_0: vec4<f32>,
     @location(4) model_1: vec4<f32>,
@@ -85,13 +86,22 @@ fn vs_main(vertex: VertexIn, instance: InstanceIn) -> VertexOut {
 }
 
 // Fraction of the key light reaching a point given in the light's clip space (orthographic:
-// no division): one bilinear comparison tap (2x2 texels).
-fn key_visibility(light_clip: vec3<f32>) -> f32 {
+// no division): one bilinear comparison tap (2x2 texels), or four (4x4 texels) where `soft`.
+fn key_visibility(light_clip: vec3<f32>, soft: bool) -> f32 {
     let uv = vec2<f32>(light_clip.x * 0.5 + 0.5, 0.5 - light_clip.y * 0.5);
     if (uv.x <= 0.0 || uv.x >= 1.0 || uv.y <= 0.0 || uv.y >= 1.0 || light_clip.z >= 1.0) {
         return 1.0;
     }
-    return textureSampleCompareLevel(shadow_map, shadow_sampler, uv, light_clip.z);
+    if (!soft) {
+        return textureSampleCompareLevel(shadow_map, shadow_sampler, uv, light_clip.z);
+    }
+    let texel = light.shadow_params.x;
+    var lit = 0.0;
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-texel, -texel), light_clip.z);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(texel, -texel), light_clip.z);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(-texel, texel), light_clip.z);
+    lit += textureSampleCompareLevel(shadow_map, shadow_sampler, uv + vec2<f32>(texel, texel), light_clip.z);
+    return lit * 0.25;
 }
 
 @fragment
@@ -118,7 +128,7 @@ fn fs_main(in: VertexOut) -> @location(0) vec4<f32> {
     // surfaces turned away from the key light need no shadow lookup
     var visibility = 1.0;
     if (in.flags.z > 0.5 && key_diffuse > 0.0) {
-        visibility = key_visibility(in.light_clip);
+        visibility = key_visibility(in.light_clip, in.flags.w > 0.5);
     }
     let half_vector = normalize(to_key + to_eye);
     // (n.h)^32: five squarings are cheaper than pow on a software rasteriser

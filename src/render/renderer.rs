@@ -1002,7 +1002,12 @@ fn item_instance(world_from_attach: &Se3, item: &DrawItem) -> Instance {
                 0.0
             },
             1.0,
-            0.0,
+            // the robot's curved surfaces get the softer four-tap shadow lookup
+            if matches!(item.attachment, Attachment::RobotBody(_)) {
+                1.0
+            } else {
+                0.0
+            },
         ],
     }
 }
