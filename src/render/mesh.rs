@@ -375,6 +375,34 @@ mod tests {
     }
 
     #[test]
+    fn panda_meshes_face_outwards_at_both_details_so_back_faces_can_be_culled() {
+        let dir = crate::model::assets_dir().join("panda_urdf/meshes/visual");
+        let mut files: Vec<_> = std::fs::read_dir(dir)
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        files.sort();
+        assert_eq!(files.len(), 10);
+        for file in files {
+            let full = weld(&load_collada(&file).unwrap());
+            let full_volume = signed_volume(&full);
+            assert!(full_volume > 0.0, "{}: {full_volume}", file.display());
+            for detail in [FINE_DETAIL, COARSE_DETAIL] {
+                let mesh = load_collada_cached(&file, detail).unwrap();
+                assert!(mesh.triangle_count() <= full.triangle_count());
+                // the simplified shell keeps the enclosed volume within 20 % (the coarse hand,
+                // 171 triangles, loses 14 %)
+                let volume = signed_volume(&mesh);
+                assert!(
+                    (volume / full_volume - 1.0).abs() < 0.2,
+                    "{}: {volume} vs {full_volume}",
+                    file.display()
+                );
+            }
+        }
+    }
+
+    #[test]
     fn primitives_are_closed_and_face_outwards() {
         // a positive signed volume means counter-clockwise faces seen from outside
         let cube = unit_box();

@@ -12,8 +12,8 @@ use crate::spatial::Se3;
 use super::camera::{CameraView, to_columns_f32, to_matrix4};
 use super::mesh::Vertex;
 use super::scene::{
-    Attachment, DrawItem, MeshId, SceneGeometry, SceneState, Surface, UNIT_BOX, UNIT_CYLINDER,
-    UNIT_DISK, rotation_z_to,
+    Attachment, DrawItem, MeshId, SceneGeometry, SceneState, Surface, UNIT_CYLINDER, UNIT_DISK,
+    rotation_z_to,
 };
 use super::{Gpu, RenderError, SCENE_SHADER_WGSL};
 
@@ -874,7 +874,6 @@ impl Renderer {
                 let coarse = v.height <= COARSE_VIEWPORT_MAX_HEIGHT;
                 let planes =
                     frustum_planes(&v.camera.clip_from_world(v.width as f64 / v.height as f64));
-                // the robot's meshes two-sided, the closed primitives with back faces culled;
                 // items wholly outside the view are skipped
                 let mut culling = None;
                 for (k, item) in scene.geometry.items.iter().enumerate() {
@@ -882,7 +881,9 @@ impl Renderer {
                     if planes.iter().any(|p| p.xyz().dot(&centre) + p.w < -radius) {
                         continue;
                     }
-                    let closed = matches!(item.mesh, UNIT_BOX | UNIT_CYLINDER);
+                    // closed, outward-wound meshes (the primitives and the Panda's) lose their back
+                    // faces; a mirroring scale would flip the winding, so those stay two-sided
+                    let closed = item.scale.iter().all(|s| *s > 0.0);
                     if culling != Some(closed) {
                         pass.set_pipeline(if closed { culled } else { two_sided });
                         culling = Some(closed);
