@@ -1,5 +1,5 @@
 //! The renderer's per-step CPU work touches no heap: setting robot and object poses from the
-//! simulator's numbers, resolving the dataset cameras and casting the pointing ray (a counting
+//! simulator's numbers (one by one or from a `TaskScene`), resolving the dataset cameras and casting the pointing ray (a counting
 //! global allocator sees zero allocations). The GPU frame itself goes through wgpu, which
 //! allocates its own command encoders. One test in this binary, so nothing else allocates
 //! concurrently.
@@ -13,7 +13,28 @@ use ds4d::model::algo::frames_forward_kinematics;
 use ds4d::model::{Data, Model};
 use ds4d::render::{SceneGeometry, SceneState};
 use ds4d::spatial::{Se3, Vector3};
-use ds4d::tasks::{load_builtin, sample_layout};
+use ds4d::tasks::{BodyId, JointId, TaskScene, load_builtin, sample_layout};
+
+/// The simulator's view at one step: every movable body at one pose.
+struct FixedScene(Se3);
+
+impl TaskScene for FixedScene {
+    fn world_from_body(&self, _body: BodyId) -> Se3 {
+        self.0
+    }
+    fn world_from_gripper(&self) -> Se3 {
+        self.0
+    }
+    fn in_contact(&self, _a: BodyId, _b: BodyId) -> bool {
+        false
+    }
+    fn is_grasped(&self, _body: BodyId) -> bool {
+        false
+    }
+    fn joint_position_rad(&self, _joint: JointId) -> f64 {
+        0.0
+    }
+}
 
 struct CountingAllocator;
 
@@ -56,6 +77,8 @@ fn per_step_scene_updates_do_not_allocate() {
         q[0] = 0.01 * step as f64;
         frames_forward_kinematics(&model, &mut data, &q);
         state.set_robot(&geometry, &data.world_from_body).unwrap();
+        let world = FixedScene(Se3::from_translation(Vector3::new(0.1, 0.0, 0.83)));
+        state.set_task_bodies_from(&spec, &world).unwrap();
         state
             .set_task_body(
                 cube_a,

@@ -677,6 +677,29 @@ impl SceneState {
         Ok(())
     }
 
+    /// Copies every movable task body's pose (objects and links) from the simulated world, as
+    /// the task code sees it. Does not allocate.
+    pub fn set_task_bodies_from(
+        &mut self,
+        spec: &TaskSpec,
+        scene: &impl tasks::TaskScene,
+    ) -> Result<(), RenderError> {
+        if spec.bodies.len() != self.world_from_task_body.len() {
+            return Err(RenderError::State(format!(
+                "task `{}` has {} bodies, the scene {}",
+                spec.name,
+                spec.bodies.len(),
+                self.world_from_task_body.len()
+            )));
+        }
+        for (index, body) in spec.bodies.iter().enumerate() {
+            if body.kind.is_movable() {
+                self.world_from_task_body[index] = scene.world_from_body(BodyId(index));
+            }
+        }
+        Ok(())
+    }
+
     /// The world pose of an attachment.
     pub fn world_from(&self, attachment: Attachment) -> Se3 {
         match attachment {
@@ -751,6 +774,51 @@ mod tests {
         let cube = spec.body_id("cube").unwrap();
         let z = state.world_from_task_body[cube.0].translation.z;
         assert!(z > 0.8 + 0.02 && z < 0.8 + 0.022 + 0.011, "{z}");
+    }
+
+    /// A simulated world in which every movable body sits 0.1 m above the origin per id.
+    struct RaisedScene;
+
+    impl tasks::TaskScene for RaisedScene {
+        fn world_from_body(&self, body: BodyId) -> Se3 {
+            Se3::from_translation(Vector3::new(0.0, 0.0, 0.1 * body.0 as f64))
+        }
+        fn world_from_gripper(&self) -> Se3 {
+            Se3::identity()
+        }
+        fn in_contact(&self, _a: BodyId, _b: BodyId) -> bool {
+            false
+        }
+        fn is_grasped(&self, _body: BodyId) -> bool {
+            false
+        }
+        fn joint_position_rad(&self, _joint: tasks::JointId) -> f64 {
+            0.0
+        }
+    }
+
+    #[test]
+    fn task_bodies_follow_the_simulated_world_but_static_ones_stay() {
+        let model = Model::panda_full9();
+        let spec = load_builtin("door").unwrap();
+        let layout = sample_layout(&spec, 1).unwrap();
+        let geometry = SceneGeometry::new(&model, &spec, &layout).unwrap();
+        let mut state = SceneState::new(&geometry, &vec![Se3::identity(); model.nv + 1]).unwrap();
+        let table = spec.body_id("table").unwrap();
+        let table_before = state.world_from_task_body[table.0];
+        state.set_task_bodies_from(&spec, &RaisedScene).unwrap();
+        for name in ["door", "door_panel", "door_latch"] {
+            let id = spec.body_id(name).unwrap();
+            assert_eq!(
+                state.world_from_task_body[id.0].translation.z,
+                0.1 * id.0 as f64,
+                "{name}"
+            );
+        }
+        assert_eq!(state.world_from_task_body[table.0], table_before);
+        // a spec of another task is refused
+        let lift = load_builtin("lift").unwrap();
+        assert!(state.set_task_bodies_from(&lift, &RaisedScene).is_err());
     }
 
     #[test]
