@@ -29,6 +29,23 @@ pub struct Rate {
     pub per_second_p10: f64,
     pub per_second_p90: f64,
     pub frames: usize,
+    /// CPU time of the whole process (our thread and lavapipe's) per frame, milliseconds: on a
+    /// software rasteriser the frame's cost whatever else the machine is running.
+    pub cpu_ms_per_frame: f64,
+}
+
+/// CPU time (user + system) of this process and all its threads so far, seconds.
+fn process_cpu_s() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage fills the struct it is given; RUSAGE_SELF is always valid.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    // SAFETY: initialised by the successful call above.
+    let usage = unsafe { usage.assume_init() };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -64,23 +81,25 @@ impl RenderReport {
             self.adapter, self.task, self.scene_triangles, self.coarse_triangles
         ));
         out.push_str(&format!(
-            "monitor view {}x{} (shadows, pointing cue): {:.1} fps median (p10 {:.1}, p90 {:.1}); target {:.0} fps: {}\n",
+            "monitor view {}x{} (shadows, pointing cue): {:.1} fps median (p10 {:.1}, p90 {:.1}; {:.1} ms CPU per frame); target {:.0} fps: {}\n",
             self.monitor_width,
             self.monitor_height,
             self.monitor_fps.per_second_median,
             self.monitor_fps.per_second_p10,
             self.monitor_fps.per_second_p90,
+            self.monitor_fps.cpu_ms_per_frame,
             self.monitor_target_fps,
             if self.monitor_target_met { "met" } else { "NOT met" }
         ));
         out.push_str(&format!(
-            "observations {} at {}x{} RGB8, read back: {:.0} per s median (p10 {:.0}, p90 {:.0})\n",
+            "observations {} at {}x{} RGB8, read back: {:.0} per s median (p10 {:.0}, p90 {:.0}; {:.2} ms CPU each)\n",
             self.observation_cameras.join(" + "),
             self.observation_width,
             self.observation_height,
             self.observations_per_s.per_second_median,
             self.observations_per_s.per_second_p10,
             self.observations_per_s.per_second_p90,
+            self.observations_per_s.cpu_ms_per_frame,
         ));
         out.push_str(&format!(
             "  x{:.0} robosuite's 7.7 steps/s (x{:.0} its 5.5); target x{:.0}: {}\n",
@@ -118,6 +137,7 @@ fn rate(
         frame(k)?;
     }
     let mut per_second = Vec::with_capacity(batches);
+    let cpu_start_s = process_cpu_s();
     for b in 0..batches {
         let start = Instant::now();
         for k in 0..frames {
@@ -125,6 +145,7 @@ fn rate(
         }
         per_second.push(frames as f64 / start.elapsed().as_secs_f64());
     }
+    let cpu_ms_per_frame = 1e3 * (process_cpu_s() - cpu_start_s) / (batches * frames) as f64;
     per_second.sort_by(f64::total_cmp);
     let at = |p: f64| per_second[((per_second.len() - 1) as f64 * p).round() as usize];
     Ok(Rate {
@@ -132,6 +153,7 @@ fn rate(
         per_second_p10: at(0.1),
         per_second_p90: at(0.9),
         frames: batches * frames,
+        cpu_ms_per_frame,
     })
 }
 
@@ -152,7 +174,7 @@ pub fn run(batches: usize, frames: usize) -> Result<RenderReport, RenderError> {
 
     // the monitor view: agentview at 1280x720 with the pointing cue, waiting for the GPU
     let (width, height) = (1280, 720);
-    let mut monitor = Renderer::new(&gpu, RendererOptions::default());
+    let mut monitor = Renderer::new(&gpu, RendererOptions::monitor(&gpu));
     let target = gpu.device.create_texture(&wgpu::TextureDescriptor {
         label: Some("bench monitor"),
         size: wgpu::Extent3d {

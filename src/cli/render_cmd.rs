@@ -75,7 +75,7 @@ pub fn screenshot(
     } else {
         RendererOptions {
             max_viewports: 1,
-            ..Default::default()
+            ..RendererOptions::monitor(&gpu)
         }
     };
     let mut renderer = Renderer::new(&gpu, renderer_options);

@@ -58,12 +58,22 @@ pub struct RendererOptions {
     pub shadow_map_size: u32,
     /// Most viewports one frame may draw.
     pub max_viewports: usize,
-    /// Draw the fine meshes into the shadow map (the monitor view: coarse casters put jagged
-    /// self-shadows on the fine surfaces); the coarse ones otherwise.
+    /// Draw the fine meshes into the shadow map (smoother shadow edges, smoother self-shadows
+    /// on the robot); the coarse ones otherwise (on lavapipe the fine casters cost about a
+    /// tenth of a 1280x720 frame).
     pub fine_shadow_casters: bool,
 }
 
 impl RendererOptions {
+    /// For the monitor view on this GPU: a 1024-texel shadow map, fine shadow casters unless
+    /// the adapter is a software rasteriser.
+    pub fn monitor(gpu: &Gpu) -> Self {
+        Self {
+            fine_shadow_casters: !gpu.is_software(),
+            ..Self::default()
+        }
+    }
+
     /// For dataset observations: a 256-texel shadow map of the coarse meshes and `cameras`
     /// viewports.
     pub fn observation(cameras: usize) -> Self {
@@ -478,7 +488,7 @@ impl Renderer {
                 resource: light_buffer.as_entire_binding(),
             }],
         });
-        // one extra slot: the shadow pass binds slot 0 of the camera group too
+        // one 256-byte slot per viewport (the shadow pass binds slot 0 and reads nothing of it)
         let max_viewports = options.max_viewports.max(1);
         let camera_buffer = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("cameras"),
@@ -817,14 +827,11 @@ impl Renderer {
             pass.set_vertex_buffer(0, scene.vertex_buffer.slice(..));
             pass.set_vertex_buffer(1, self.instance_buffer.slice(..));
             pass.set_index_buffer(scene.index_buffer.slice(..), wgpu::IndexFormat::Uint32);
+            let fine = self.options.fine_shadow_casters;
             for (k, item) in scene.geometry.items.iter().enumerate() {
                 if item.casts_shadow {
-                    draw_iter(
-                        &mut pass,
-                        scene,
-                        k..k + 1,
-                        std::iter::once(item.coarse_mesh),
-                    );
+                    let mesh = if fine { item.mesh } else { item.coarse_mesh };
+                    draw_iter(&mut pass, scene, k..k + 1, std::iter::once(mesh));
                 }
             }
         }

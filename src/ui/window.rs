@@ -152,7 +152,7 @@ impl Handler<'_> {
             color_space: Default::default(),
         };
         surface.configure(&gpu.device, &config);
-        let renderer = Renderer::new(&gpu, RendererOptions::default());
+        let renderer = Renderer::new(&gpu, RendererOptions::monitor(&gpu));
         let scene = RenderScene::new(&gpu, self.app.scene().clone());
         let egui_ctx = egui::Context::default();
         let egui_state = egui_winit::State::new(
