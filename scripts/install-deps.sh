@@ -19,6 +19,10 @@ packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs
            python3-std-msgs python3-geometry-msgs python3-sensor-msgs)
 # tests: a private network namespace for the DDS test (unshare, ip), Python venvs for the peers
 packages+=(util-linux iproute2 python3 python3-venv)
+# the renderer without a GPU: Mesa's lavapipe (Vulkan) and the loader
+packages+=(mesa-vulkan-drivers libvulkan1)
+# the operator-window test: a virtual X server, and the X11 libraries winit's backend loads
+packages+=(xvfb libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0)
 
 missing=()
 for p in "${packages[@]}"; do

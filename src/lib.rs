@@ -8,7 +8,11 @@ pub mod env;
 pub mod model;
 pub mod policy;
 pub mod record;
+#[cfg(feature = "gui")]
+pub mod render;
 pub mod sim;
 pub mod spatial;
 pub mod tasks;
 pub mod teleop;
+#[cfg(feature = "gui")]
+pub mod ui;

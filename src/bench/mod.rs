@@ -3,6 +3,8 @@
 
 pub mod dynamics;
 pub mod env;
+#[cfg(feature = "gui")]
+pub mod render;
 mod timing;
 
 pub use timing::{Summary, measure};
