@@ -4,6 +4,7 @@
 pub mod bench;
 pub mod cli;
 pub mod control;
+pub mod demo;
 pub mod env;
 pub mod model;
 pub mod policy;

@@ -3,6 +3,7 @@
 mod bench_cmd;
 mod headless_cmd;
 mod model_cmd;
+mod record_cmd;
 #[cfg(feature = "gui")]
 mod render_cmd;
 mod teleop_cmd;
@@ -52,6 +53,42 @@ pub enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Collect demonstrations headless with the scripted expert into a robomimic HDF5 dataset
+    /// (appending continues its numbering); failed attempts go to /rejected with the reason.
+    /// Prints steps/s, the real-time factor, per-step costs and episode write times.
+    Record {
+        /// Task name (lift, stack, pick_place_can, nut_assembly_square, nut_assembly_round) or a
+        /// task file.
+        #[arg(long)]
+        task: String,
+        #[arg(long, value_enum, default_value_t = PolicyKind::Scripted)]
+        policy: PolicyKind,
+        #[arg(long, default_value_t = 10)]
+        episodes: usize,
+        /// The dataset file (created, or appended to).
+        #[arg(long)]
+        out: PathBuf,
+        /// Record camera observations too (needs a GPU adapter or lavapipe).
+        #[arg(long)]
+        images: bool,
+        /// Cameras for --images, comma separated.
+        #[arg(long, default_value = "agentview,robot0_eye_in_hand")]
+        cameras: String,
+        /// Image size for --images, WIDTHxHEIGHT.
+        #[arg(long, default_value = "84x84")]
+        size: String,
+        /// Seed of the first episode; episode k uses seed + k.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        /// Operator name stored with each episode.
+        #[arg(long, default_value = "scripted")]
+        operator: String,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Inspect, verify and extend recorded datasets.
+    #[command(subcommand)]
+    Dataset(DatasetCommand),
     /// Render one task camera to a PNG (rows top to bottom); exits 2 with the reason when no
     /// GPU adapter (or lavapipe) is available.
     #[cfg(feature = "gui")]
@@ -93,6 +130,45 @@ pub enum Command {
         /// Close after this many frames.
         #[arg(long)]
         frames: Option<u64>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum DatasetCommand {
+    /// Demos, samples, success, operators, interfaces, lengths, late control steps, masks and
+    /// rejected attempts of a dataset.
+    Info {
+        file: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Replay every demo from its states (must match bit for bit) and from its actions (reports
+    /// the drift and whether the replay still succeeds). With --verify, exit 1 when a state
+    /// replay does not match.
+    Replay {
+        file: PathBuf,
+        #[arg(long)]
+        verify: bool,
+        /// Task file, when the dataset's task is not a built-in one.
+        #[arg(long)]
+        task: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Add camera observations (obs and next_obs `<camera>_image`, uint8, chunked + gzip) to
+    /// every demo from its states, like robomimic's dataset_states_to_obs.py. Exits 2 with the
+    /// reason when no GPU adapter (or lavapipe) is available.
+    Render {
+        file: PathBuf,
+        #[arg(long, default_value = "agentview,robot0_eye_in_hand")]
+        cameras: String,
+        /// WIDTHxHEIGHT.
+        #[arg(long, default_value = "84x84")]
+        size: String,
+        #[arg(long)]
+        task: Option<String>,
         #[arg(long)]
         json: bool,
     },
@@ -222,6 +298,22 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// `ds4d record` speed: median control steps/s and real-time factor of scripted collection
+    /// (with --images: two 84x84 cameras), against the 10x real-time target; per-step recording
+    /// and camera costs, background episode write times.
+    Record {
+        #[arg(long, default_value = "lift")]
+        task: String,
+        #[arg(long)]
+        images: bool,
+        /// Episodes per timed sample.
+        #[arg(long, default_value_t = 2)]
+        episodes: usize,
+        #[arg(long, default_value_t = 3)]
+        samples: usize,
+        #[arg(long)]
+        json: bool,
+    },
     /// Frames per second of the monitor view (1280x720) and of two-camera 84x84 observations,
     /// with the ratio to robosuite's 5.5-7.7 env steps/s.
     #[cfg(feature = "gui")]
@@ -254,6 +346,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             calls,
             json,
         }) => bench_cmd::dynamics(samples, calls, json),
+        Command::Bench(BenchCommand::Record {
+            task,
+            images,
+            episodes,
+            samples,
+            json,
+        }) => record_cmd::bench_record(&task, images, episodes, samples, json),
         Command::Bench(BenchCommand::Env {
             task,
             steps,
@@ -267,6 +366,42 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             json,
         } => headless_cmd::run(&task, episodes, seed, json),
+        Command::Record {
+            task,
+            policy: PolicyKind::Scripted,
+            episodes,
+            out,
+            images,
+            cameras,
+            size,
+            seed,
+            operator,
+            json,
+        } => record_cmd::record(&record_cmd::RecordRequest {
+            task: &task,
+            episodes,
+            out: &out,
+            images,
+            cameras: &cameras,
+            size: &size,
+            seed,
+            operator: &operator,
+            json,
+        }),
+        Command::Dataset(DatasetCommand::Info { file, json }) => record_cmd::info(&file, json),
+        Command::Dataset(DatasetCommand::Replay {
+            file,
+            verify,
+            task,
+            json,
+        }) => record_cmd::replay(&file, task.as_deref(), verify, json),
+        Command::Dataset(DatasetCommand::Render {
+            file,
+            cameras,
+            size,
+            task,
+            json,
+        }) => record_cmd::render(&file, &cameras, &size, task.as_deref(), json),
         Command::Teleop(TeleopCommand::Config { settings, json }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::show_config(&config, json)

@@ -565,6 +565,25 @@ impl DatasetWriter {
             "columns",
             &serde_json::to_string(&stream.columns).unwrap_or_default(),
         )?;
+        if !episode.step_wall_s.is_empty() {
+            if episode.step_wall_s.len() != n {
+                return Err(DatasetError::Format {
+                    path: path.clone(),
+                    message: format!(
+                        "step_wall_s has {} entries, episode has {n} steps",
+                        episode.step_wall_s.len()
+                    ),
+                });
+            }
+            h5(
+                path,
+                "writing step_wall_s",
+                group
+                    .new_dataset_builder()
+                    .with_data(&episode.step_wall_s)
+                    .create("step_wall_s"),
+            )?;
+        }
         // metadata
         let meta = &episode.meta;
         write_scalar_attr(path, &group, "num_samples", n as i64)?;
@@ -575,7 +594,8 @@ impl DatasetWriter {
         write_scalar_attr(
             path,
             &group,
-            "motion_scale",
+            // the seed paper's lambda (teleoperation motion scale); NaN when none applies
+            "lambda",
             meta.motion_scale.unwrap_or(f64::NAN),
         )?;
         write_scalar_attr(path, &group, "started_unix_s", meta.started_unix_s)?;
@@ -583,6 +603,14 @@ impl DatasetWriter {
         write_scalar_attr(path, &group, "control_rate_hz", meta.control_rate_hz)?;
         write_scalar_attr(path, &group, "late_steps", meta.late_steps as i64)?;
         write_scalar_attr(path, &group, "max_step_gap_s", meta.max_step_gap_s)?;
+        write_scalar_attr(
+            path,
+            &group,
+            "mean_step_period_s",
+            mean_period_s(&episode.step_wall_s),
+        )?;
+        // the loop fell behind its rate during this episode: flagged, never hidden
+        write_scalar_attr(path, &group, "control_late", u8::from(meta.late_steps > 0))?;
         write_string_attr(path, &group, "ds4d_version", &meta.ds4d_version)?;
         write_scalar_attr(path, &group, "success", u8::from(episode.success))?;
         if let Some(rejection) = rejection {
@@ -637,6 +665,16 @@ impl DatasetWriter {
     }
 }
 
+/// Mean period between consecutive timed steps (NaN with fewer than two).
+fn mean_period_s(step_wall_s: &[f64]) -> f64 {
+    match (step_wall_s.first(), step_wall_s.last()) {
+        (Some(first), Some(last)) if step_wall_s.len() >= 2 => {
+            (last - first) / (step_wall_s.len() - 1) as f64
+        }
+        _ => f64::NAN,
+    }
+}
+
 fn sync_file(path: &Path) -> Result<(), DatasetError> {
     let file = std::fs::File::open(path).map_err(|e| DatasetError::Io {
         path: path.to_path_buf(),
@@ -657,6 +695,21 @@ pub struct DemoSummary {
     pub operator: String,
     pub interface: String,
     pub task: String,
+    pub seed: u64,
+    /// Control steps that came late (the loop fell behind its rate); 0 for untimed episodes.
+    pub late_steps: i64,
+}
+
+/// A failed or discarded attempt under `/rejected`.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RejectedSummary {
+    pub name: String,
+    pub num_samples: i64,
+    /// `failed` or `discarded`.
+    pub rejection: String,
+    pub reason: String,
+    pub operator: String,
+    pub seed: u64,
 }
 
 /// A dataset's contents at a glance.
@@ -667,6 +720,7 @@ pub struct DatasetSummary {
     pub total: i64,
     pub demos: Vec<DemoSummary>,
     pub rejected: usize,
+    pub rejected_attempts: Vec<RejectedSummary>,
     pub masks: BTreeMap<String, usize>,
 }
 
@@ -711,14 +765,48 @@ pub fn read_summary(path: &Path) -> Result<DatasetSummary, DatasetError> {
                 operator: text("operator"),
                 interface: text("interface"),
                 task: text("task"),
+                seed: g
+                    .attr("seed")
+                    .and_then(|a| a.read_scalar::<u64>())
+                    .unwrap_or(0),
+                late_steps: g
+                    .attr("late_steps")
+                    .and_then(|a| a.read_scalar::<i64>())
+                    .unwrap_or(0),
             },
         ));
     }
     demos.sort_by_key(|(i, _)| *i);
-    let rejected = file
-        .group("rejected")
-        .and_then(|g| g.member_names())
-        .map_or(0, |n| n.len());
+    let mut rejected_attempts: Vec<(usize, RejectedSummary)> = Vec::new();
+    if let Ok(rejected) = file.group("rejected") {
+        for name in h5(path, "listing /rejected", rejected.member_names())? {
+            let g = h5(path, &format!("opening {name}"), rejected.group(&name))?;
+            let text = |key: &str| read_string_attr(path, &g, key).unwrap_or_default();
+            let index = name
+                .strip_prefix("attempt_")
+                .and_then(|n| n.parse().ok())
+                .unwrap_or(usize::MAX);
+            rejected_attempts.push((
+                index,
+                RejectedSummary {
+                    name: name.clone(),
+                    num_samples: g
+                        .attr("num_samples")
+                        .and_then(|a| a.read_scalar::<i64>())
+                        .unwrap_or(0),
+                    rejection: text("rejection"),
+                    reason: text("reason"),
+                    operator: text("operator"),
+                    seed: g
+                        .attr("seed")
+                        .and_then(|a| a.read_scalar::<u64>())
+                        .unwrap_or(0),
+                },
+            ));
+        }
+    }
+    rejected_attempts.sort_by_key(|(i, _)| *i);
+    let rejected = rejected_attempts.len();
     let mut masks = BTreeMap::new();
     if let Ok(mask) = file.group("mask") {
         for name in h5(path, "listing /mask", mask.member_names())? {
@@ -736,8 +824,190 @@ pub fn read_summary(path: &Path) -> Result<DatasetSummary, DatasetError> {
         total,
         demos: demos.into_iter().map(|(_, d)| d).collect(),
         rejected,
+        rejected_attempts: rejected_attempts.into_iter().map(|(_, r)| r).collect(),
         masks,
     })
+}
+
+/// One stored demonstration, as replay and image extraction need it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct StoredDemo {
+    pub name: String,
+    pub task: String,
+    pub seed: u64,
+    pub success: bool,
+    pub actions: Vec<[f64; 7]>,
+    pub actions_abs: Vec<[f64; 7]>,
+    pub states: Vec<Vec<f64>>,
+    pub rewards: Vec<f64>,
+    /// Low-dim observation columns (images are not read).
+    pub obs: BTreeMap<String, Column>,
+    pub next_obs: BTreeMap<String, Column>,
+}
+
+/// The `demo_N` names of a dataset, sorted by N (robomimic's order).
+pub fn demo_names(path: &Path) -> Result<Vec<String>, DatasetError> {
+    let file = h5(path, "opening", hdf5::File::open(path))?;
+    let data = h5(path, "opening /data", file.group("data"))?;
+    let mut demos: Vec<(usize, String)> = h5(path, "listing /data", data.member_names())?
+        .into_iter()
+        .filter_map(|n| Some((demo_index(&n)?, n)))
+        .collect();
+    demos.sort();
+    Ok(demos.into_iter().map(|(_, n)| n).collect())
+}
+
+/// The `env_args` JSON of a dataset.
+pub fn read_env_args(path: &Path) -> Result<serde_json::Value, DatasetError> {
+    let file = h5(path, "opening", hdf5::File::open(path))?;
+    let data = h5(path, "opening /data", file.group("data"))?;
+    let text = read_string_attr(path, &data, "env_args")?;
+    serde_json::from_str(&text).map_err(|e| DatasetError::Format {
+        path: path.to_path_buf(),
+        message: format!("env_args is not JSON: {e}"),
+    })
+}
+
+fn read_rows7(path: &Path, group: &hdf5::Group, name: &str) -> Result<Vec<[f64; 7]>, DatasetError> {
+    let array: ndarray::Array2<f64> = h5(
+        path,
+        &format!("reading {name}"),
+        group.dataset(name).and_then(|d| d.read_2d()),
+    )?;
+    if array.ncols() != 7 {
+        return Err(DatasetError::Format {
+            path: path.to_path_buf(),
+            message: format!("{name} has {} columns, not 7", array.ncols()),
+        });
+    }
+    Ok(array
+        .rows()
+        .into_iter()
+        .map(|r| [r[0], r[1], r[2], r[3], r[4], r[5], r[6]])
+        .collect())
+}
+
+fn read_low_dim(
+    path: &Path,
+    group: &hdf5::Group,
+) -> Result<BTreeMap<String, Column>, DatasetError> {
+    let mut out = BTreeMap::new();
+    for key in h5(path, "listing observations", group.member_names())? {
+        let dataset = h5(path, &format!("opening {key}"), group.dataset(&key))?;
+        if dataset.ndim() != 2 {
+            continue;
+        }
+        let array: ndarray::Array2<f64> =
+            h5(path, &format!("reading {key}"), dataset.read_2d())?;
+        let width = array.ncols();
+        out.insert(
+            key,
+            Column::LowDim {
+                width,
+                values: array.iter().copied().collect(),
+            },
+        );
+    }
+    Ok(out)
+}
+
+/// Reads one demonstration (`demo_N` under `/data`).
+pub fn read_demo(path: &Path, name: &str) -> Result<StoredDemo, DatasetError> {
+    let file = h5(path, "opening", hdf5::File::open(path))?;
+    let g = h5(path, &format!("opening {name}"), file.group(&format!("data/{name}")))?;
+    let states: ndarray::Array2<f64> = h5(
+        path,
+        "reading states",
+        g.dataset("states").and_then(|d| d.read_2d()),
+    )?;
+    let rewards: Vec<f64> = h5(
+        path,
+        "reading rewards",
+        g.dataset("rewards").and_then(|d| d.read_raw()),
+    )?;
+    let actions = read_rows7(path, &g, "actions")?;
+    let actions_abs = if g.link_exists("actions_abs") {
+        read_rows7(path, &g, "actions_abs")?
+    } else {
+        Vec::new()
+    };
+    let obs = match g.group("obs") {
+        Ok(o) => read_low_dim(path, &o)?,
+        Err(_) => BTreeMap::new(),
+    };
+    let next_obs = match g.group("next_obs") {
+        Ok(o) => read_low_dim(path, &o)?,
+        Err(_) => BTreeMap::new(),
+    };
+    if states.nrows() != actions.len() {
+        return Err(DatasetError::Format {
+            path: path.to_path_buf(),
+            message: format!(
+                "{name}: {} states for {} actions",
+                states.nrows(),
+                actions.len()
+            ),
+        });
+    }
+    Ok(StoredDemo {
+        name: name.to_string(),
+        task: read_string_attr(path, &g, "task").unwrap_or_default(),
+        seed: g
+            .attr("seed")
+            .and_then(|a| a.read_scalar::<u64>())
+            .unwrap_or(0),
+        success: g
+            .attr("success")
+            .and_then(|a| a.read_scalar::<u8>())
+            .map(|s| s != 0)
+            .unwrap_or(true),
+        actions,
+        actions_abs,
+        states: states.rows().into_iter().map(|r| r.to_vec()).collect(),
+        rewards,
+        obs,
+        next_obs,
+    })
+}
+
+/// Adds (or replaces) observation columns of one demonstration — `obs` and `next_obs` — and
+/// optionally replaces `env_args`, in one open-write-flush-close-fsync cycle: a crash leaves the
+/// demo either without the new keys or with all of them. Images are chunked and compressed.
+pub fn write_observation_columns(
+    path: &Path,
+    demo: &str,
+    obs: &BTreeMap<String, Column>,
+    next_obs: &BTreeMap<String, Column>,
+    env_args: Option<&serde_json::Value>,
+    image_compression_level: u8,
+) -> Result<(), DatasetError> {
+    let file = h5(path, "opening", hdf5::File::open_rw(path))?;
+    let g = h5(path, &format!("opening {demo}"), file.group(&format!("data/{demo}")))?;
+    let n = h5(
+        path,
+        "reading num_samples",
+        g.attr("num_samples").and_then(|a| a.read_scalar::<i64>()),
+    )? as usize;
+    for (group_name, columns) in [("obs", obs), ("next_obs", next_obs)] {
+        let group = match g.group(group_name) {
+            Ok(o) => o,
+            Err(_) => h5(path, "creating obs", g.create_group(group_name))?,
+        };
+        for key in columns.keys() {
+            if group.link_exists(key) {
+                h5(path, &format!("replacing {key}"), group.unlink(key))?;
+            }
+        }
+        write_columns(path, &group, columns, n, image_compression_level)?;
+    }
+    if let Some(env_args) = env_args {
+        let data = h5(path, "opening /data", file.group("data"))?;
+        write_string_attr(path, &data, "env_args", &env_args.to_string())?;
+    }
+    h5(path, "flushing", file.flush())?;
+    drop(g);
+    drop(file);
+    sync_file(path)
 }
 
 #[cfg(test)]

@@ -175,12 +175,18 @@ pub struct Episode {
     /// Observation after each action (the next step's `obs`; the last one after the final action).
     pub next_obs: BTreeMap<String, Column>,
     pub input_stream: InputStream,
+    /// Wall-clock time of each control step, seconds since the episode's first step (empty
+    /// when the episode was not timed, e.g. a synthetic one): the measured control period, so a
+    /// loop that fell behind its rate is visible in the data, not hidden.
+    pub step_wall_s: Vec<f64>,
     /// Whether the task's success check held for the required consecutive steps.
     pub success: bool,
 }
 
-fn append(
-    columns: &mut BTreeMap<String, Column>,
+/// Checks that `observation` fits `columns` (same keys, kinds and shapes, finite values) without
+/// changing anything.
+fn check(
+    columns: &BTreeMap<String, Column>,
     observation: &Observation,
     steps: usize,
 ) -> Result<(), EpisodeError> {
@@ -192,54 +198,86 @@ fn append(
         )));
     }
     for (key, value) in observation {
-        let column = columns.entry(key.clone()).or_insert_with(|| match value {
-            ObsValue::LowDim(v) => Column::LowDim {
-                width: v.len(),
-                values: Vec::new(),
-            },
-            ObsValue::Image {
-                height,
-                width,
-                channels,
-                ..
-            } => Column::Image {
-                height: *height,
-                width: *width,
-                channels: *channels,
-                pixels: Vec::new(),
-            },
-        });
-        match (column, value) {
-            (Column::LowDim { width, values }, ObsValue::LowDim(v)) if v.len() == *width => {
-                if v.iter().any(|x| !x.is_finite()) {
-                    return Err(EpisodeError::NonFinite("observation"));
-                }
-                values.extend_from_slice(v)
-            }
+        if let ObsValue::LowDim(v) = value
+            && v.iter().any(|x| !x.is_finite())
+        {
+            return Err(EpisodeError::NonFinite("observation"));
+        }
+        if let ObsValue::Image {
+            height,
+            width,
+            channels,
+            pixels,
+        } = value
+            && pixels.len() != height * width * channels
+        {
+            return Err(EpisodeError::Shape(format!(
+                "image '{key}' has {} bytes, not {height} x {width} x {channels}",
+                pixels.len()
+            )));
+        }
+        let fits = match (columns.get(key), value) {
+            (None, _) => steps == 0,
+            (Some(Column::LowDim { width, .. }), ObsValue::LowDim(v)) => v.len() == *width,
             (
-                Column::Image {
+                Some(Column::Image {
                     height,
                     width,
                     channels,
-                    pixels,
-                },
+                    ..
+                }),
                 ObsValue::Image {
                     height: h,
                     width: w,
                     channels: c,
-                    pixels: p,
+                    ..
                 },
-            ) if (h, w, c) == (height, width, channels) && p.len() == *h * *w * *c => {
-                pixels.extend_from_slice(p)
-            }
-            _ => {
-                return Err(EpisodeError::Shape(format!(
-                    "observation '{key}' changed shape or kind"
-                )));
-            }
+            ) => (h, w, c) == (height, width, channels),
+            _ => false,
+        };
+        if !fits {
+            return Err(EpisodeError::Shape(format!(
+                "observation '{key}' changed shape or kind"
+            )));
         }
     }
     Ok(())
+}
+
+/// Appends a checked observation (see `check`).
+fn append(columns: &mut BTreeMap<String, Column>, observation: &Observation) {
+    for (key, value) in observation {
+        if !columns.contains_key(key) {
+            let column = match value {
+                ObsValue::LowDim(v) => Column::LowDim {
+                    width: v.len(),
+                    values: Vec::new(),
+                },
+                ObsValue::Image {
+                    height,
+                    width,
+                    channels,
+                    ..
+                } => Column::Image {
+                    height: *height,
+                    width: *width,
+                    channels: *channels,
+                    pixels: Vec::new(),
+                },
+            };
+            columns.insert(key.clone(), column);
+        }
+        match (columns.get_mut(key), value) {
+            (Some(Column::LowDim { values, .. }), ObsValue::LowDim(v)) => {
+                values.extend_from_slice(v)
+            }
+            (Some(Column::Image { pixels, .. }), ObsValue::Image { pixels: p, .. }) => {
+                pixels.extend_from_slice(p)
+            }
+            // check() ruled out every other pairing
+            _ => {}
+        }
+    }
 }
 
 impl Episode {
@@ -254,6 +292,7 @@ impl Episode {
             obs: BTreeMap::new(),
             next_obs: BTreeMap::new(),
             input_stream: InputStream::new(input_columns),
+            step_wall_s: Vec::new(),
             success: false,
         }
     }
@@ -301,14 +340,13 @@ impl Episode {
                 first.len()
             )));
         }
-        // validate both observations on copies first, so a bad step leaves the episode untouched
+        // check both observations first, so a bad step leaves the episode untouched (and no
+        // column is copied: a step costs the same at step 1 and step 1000)
         let steps = self.len();
-        let mut obs_columns = self.obs.clone();
-        append(&mut obs_columns, obs, steps)?;
-        let mut next_columns = self.next_obs.clone();
-        append(&mut next_columns, next_obs, steps)?;
-        self.obs = obs_columns;
-        self.next_obs = next_columns;
+        check(&self.obs, obs, steps)?;
+        check(&self.next_obs, next_obs, steps)?;
+        append(&mut self.obs, obs);
+        append(&mut self.next_obs, next_obs);
         self.states.push(state.to_vec());
         self.actions.push(action);
         self.actions_abs.push(action_abs);

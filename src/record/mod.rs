@@ -4,7 +4,10 @@
 pub mod dataset;
 pub mod episode;
 
-pub use dataset::{DatasetError, DatasetSummary, DatasetWriter, preflight, read_summary};
+pub use dataset::{
+    DatasetError, DatasetSummary, DatasetWriter, StoredDemo, WriterOptions, demo_names, preflight,
+    read_demo, read_env_args, read_summary, write_observation_columns,
+};
 pub use episode::{
     Column, Episode, EpisodeMeta, EpisodeMonitor, EpisodeOutcome, InputStream, ObsValue,
     Observation, Rejection,

@@ -48,6 +48,12 @@ def main(path, low_dim_keys, image_keys):
                     fail(f"{ep}/{name}: shape {g[name].shape}")
             if g["rewards"].shape != (n,) or g["dones"].shape != (n,):
                 fail(f"{ep}: rewards/dones shapes {g['rewards'].shape} {g['dones'].shape}")
+            if g["rewards"].dtype.kind != "f" or g["dones"].dtype.kind not in "iub":
+                fail(f"{ep}: rewards/dones dtypes {g['rewards'].dtype} {g['dones'].dtype}")
+            if g["states"].dtype != np.float64 or g["actions_abs"].shape[1] != 7:
+                fail(f"{ep}: states dtype {g['states'].dtype}, actions_abs {g['actions_abs'].shape}")
+            if not isinstance(g.attrs["num_samples"], (int, np.integer)):
+                fail(f"{ep}: num_samples is {type(g.attrs['num_samples']).__name__}")
             for group in ("obs", "next_obs"):
                 for k in low_dim_keys:
                     d = g[f"{group}/{k}"]
@@ -71,6 +77,26 @@ def main(path, low_dim_keys, image_keys):
         out["first_image_checksum"] = int(f[f"data/{first}/obs/{image_keys[0]}"][()].astype(np.int64).sum()) if image_keys else 0
         out["first_action"] = f[f"data/{first}/actions"][0].tolist()
         out["input_stream_columns"] = json.loads(f[f"data/{first}/input_stream"].attrs["columns"])
+        out["env_kwargs"] = env_meta["env_kwargs"]
+        out["env_type"] = env_meta["type"]
+        # robomimic's get_shape_metadata_from_dataset: action dim and every obs key's shape
+        out["action_dim"] = int(f[f"data/{first}/actions"].shape[1])
+        out["obs_shapes"] = {k: list(f[f"data/{first}/obs/{k}"].shape[1:]) for k in f[f"data/{first}/obs"].keys()}
+        g = f[f"data/{first}"]
+        def plain(v):
+            if isinstance(v, str):
+                return v
+            v = float(v)
+            return None if v != v else v
+        out["first_demo_attrs"] = {k: plain(v) for k, v in g.attrs.items()}
+        out["first_dones"] = g["dones"][()].astype(int).tolist()
+        out["num_samples"] = {ep: int(f[f"data/{ep}"].attrs["num_samples"]) for ep in demos}
+        if "step_wall_s" in g:
+            out["step_wall_s_len"] = int(g["step_wall_s"].shape[0])
+        # masks are byte strings, as robomimic's FileUtils reads them
+        for k in f["mask"].keys():
+            if f[f"mask/{k}"].dtype.kind != "S":
+                fail(f"mask/{k} dtype {f[f'mask/{k}'].dtype}")
     print(json.dumps(out))
 
 

@@ -1,0 +1,84 @@
+//! robomimic's `env_args` for a ds4d dataset: the robosuite environment name, `type` 1
+//! (robosuite), and `env_kwargs` with the controller configuration (OSC_POSE with the
+//! controller's gains and delta limits) and the camera settings, as robomimic's
+//! `EnvUtils.create_env_from_metadata` and `dataset_states_to_obs.py` read them.
+
+use serde_json::{Value, json};
+
+use crate::env::{CONTROL_RATE_HZ, EnvConfig};
+use crate::tasks::{RewardShaping, TaskSpec};
+
+/// robomimic's env type for robosuite environments (`EnvType.ROBOSUITE_TYPE`).
+pub const ROBOSUITE_ENV_TYPE: i64 = 1;
+
+/// robosuite's class name of a built-in task (`lift` -> `Lift`); other tasks keep their name.
+pub fn robosuite_env_name(task: &str) -> String {
+    match task {
+        "lift" => "Lift",
+        "stack" => "Stack",
+        "pick_place_can" => "PickPlaceCan",
+        "nut_assembly_square" => "NutAssemblySquare",
+        "nut_assembly_round" => "NutAssemblyRound",
+        "door" => "Door",
+        other => other,
+    }
+    .to_string()
+}
+
+/// `env_args` for `spec` run with `config`; `cameras` (e.g. `["agentview",
+/// "robot0_eye_in_hand"]`) at `camera_size` (height, width) when images are recorded.
+pub fn env_args(
+    spec: &TaskSpec,
+    config: &EnvConfig,
+    cameras: &[String],
+    camera_size: (u32, u32),
+) -> Value {
+    let osc = &config.osc;
+    let p = osc.max_delta_position_m;
+    let r = osc.max_delta_rotation_rad;
+    let images = !cameras.is_empty();
+    let camera_names: Vec<String> = if images {
+        cameras.to_vec()
+    } else {
+        vec!["agentview".into(), "robot0_eye_in_hand".into()]
+    };
+    json!({
+        "env_name": robosuite_env_name(&spec.name),
+        "env_version": format!("ds4d-{}", env!("CARGO_PKG_VERSION")),
+        "type": ROBOSUITE_ENV_TYPE,
+        "env_kwargs": {
+            "has_renderer": false,
+            "has_offscreen_renderer": images,
+            "ignore_done": true,
+            "use_object_obs": true,
+            "use_camera_obs": images,
+            "control_freq": CONTROL_RATE_HZ as i64,
+            "horizon": spec.horizon_steps,
+            "controller_configs": {
+                "type": "OSC_POSE",
+                "input_max": 1,
+                "input_min": -1,
+                "output_max": [p, p, p, r, r, r],
+                "output_min": [-p, -p, -p, -r, -r, -r],
+                "kp": osc.kp_position,
+                "damping": osc.damping_ratio,
+                "impedance_mode": "fixed",
+                "kp_limits": [0, 300],
+                "damping_limits": [0, 10],
+                "position_limits": null,
+                "orientation_limits": null,
+                "uncouple_pos_ori": true,
+                "control_delta": true,
+                "interpolation": null,
+                "ramp_ratio": 0.2
+            },
+            "robots": ["Panda"],
+            "camera_depths": false,
+            "camera_heights": camera_size.0,
+            "camera_widths": camera_size.1,
+            "camera_names": camera_names,
+            "reward_shaping": matches!(config.reward_shaping, RewardShaping::Shaped),
+            "reward_scale": config.reward_scale,
+        }
+    })
+}
