@@ -511,8 +511,8 @@ impl Recorder {
                     StartMode::FirstMotion { threshold } => threshold,
                     StartMode::Immediate => 0.0,
                 };
-                let moves = action_delta[..6].iter().any(|a| a.abs() > threshold)
-                    || action_delta[6] > 0.0;
+                let moves =
+                    action_delta[..6].iter().any(|a| a.abs() > threshold) || action_delta[6] > 0.0;
                 if !moves || info.diverged {
                     self.before = None;
                     self.pending_rows.clear();
@@ -630,8 +630,12 @@ impl Recorder {
         })
     }
 
-    /// Input times relative to the first step, end time and the control-rate figures.
+    /// Input times relative to the first step, end time, the control-rate figures, and the
+    /// state after the last recorded action.
     fn close_episode(&self, episode: &mut Episode, fallback_start_s: f64) {
+        if !episode.is_empty() {
+            episode.final_state = self.after.as_ref().map(|a| a.state.clone());
+        }
         let start = self.start_wall_s.unwrap_or(fallback_start_s);
         let width = episode.input_stream.columns.len().max(1);
         for row in episode.input_stream.rows.chunks_mut(width) {

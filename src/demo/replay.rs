@@ -88,7 +88,10 @@ fn low_dim_map(env: &Env) -> BTreeMap<String, Vec<f64>> {
 }
 
 /// Restores every stored state and compares what the env reads back and observes.
-pub fn replay_states(env: &mut Env, demo: &StoredDemo) -> Result<StateReplay, crate::env::EnvError> {
+pub fn replay_states(
+    env: &mut Env,
+    demo: &StoredDemo,
+) -> Result<StateReplay, crate::env::EnvError> {
     let mut report = StateReplay {
         exact: true,
         mismatched_steps: 0,
@@ -153,11 +156,16 @@ pub fn replay_actions(
         }
         let obs = low_dim_map(env);
         // after action k: the stored state k + 1, or next_obs of the last step
-        if k + 1 < n {
+        let expected = if k + 1 < n {
+            Some(&demo.states[k + 1])
+        } else {
+            demo.final_state.as_ref()
+        };
+        if let Some(expected) = expected {
             let state = env.state();
-            let error = max_abs_diff(&state, &demo.states[k + 1]);
+            let error = max_abs_diff(&state, expected);
             report.max_state_error = report.max_state_error.max(error);
-            if state != demo.states[k + 1] {
+            if state != *expected {
                 report.exact = false;
             }
         }

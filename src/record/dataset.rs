@@ -333,7 +333,9 @@ pub fn masks(sorted_demo_names: &[String]) -> BTreeMap<String, Vec<String>> {
 /// How a `DatasetWriter` writes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct WriterOptions {
-    /// gzip level for image observations (0-9).
+    /// gzip level for image observations (0-9). 1 by default: for 84x84 observations it halves
+    /// the write time of level 4 (61 vs 121 ms for a 60-step two-camera episode, obs and
+    /// next_obs) for files 18 % instead of 15 % of the raw size.
     pub image_compression_level: u8,
     /// Free bytes required beyond twice the episode's size before it is written.
     pub min_free_bytes: u64,
@@ -342,7 +344,7 @@ pub struct WriterOptions {
 impl Default for WriterOptions {
     fn default() -> Self {
         Self {
-            image_compression_level: 4,
+            image_compression_level: 1,
             min_free_bytes: MIN_FREE_BYTES,
         }
     }
@@ -582,6 +584,25 @@ impl DatasetWriter {
                     .new_dataset_builder()
                     .with_data(&episode.step_wall_s)
                     .create("step_wall_s"),
+            )?;
+        }
+        if let Some(final_state) = &episode.final_state {
+            if final_state.len() != state_width {
+                return Err(DatasetError::Format {
+                    path: path.clone(),
+                    message: format!(
+                        "final_state has {} values, states have {state_width}",
+                        final_state.len()
+                    ),
+                });
+            }
+            h5(
+                path,
+                "writing final_state",
+                group
+                    .new_dataset_builder()
+                    .with_data(final_state.as_slice())
+                    .create("final_state"),
             )?;
         }
         // metadata
@@ -839,6 +860,8 @@ pub struct StoredDemo {
     pub actions: Vec<[f64; 7]>,
     pub actions_abs: Vec<[f64; 7]>,
     pub states: Vec<Vec<f64>>,
+    /// The state after the last action, when the file has it (`final_state`).
+    pub final_state: Option<Vec<f64>>,
     pub rewards: Vec<f64>,
     /// Low-dim observation columns (images are not read).
     pub obs: BTreeMap<String, Column>,
@@ -897,8 +920,7 @@ fn read_low_dim(
         if dataset.ndim() != 2 {
             continue;
         }
-        let array: ndarray::Array2<f64> =
-            h5(path, &format!("reading {key}"), dataset.read_2d())?;
+        let array: ndarray::Array2<f64> = h5(path, &format!("reading {key}"), dataset.read_2d())?;
         let width = array.ncols();
         out.insert(
             key,
@@ -914,7 +936,11 @@ fn read_low_dim(
 /// Reads one demonstration (`demo_N` under `/data`).
 pub fn read_demo(path: &Path, name: &str) -> Result<StoredDemo, DatasetError> {
     let file = h5(path, "opening", hdf5::File::open(path))?;
-    let g = h5(path, &format!("opening {name}"), file.group(&format!("data/{name}")))?;
+    let g = h5(
+        path,
+        &format!("opening {name}"),
+        file.group(&format!("data/{name}")),
+    )?;
     let states: ndarray::Array2<f64> = h5(
         path,
         "reading states",
@@ -964,6 +990,15 @@ pub fn read_demo(path: &Path, name: &str) -> Result<StoredDemo, DatasetError> {
         actions,
         actions_abs,
         states: states.rows().into_iter().map(|r| r.to_vec()).collect(),
+        final_state: if g.link_exists("final_state") {
+            Some(h5(
+                path,
+                "reading final_state",
+                g.dataset("final_state").and_then(|d| d.read_raw()),
+            )?)
+        } else {
+            None
+        },
         rewards,
         obs,
         next_obs,
@@ -982,7 +1017,11 @@ pub fn write_observation_columns(
     image_compression_level: u8,
 ) -> Result<(), DatasetError> {
     let file = h5(path, "opening", hdf5::File::open_rw(path))?;
-    let g = h5(path, &format!("opening {demo}"), file.group(&format!("data/{demo}")))?;
+    let g = h5(
+        path,
+        &format!("opening {demo}"),
+        file.group(&format!("data/{demo}")),
+    )?;
     let n = h5(
         path,
         "reading num_samples",

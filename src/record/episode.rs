@@ -179,6 +179,9 @@ pub struct Episode {
     /// when the episode was not timed, e.g. a synthetic one): the measured control period, so a
     /// loop that fell behind its rate is visible in the data, not hidden.
     pub step_wall_s: Vec<f64>,
+    /// The full state after the last action (the state `next_obs` of the last step was taken
+    /// in), so image extraction from states is exact for every `next_obs` too.
+    pub final_state: Option<Vec<f64>>,
     /// Whether the task's success check held for the required consecutive steps.
     pub success: bool,
 }
@@ -293,6 +296,7 @@ impl Episode {
             next_obs: BTreeMap::new(),
             input_stream: InputStream::new(input_columns),
             step_wall_s: Vec::new(),
+            final_state: None,
             success: false,
         }
     }
