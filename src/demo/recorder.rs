@@ -14,7 +14,7 @@
 //! ```
 
 use std::path::{Path, PathBuf};
-use std::sync::mpsc::{Receiver, SyncSender, TryRecvError, sync_channel};
+use std::sync::mpsc::{Receiver, SyncSender, sync_channel};
 use std::thread::JoinHandle;
 use std::time::{Instant, SystemTime, UNIX_EPOCH};
 
@@ -660,11 +660,9 @@ impl Recorder {
     /// Finished writes since the last call (never blocks).
     pub fn poll_writes(&mut self) -> Vec<WriteReport> {
         let mut out = Vec::new();
-        loop {
-            match self.reports.try_recv() {
-                Ok(report) => out.push(self.note(report)),
-                Err(TryRecvError::Empty) | Err(TryRecvError::Disconnected) => break,
-            }
+        // empty or disconnected: nothing more now
+        while let Ok(report) = self.reports.try_recv() {
+            out.push(self.note(report));
         }
         out
     }
