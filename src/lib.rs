@@ -12,6 +12,7 @@ pub mod record;
 pub mod render;
 pub mod sim;
 pub mod spatial;
+pub mod study;
 pub mod tasks;
 pub mod teleop;
 #[cfg(feature = "gui")]

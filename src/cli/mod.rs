@@ -5,6 +5,7 @@ mod headless_cmd;
 mod model_cmd;
 #[cfg(feature = "gui")]
 mod render_cmd;
+mod study_cmd;
 mod teleop_cmd;
 
 use std::path::PathBuf;
@@ -34,6 +35,10 @@ pub enum Command {
     /// Teleoperation input: settings, frame check, live monitor of a master backend.
     #[command(subcommand)]
     Teleop(TeleopCommand),
+    /// Interface studies: the schedule of a study file, a study run by simulated operators, and
+    /// the report (Table 1, figures).
+    #[command(subcommand)]
+    Study(StudyCommand),
     /// Run whole episodes of a policy without a window; prints the success rate, mean episode
     /// length and wall time.
     Headless {
@@ -166,6 +171,37 @@ pub enum TeleopCommand {
 }
 
 #[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// The study file's trials in order (seeded), with the rest breaks.
+    Plan {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the whole study headless with SIMULATED operators (stand-ins, not people) on a
+    /// virtual clock; writes trials.csv, the input streams, the demonstrations (HDF5) and the
+    /// report into --out (default runs/<study name>).
+    Simulate {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Table 1 (per interface and task: mean, standard deviation, n) as Markdown and CSV, and
+    /// the figures as PNG and SVG, from DIR/trials.csv; into --out (default DIR).
+    Report {
+        dir: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+#[derive(Debug, Subcommand)]
 pub enum ModelCommand {
     /// Joints, limits, masses, total mass and frames of a URDF (default: the shipped Panda).
     Info {
@@ -267,6 +303,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             json,
         } => headless_cmd::run(&task, episodes, seed, json),
+        Command::Study(StudyCommand::Plan { config, json }) => study_cmd::plan(&config, json),
+        Command::Study(StudyCommand::Simulate { config, out, json }) => {
+            study_cmd::simulate(&config, out.as_deref(), json)
+        }
+        Command::Study(StudyCommand::Report { dir, out, json }) => {
+            study_cmd::report(&dir, out.as_deref(), json)
+        }
         Command::Teleop(TeleopCommand::Config { settings, json }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::show_config(&config, json)

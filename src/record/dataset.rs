@@ -585,6 +585,16 @@ impl DatasetWriter {
         write_scalar_attr(path, &group, "max_step_gap_s", meta.max_step_gap_s)?;
         write_string_attr(path, &group, "ds4d_version", &meta.ds4d_version)?;
         write_scalar_attr(path, &group, "success", u8::from(episode.success))?;
+        if let Some(trial) = &meta.study_trial {
+            write_string_attr(path, &group, "study_trial", &trial.to_string())?;
+            if let Some(fields) = trial.as_object() {
+                for (key, value) in fields {
+                    if let Some(x) = value.as_f64() {
+                        write_scalar_attr(path, &group, &format!("study_{key}"), x)?;
+                    }
+                }
+            }
+        }
         if let Some(rejection) = rejection {
             write_string_attr(path, &group, "rejection", rejection.kind())?;
             write_string_attr(path, &group, "reason", rejection.reason())?;

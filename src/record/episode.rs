@@ -92,6 +92,10 @@ pub struct EpisodeMeta {
     /// Largest gap between consecutive control steps, seconds.
     pub max_step_gap_s: f64,
     pub ds4d_version: String,
+    /// The interface-study trial this episode was (its `trials.csv` row as a JSON object, with
+    /// the metrics): written as the JSON attribute `study_trial`, and each number in it as an
+    /// attribute `study_<key>`.
+    pub study_trial: Option<serde_json::Value>,
 }
 
 impl EpisodeMeta {
@@ -108,6 +112,7 @@ impl EpisodeMeta {
             late_steps: 0,
             max_step_gap_s: 0.0,
             ds4d_version: env!("CARGO_PKG_VERSION").into(),
+            study_trial: None,
         }
     }
 }
