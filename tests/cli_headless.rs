@@ -1,4 +1,4 @@
-//! `ds4d headless` and `ds4d bench env`, run as a user would.
+//! `ds4d headless`, `ds4d bench env` and `ds4d study simulate/report/plan`, run as a user would.
 
 use std::process::Command;
 
@@ -75,4 +75,215 @@ fn bench_env_reports_rates_and_ratios() {
     assert!((report["speedup_vs_robosuite"].as_f64().unwrap() - rate / 153.0).abs() < 1e-9);
     let substep = report["substep_us"].as_f64().unwrap();
     assert!((substep - 1e6 / (rate * 25.0)).abs() < 1e-6);
+}
+
+/// A small study: 2 simulated operators x 2 interfaces (master, keyboard) x lift x 2 trials.
+const SMALL_STUDY: &str = r#"
+[study]
+name = "cli-small"
+seed = 11
+trials_per_cell = 2
+give_up_after_secs = 40.0
+[rest]
+every_trials = 3
+[[operators]]
+id = "A"
+[[operators]]
+id = "B"
+[operators.simulated]
+reaction_time_s = 0.3
+hand_workspace_radius_m = 0.08
+[[interfaces]]
+id = "mtm"
+kind = "mtm"
+[[interfaces]]
+id = "keys"
+kind = "keyboard"
+[[tasks]]
+name = "lift"
+"#;
+
+fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
+    let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
+    let mut reader = png::Decoder::new(file).read_info().unwrap();
+    let mut buf = vec![0; reader.output_buffer_size().unwrap()];
+    let info = reader.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    assert_eq!(info.color_type, png::ColorType::Rgb);
+    (info.width, info.height, buf)
+}
+
+#[test]
+fn study_simulate_writes_the_table_figures_and_demonstrations() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-cli-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    std::fs::write(&config, SMALL_STUDY).unwrap();
+    let out = dir.join("run");
+    let (code, stdout, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(summary["trials"], 8);
+    assert!(
+        summary["operators"]
+            .as_str()
+            .unwrap()
+            .starts_with("SIMULATED"),
+        "{summary}"
+    );
+    // the tidy table: one row per trial, every row a simulated stand-in
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 8);
+    assert!(
+        rows.iter()
+            .all(|r| r.operator_kind == ds4d::study::OperatorKind::Simulated)
+    );
+    for interface in ["mtm", "keys"] {
+        let cell: Vec<_> = rows.iter().filter(|r| r.interface == interface).collect();
+        assert_eq!(cell.len(), 4);
+        // the simulated operators finish lift with both interfaces, in a plausible time
+        for r in &cell {
+            assert!(r.metrics.success, "{r:?}");
+            let t = r.metrics.completion_time_s.unwrap();
+            assert!(t > 1.0 && t < 30.0, "{interface}: {t}");
+            assert!(r.metrics.gripper_path_m > 0.1 && r.metrics.gripper_path_m < 2.0);
+            assert!(r.metrics.gripper_ldlj.unwrap() < -5.3);
+        }
+    }
+    for r in rows.iter().filter(|r| r.interface == "mtm") {
+        assert!(r.metrics.master_path_m.unwrap() > 0.1, "{r:?}");
+    }
+    // operator B's small comfortable reach makes it clutch on the master
+    assert!(
+        rows.iter()
+            .filter(|r| r.interface == "mtm" && r.operator == "B")
+            .all(|r| r.metrics.clutch_count >= 1)
+    );
+    for r in rows.iter().filter(|r| r.interface == "keys") {
+        assert_eq!((r.metrics.clutch_count, r.metrics.master_path_m), (0, None));
+    }
+    // Table 1 and the summary CSV carry n and say who the operators were
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Table 1: completion time (s)"), "{md}");
+    assert!(md.contains("SIMULATED operators (model stand-ins, not human data)"));
+    assert!(md.contains("(n = 4)"), "{md}");
+    let table1 = std::fs::read_to_string(out.join("table1.csv")).unwrap();
+    let lines: Vec<&str> = table1.lines().collect();
+    assert_eq!(
+        lines[0],
+        "operators,interface,task,metric,mean,sd,n,trials,successes"
+    );
+    let completion: Vec<Vec<&str>> = lines
+        .iter()
+        .map(|l| l.split(',').collect::<Vec<_>>())
+        .filter(|f| f[3] == "completion_time_s")
+        .collect();
+    assert_eq!(completion.len(), 2);
+    for f in &completion {
+        assert_eq!(f[0], "simulated");
+        assert_eq!(f[6], "4");
+        let mean: f64 = f[4].parse().unwrap();
+        let sd: f64 = f[5].parse().unwrap();
+        assert!(mean > 1.0 && sd >= 0.0);
+    }
+    // figures: PNGs decode and are not blank; SVGs have their titles as text
+    for name in ["completion_time_by_operator", "learning_curve", "metrics"] {
+        let (w, h, rgb) = decode_png(&out.join(format!("{name}.png")));
+        assert!(w >= 800 && h >= 400);
+        let inked = rgb
+            .chunks(3)
+            .filter(|p| p.iter().any(|&c| c < 200))
+            .count();
+        let fraction = inked as f64 / (w * h) as f64;
+        assert!(fraction > 0.01 && fraction < 0.6, "{name}: {fraction}");
+        // coloured series, not only black text and grey grid
+        assert!(
+            rgb.chunks(3)
+                .any(|p| (p[0] as i32 - p[2] as i32).abs() > 100),
+            "{name}"
+        );
+        let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("SIMULATED operators"), "{name}");
+    }
+    // the input streams in the replay format, one file per trial
+    let inputs = std::fs::read_dir(out.join("inputs")).unwrap().count();
+    assert_eq!(inputs, 8);
+    // `study report` rebuilds the same report from the table alone
+    let again = dir.join("again");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "report",
+        out.to_str().unwrap(),
+        "--out",
+        again.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(std::fs::read_to_string(again.join("report.md")).unwrap(), md);
+    assert!(again.join("metrics.svg").exists());
+    // h5py: every trial's demonstration carries its metrics
+    let python = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let script = r#"
+import h5py, json, sys
+f = h5py.File(sys.argv[1], "r")
+out = {"demos": len(f["data"]), "rejected": len(f.get("rejected", {}))}
+g = f["data/demo_0"]
+out["row"] = json.loads(g.attrs["study_trial_json"])
+out["completion"] = float(g.attrs["study_completion_time_s"])
+out["steps"] = int(g.attrs["num_samples"])
+print(json.dumps(out))
+"#;
+    let result = Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .arg(out.join("demos_lift.hdf5"))
+        .output()
+        .expect("the project venv's python (scripts/install-deps.sh)");
+    assert!(
+        result.status.success(),
+        "{}",
+        String::from_utf8_lossy(&result.stderr)
+    );
+    let h5: serde_json::Value = serde_json::from_slice(&result.stdout).unwrap();
+    assert_eq!(h5["demos"], 8);
+    assert_eq!(h5["row"]["operator_kind"], "simulated");
+    let first = rows.iter().find(|r| r.demonstration.ends_with("/data/demo_0")).unwrap();
+    assert!((h5["completion"].as_f64().unwrap() - first.metrics.completion_time_s.unwrap()).abs() < 1e-9);
+    assert_eq!(h5["steps"], first.control_steps);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn study_plan_lists_the_seeded_order_and_bad_files_name_the_field() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-plan-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    std::fs::write(&config, SMALL_STUDY).unwrap();
+    let (code, stdout, stderr) = ds4d(&["study", "plan", "--config", config.to_str().unwrap()]);
+    assert_eq!(code, 0, "{stderr}");
+    assert!(stdout.contains("8 trials"), "{stdout}");
+    assert!(stdout.contains("-- rest 60 s --"), "{stdout}");
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, SMALL_STUDY.replace("kind = \"keyboard\"", "kind = \"joystick\"")).unwrap();
+    let (code, _, stderr) = ds4d(&["study", "simulate", "--config", bad.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("interfaces[1].kind") && stderr.contains("joystick"), "{stderr}");
+    let door = dir.join("door.toml");
+    std::fs::write(&door, SMALL_STUDY.replace("name = \"lift\"", "name = \"door\"")).unwrap();
+    let (code, _, stderr) = ds4d(&["study", "simulate", "--config", door.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("tasks[0].name") && stderr.contains("no plan"), "{stderr}");
+    let (code, _, stderr) = ds4d(&["study", "report", dir.to_str().unwrap()]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("trials.csv"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

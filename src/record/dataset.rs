@@ -586,7 +586,7 @@ impl DatasetWriter {
         write_string_attr(path, &group, "ds4d_version", &meta.ds4d_version)?;
         write_scalar_attr(path, &group, "success", u8::from(episode.success))?;
         if let Some(trial) = &meta.study_trial {
-            write_string_attr(path, &group, "study_trial", &trial.to_string())?;
+            write_string_attr(path, &group, "study_trial_json", &trial.to_string())?;
             if let Some(fields) = trial.as_object() {
                 for (key, value) in fields {
                     if let Some(x) = value.as_f64() {

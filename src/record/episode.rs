@@ -93,7 +93,7 @@ pub struct EpisodeMeta {
     pub max_step_gap_s: f64,
     pub ds4d_version: String,
     /// The interface-study trial this episode was (its `trials.csv` row as a JSON object, with
-    /// the metrics): written as the JSON attribute `study_trial`, and each number in it as an
+    /// the metrics): written as the JSON attribute `study_trial_json`, and each number in it as an
     /// attribute `study_<key>`.
     pub study_trial: Option<serde_json::Value>,
 }

@@ -153,9 +153,9 @@ impl Default for SimulatedOperatorConfig {
             fitts_b_s_per_bit: 0.22,
             fitts_b_practised_s_per_bit: 0.12,
             practice_exponent: 0.7,
-            tremor_rms_m: 0.0003,
+            tremor_rms_m: 0.00015,
             endpoint_noise_fraction: 0.06,
-            hand_workspace_radius_m: 0.1,
+            hand_workspace_radius_m: 0.15,
         }
     }
 }
@@ -634,7 +634,7 @@ mod tests {
         let twice = EXAMPLE.replacen("id = \"P2\"", "id = \"P1\"", 1);
         let e = StudyConfig::from_toml_str(&twice, "s.toml").unwrap_err().to_string();
         assert!(e.contains("operators[1].id") && e.contains("twice"), "{e}");
-        let noisy = EXAMPLE.replacen("tremor_rms_m = 0.0003", "tremor_rms_m = 0.5", 1);
+        let noisy = EXAMPLE.replacen("tremor_rms_m = 0.00015", "tremor_rms_m = 0.5", 1);
         let e = StudyConfig::from_toml_str(&noisy, "s.toml").unwrap_err().to_string();
         assert!(e.contains("operators[0].simulated.tremor_rms_m"), "{e}");
     }

@@ -434,7 +434,7 @@ mod tests {
         let m = series.metrics();
         // a minimum-jerk reach covers 0.12 mm in its first 50 ms and 0.74 mm in the second
         // (below 1 mm even with the tremor), 1.8 mm in the third: first motion at 0.60 s
-        assert_eq!(m.first_motion_s, Some(0.6));
+        assert!((m.first_motion_s.unwrap() - 0.6).abs() < 1e-12);
         assert!((m.completion_time_s.unwrap() - (1.55 - 0.6)).abs() < 1e-12);
         assert_eq!(m.clutch_count, 1);
         // the hand travelled the reach from 0.86 mm on (plus tremor) inside 0.60 .. 1.55 s

@@ -413,7 +413,20 @@ pub fn run_trial(
             episode.success = info.success_held;
             break;
         }
+        let phase = plan.phase();
         gather(&mut device, env, &mut plan, t_next);
+        if plan.phase() != phase {
+            let p = env.world_from_gripper().translation;
+            tracing::debug!(
+                trial = planned.index,
+                t_s = t_next,
+                phase = plan.phase(),
+                x = p.x,
+                y = p.y,
+                z = p.z,
+                "simulated operator: next goal"
+            );
+        }
     }
     series.input = match interface.kind {
         InterfaceKind::Mtm => InputRecord::Master {
