@@ -235,11 +235,11 @@ fn default_master_rate() -> f64 {
 }
 
 impl InterfaceEntry {
-    /// Position sensitivity in effect: given, else 1 for the SpaceMouse and 0.2 for the
+    /// Position sensitivity in effect: given, else 1 for the SpaceMouse and 0.15 for the
     /// keyboard (robosuite's 1.0 makes one key press a full 5 cm step).
     pub fn position_sensitivity(&self) -> f64 {
         self.pos_sensitivity.unwrap_or(match self.kind {
-            InterfaceKind::Keyboard => 0.2,
+            InterfaceKind::Keyboard => 0.15,
             _ => 1.0,
         })
     }

@@ -385,6 +385,19 @@ pub fn run_trial(
                 .push(&[t, a[0], a[1], a[2], a[3], a[4], a[5], a[6]]);
         }
         let info = env.step(&action).map_err(|e| e.to_string())?;
+        if step % 5 == 0 {
+            let p = env.world_from_gripper().translation;
+            tracing::trace!(
+                trial = planned.index,
+                t_s = t_next,
+                phase = plan.phase(),
+                x = p.x,
+                y = p.y,
+                z = p.z,
+                action = ?delta,
+                "simulated trial"
+            );
+        }
         if info.diverged {
             return Err("the simulation diverged".into());
         }
