@@ -1,7 +1,9 @@
 //! The environment: one task in a simulated world, stepped at the policy rate (20 Hz, 25 physics
 //! substeps of 2 ms with the operational-space and finger controllers at every substep), with
 //! robosuite's actions (normalised delta or absolute pose), robomimic's observations, rewards,
-//! success, the full state as a flat vector, and recovery from a diverged simulation.
+//! success, the full state as a flat vector, and recovery from a diverged simulation. Callers
+//! that set a new goal at every substep (teleoperation) drive `begin_control_step`,
+//! `set_goal_now`, `physics_substep` and `end_control_step` themselves.
 
 mod build;
 mod observation;
@@ -122,6 +124,10 @@ pub struct Env {
     last_action_abs: [f64; 7],
     efforts: Vec<f64>,
     obs: Observations,
+    /// Physics substeps since `begin_control_step`.
+    control_substeps: usize,
+    /// The simulation diverged in the current control step.
+    control_step_diverged: bool,
     /// Divergences seen since this env was made (each one reset the episode).
     pub divergences: usize,
 }
@@ -178,6 +184,8 @@ impl Env {
             last_action_abs: [0.0; 7],
             efforts: vec![0.0; 9],
             obs,
+            control_substeps: 0,
+            control_step_diverged: false,
             divergences: 0,
         };
         env.reset(seed)?;
@@ -201,6 +209,8 @@ impl Env {
         self.gripper_width_m = self.config.gripper.max_width_m;
         self.success.reset();
         self.steps = 0;
+        self.control_substeps = 0;
+        self.control_step_diverged = false;
         let world_from_ee = self.osc.ee_pose(&q)?;
         self.last_action_abs = absolute_action(&world_from_ee, -1.0);
         self.obs.update(&self.world, &self.spec, &self.handles)?;
@@ -265,16 +275,33 @@ impl Env {
 
     /// One control step: the action sets the goal, then 25 physics substeps with the
     /// controllers recomputing torques at each. A diverged simulation resets the episode.
+    ///
+    /// The same as `begin_control_step(action)`, 25 `physics_substep()` calls and
+    /// `end_control_step()`; a caller that sets a new goal at every substep (teleoperation)
+    /// uses those directly.
     pub fn step(&mut self, action: &Action) -> Result<StepInfo, EnvError> {
-        let q = self.world.robot_q().to_vec();
+        self.begin_control_step(action)?;
+        for _ in 0..SUBSTEPS_PER_CONTROL_STEP {
+            if !self.physics_substep() {
+                break;
+            }
+        }
+        self.end_control_step()
+    }
+
+    /// Starts a control step: the action sets the goal and the gripper target (as `step`
+    /// does), and the substep count restarts. The observation stays the one from the start of
+    /// the step until `end_control_step`. A refused action changes nothing.
+    pub fn begin_control_step(&mut self, action: &Action) -> Result<(), EnvError> {
         let gripper_command = match *action {
             Action::Delta(a) => {
                 if a.iter().any(|x| !x.is_finite()) {
                     return Err(EnvError::InvalidAction("delta action is not finite".into()));
                 }
+                let q = self.world.robot_q();
                 let goal = self
                     .osc
-                    .set_goal_from_delta_action(&q, &[a[0], a[1], a[2], a[3], a[4], a[5]])?;
+                    .set_goal_from_delta_action(q, &[a[0], a[1], a[2], a[3], a[4], a[5]])?;
                 self.last_action_abs = absolute_action(&goal, a[6]);
                 a[6]
             }
@@ -295,15 +322,66 @@ impl Env {
             }
         };
         self.gripper_width_m = self.gripper.width_from_action(gripper_command);
-        let mut diverged = false;
-        for _ in 0..SUBSTEPS_PER_CONTROL_STEP {
-            if let Err(error) = self.substep() {
-                tracing::warn!(task = %self.spec.name, seed = self.seed, step = self.steps, %error, "simulation diverged; resetting the episode");
-                diverged = true;
-                break;
-            }
+        self.control_substeps = 0;
+        self.control_step_diverged = false;
+        Ok(())
+    }
+
+    /// Replaces the goal within a control step (teleoperation: the newest master target at
+    /// every physics substep): the gripper frame's world goal and the finger opening (m,
+    /// clamped to the gripper's range). The last absolute action follows it. A non-finite goal
+    /// or width is refused and the previous goal stays.
+    pub fn set_goal_now(
+        &mut self,
+        world_from_gripper_goal: &Se3,
+        gripper_width_m: f64,
+    ) -> Result<(), EnvError> {
+        if !gripper_width_m.is_finite() {
+            return Err(EnvError::InvalidAction(
+                "gripper width is not finite".into(),
+            ));
         }
-        if diverged {
+        self.osc
+            .set_goal(*world_from_gripper_goal)
+            .map_err(|e| EnvError::InvalidAction(e.to_string()))?;
+        self.gripper_width_m = gripper_width_m.clamp(0.0, self.config.gripper.max_width_m);
+        let gripper = self.gripper.action_from_width(self.gripper_width_m);
+        self.last_action_abs = absolute_action(world_from_gripper_goal, gripper);
+        Ok(())
+    }
+
+    /// One 2 ms physics substep with the controllers tracking the current goal. Returns false
+    /// (and does nothing) once the simulation diverged in this control step; the divergence is
+    /// handled (episode reset, reported) by `end_control_step`.
+    pub fn physics_substep(&mut self) -> bool {
+        if self.control_step_diverged {
+            return false;
+        }
+        if let Err(error) = self.substep() {
+            tracing::warn!(task = %self.spec.name, seed = self.seed, step = self.steps, %error, "simulation diverged; resetting the episode");
+            self.control_step_diverged = true;
+            return false;
+        }
+        self.control_substeps += 1;
+        true
+    }
+
+    /// Physics substeps run since `begin_control_step`.
+    pub fn substeps_in_control_step(&self) -> usize {
+        self.control_substeps
+    }
+
+    /// The gripper target (finger opening, m) the controller tracks now.
+    pub fn gripper_target_width_m(&self) -> f64 {
+        self.gripper_width_m
+    }
+
+    /// Ends the control step (whatever number of substeps ran): observation, reward, success,
+    /// horizon. After a divergence the episode is reset to its seed and reported.
+    pub fn end_control_step(&mut self) -> Result<StepInfo, EnvError> {
+        if self.control_step_diverged {
+            self.control_step_diverged = false;
+            self.control_substeps = 0;
             self.divergences += 1;
             let seed = self.seed;
             self.steps = 1;
@@ -316,6 +394,7 @@ impl Env {
                 diverged: true,
             });
         }
+        self.control_substeps = 0;
         self.steps += 1;
         self.obs.update(&self.world, &self.spec, &self.handles)?;
         let scene = self.scene();
