@@ -6,6 +6,7 @@ pub mod cli;
 pub mod control;
 pub mod env;
 pub mod model;
+pub mod operate;
 pub mod policy;
 pub mod record;
 #[cfg(feature = "gui")]

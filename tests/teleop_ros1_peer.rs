@@ -1,8 +1,9 @@
 //! The `ros1` backend against real ROS 1 peers: Debian's `roscore` and a `rospy` MTM stand-in
-//! (system python3) on 127.0.0.1 stream the scripted trajectory at 1 kHz. The backend receives
-//! every sample (none lost to our queues), the mapping tracks the hand-computed map, the Python
-//! side receives the gravity-compensation request, and after roscore is stopped and started
-//! again the backend reconnects by itself.
+//! (system python3) on 127.0.0.1 stream the scripted trajectory at 1 kHz, and the simulated
+//! Panda (Lift, paced to the wall clock) follows it. The backend receives every sample (none
+//! lost to our queues), each goal is the hand-computed map, the gripper tracks the mapped
+//! trajectory, the Python side receives the gravity-compensation request and the force
+//! feedback, and after roscore is stopped and started again the backend reconnects by itself.
 
 #![cfg(feature = "ros1")]
 
@@ -11,6 +12,7 @@ mod support;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use ds4d::operate::{OperateConfig, OperatorInput, Session};
 use ds4d::teleop::{BackendKind, OperatorPresence, Teleop, TeleopConfig, TeleopState};
 use support::GroupChild;
 
@@ -78,21 +80,29 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     config.mapping.scale = 0.5;
     config.mapping.alignment_rate_rad_per_s = 20.0;
     config.mapping.operator_presence = OperatorPresence::Pedal;
-    let mut teleop = Teleop::open(&config).unwrap();
-    teleop.device().link().enable_receipt_log(20_000);
+    let (env, config) = support::lift_env_and_config(config, "agentview");
+    let teleop = Teleop::open(&config).unwrap();
     wait_for("the backend to connect", Duration::from_secs(20), || {
         teleop.status(Instant::now()).connected
     });
+    let mut session = Session::new(
+        env,
+        OperatorInput::Master(teleop),
+        &OperateConfig::default(),
+    )
+    .unwrap();
 
-    let mut peer = mtm_stand_in(port, &ros_home, "3");
-    let mut steps = 0u64;
+    let mut peer = mtm_stand_in(port, &ros_home, "4");
     let mut wrenches_sent = 0u64;
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |teleop, out| {
-        // force feedback: a 2 N world-frame contact force, every 100 steps while following
-        steps += 1;
-        if out.state == TeleopState::Following
-            && steps % 100 == 0
-            && teleop
+    let stats = support::follow(&mut session, Duration::from_secs(30), |session, report| {
+        // force feedback: a 2 N world-frame contact force, every 5th control step while following
+        if report
+            .teleop
+            .is_some_and(|o| o.state == TeleopState::Following)
+            && report.step_index % 5 == 0
+            && session
+                .teleop()
+                .unwrap()
                 .send_world_force(ds4d::spatial::Vector3::new(0.0, 0.0, 2.0), 1.0)
                 .is_ok()
         {
@@ -100,13 +110,17 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         }
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
-    stats.attribute(&teleop.device().link().take_receipt_log());
     let sent = summary(peer);
-    support::report("ros1", &stats);
+    support::report_follow("ros1", &stats);
+    let mut teleop = session.into_parts().1;
+    let teleop = match &mut teleop {
+        OperatorInput::Master(t) => t,
+        OperatorInput::Delta(_) => unreachable!("a master session"),
+    };
     let counters = teleop.device().link().counters();
     println!("ros1 counters: {counters:?}; peer: {sent}");
     let sent_poses = sent["poses"].as_u64().unwrap();
-    assert_eq!(sent_poses, 3000);
+    assert_eq!(sent_poses, 4000);
     assert_eq!(counters.poses_accepted, sent_poses, "every sample received");
     assert_eq!(counters.lost_in_queue, 0);
     assert_eq!(counters.rejected_total(), 0);
@@ -117,20 +131,10 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     assert!(sent["wrenches"].as_u64().unwrap() >= 1, "{sent}");
     let norm = sent["last_force_norm_n"].as_f64().unwrap();
     assert!((norm - 2.0).abs() < 1e-9, "{norm}");
-    assert!(stats.following_steps > 1000, "{stats:?}");
-    assert!(
-        stats.max_position_error_m < 1e-6,
-        "{}",
-        stats.max_position_error_m
-    );
-    assert!(stats.max_rotation_error_rad < 1e-6);
-    let rate = support::percentile(&stats.rates_hz, 50.0);
+    support::assert_sim_followed("ros1", &stats);
+    let rate = stats.summary.message_rate_hz;
     // the sender paces itself at 1 kHz; a loaded machine may slow it, never speed it up
     assert!((500.0..1100.0).contains(&rate), "rate {rate} Hz");
-    // how many poses were applied by the first physics step after they arrived is printed
-    // above, not asserted: it depends on how punctually this machine runs the 2 ms
-    // loop (the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
-    assert_eq!(stats.logged_samples, counters.poses_accepted);
     let status = teleop.status(Instant::now());
     let latency = status
         .transport_latency_secs
@@ -149,7 +153,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         Duration::from_secs(10),
         || !teleop.status(Instant::now()).connected,
     );
-    let out = support::drive(&mut teleop, Duration::from_millis(200), |_, _| false)
+    let out = support::drive(teleop, Duration::from_millis(200), |_, _| false)
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);
@@ -159,8 +163,9 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     wait_for("the backend to reconnect", Duration::from_secs(30), || {
         teleop.status(Instant::now()).connected
     });
+    teleop.device().link().enable_receipt_log(20_000);
     let mut peer = mtm_stand_in(port, &ros_home, "1");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(30), |_, _| {
+    let mut stats = support::drive(teleop, Duration::from_secs(30), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());

@@ -1,9 +1,11 @@
 //! The `ros2` backend against a real DDS peer: a Cyclone DDS (PyPI) MTM stand-in with ROS 2's
 //! type names streams the scripted trajectory at 1 kHz with a reliable writer (our reader is
 //! best-effort, which must still match), inside a private network namespace (`unshare -n`,
-//! loopback only) so no discovery traffic leaves the machine. The backend receives every
-//! sample, the mapping tracks the hand-computed map, the peer gets the gravity-compensation
-//! request, and a peer that goes away and comes back is picked up again without a restart.
+//! loopback only) so no discovery traffic leaves the machine. The simulated Panda (Lift, paced
+//! to the wall clock) follows the stream: the backend receives every sample (none lost), each
+//! goal is the hand-computed map, the gripper tracks the mapped trajectory, the peer gets the
+//! gravity-compensation request, and a peer that goes away and comes back is picked up again
+//! without a restart.
 
 #![cfg(feature = "ros2")]
 
@@ -13,6 +15,7 @@ use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
+use ds4d::operate::{OperateConfig, OperatorInput, Session};
 use ds4d::teleop::{BackendKind, OperatorPresence, Teleop, TeleopConfig, TeleopState};
 use support::GroupChild;
 
@@ -81,48 +84,45 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     config.mapping.scale = 0.5;
     config.mapping.alignment_rate_rad_per_s = 20.0;
     config.mapping.operator_presence = OperatorPresence::Pedal;
-    let mut teleop = Teleop::open(&config).unwrap();
-    teleop.device().link().enable_receipt_log(20_000);
+    let (env, config) = support::lift_env_and_config(config, "agentview");
+    let teleop = Teleop::open(&config).unwrap();
+    let mut session = Session::new(
+        env,
+        OperatorInput::Master(teleop),
+        &OperateConfig::default(),
+    )
+    .unwrap();
 
-    let mut peer = mtm_stand_in("3");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_, _| {
+    let mut peer = mtm_stand_in("4");
+    let stats = support::follow(&mut session, Duration::from_secs(60), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
-    stats.attribute(&teleop.device().link().take_receipt_log());
     let sent = summary(peer);
-    support::report("ros2", &stats);
+    support::report_follow("ros2", &stats);
+    let teleop = session.teleop_mut().unwrap();
     let counters = teleop.device().link().counters();
     println!("ros2 counters: {counters:?}; peer: {sent}");
     let sent_poses = sent["poses"].as_u64().unwrap();
-    assert_eq!(sent_poses, 3000);
+    assert_eq!(sent_poses, 4000);
     assert_eq!(counters.poses_accepted, sent_poses, "every sample received");
     assert_eq!(counters.lost_in_queue, 0);
     assert_eq!(counters.rejected_total(), 0);
     assert!(counters.pedal_events >= 2, "latched pedals arrive");
     assert!(sent["gravity_requests"].as_u64().unwrap() >= 1);
     assert_eq!(sent["gravity_value"], serde_json::Value::Bool(true));
-    assert!(stats.following_steps > 1000, "{stats:?}");
-    assert!(
-        stats.max_position_error_m < 1e-6,
-        "{}",
-        stats.max_position_error_m
-    );
-    assert!(stats.max_rotation_error_rad < 1e-6);
-    let rate = support::percentile(&stats.rates_hz, 50.0);
+    support::assert_sim_followed("ros2", &stats);
+    let rate = stats.summary.message_rate_hz;
     // the sender paces itself at 1 kHz; a loaded machine may slow it, never speed it up
     assert!((500.0..1100.0).contains(&rate), "rate {rate} Hz");
-    // how many poses were applied by the first physics step after they arrived is printed
-    // above, not asserted: it depends on how punctually this machine runs the 2 ms
-    // loop (the 2 ms p99 target belongs in a benchmark). Asserted: every pose reached the mapping.
-    assert_eq!(stats.logged_samples, counters.poses_accepted);
 
     // the peer is gone: the robot holds; a new peer is matched without restarting anything
-    let out = support::drive(&mut teleop, Duration::from_millis(300), |_, _| false)
+    let out = support::drive(teleop, Duration::from_millis(300), |_, _| false)
         .last
         .unwrap();
     assert_eq!(out.state, TeleopState::InputStale);
+    teleop.device().link().enable_receipt_log(20_000);
     let mut peer = mtm_stand_in("1");
-    let mut stats = support::drive(&mut teleop, Duration::from_secs(60), |_, _| {
+    let mut stats = support::drive(teleop, Duration::from_secs(60), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());

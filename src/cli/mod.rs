@@ -142,6 +142,41 @@ pub enum TeleopCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The task's simulation follows a master (udp / ros1 / ros2 / replay) without a window,
+    /// paced to the wall clock: prints message rate, receive-to-substep latency (median, p99),
+    /// samples received / applied / rejected / lost, tracking error and real-time shortfall.
+    Headless {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        /// A built-in task or a task file.
+        #[arg(long, default_value = "lift")]
+        task: String,
+        /// The master backend.
+        #[arg(long, value_enum)]
+        input: teleop_cmd::MasterInputKind,
+        /// udp: the address to bind (default 127.0.0.1:48054).
+        #[arg(long)]
+        bind: Option<String>,
+        /// ros1: the ROS master, e.g. http://localhost:11311.
+        #[arg(long)]
+        master_uri: Option<String>,
+        /// ros2: the DDS domain.
+        #[arg(long)]
+        domain_id: Option<u16>,
+        /// replay: a recording made with `ds4d teleop monitor --record`.
+        #[arg(long)]
+        replay_file: Option<PathBuf>,
+        /// The task camera the operator watches (the mapping's monitor camera).
+        #[arg(long, default_value = "agentview")]
+        camera: String,
+        /// Layout seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, visible_alias = "duration", default_value_t = 10.0)]
+        duration_secs: f64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Read a comparison device (SpaceMouse, gamepad, or a recording) at the 20 Hz control rate
     /// and print its robosuite-style delta actions (entries in [-1, 1]; 1 = 0.05 m or 0.5 rad).
     Delta {
@@ -279,6 +314,36 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
+        }
+        Command::Teleop(TeleopCommand::Headless {
+            settings,
+            task,
+            input,
+            bind,
+            master_uri,
+            domain_id,
+            replay_file,
+            camera,
+            seed,
+            duration_secs,
+            json,
+        }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::headless(
+                config,
+                input,
+                &teleop_cmd::BackendOptions {
+                    bind,
+                    master_uri,
+                    domain_id,
+                    replay_file,
+                },
+                &task,
+                &camera,
+                seed,
+                duration_secs,
+                json,
+            )
         }
         Command::Teleop(TeleopCommand::Delta {
             device,

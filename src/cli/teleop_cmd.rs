@@ -1,5 +1,6 @@
-//! `ds4d teleop ...`: show the resolved teleoperation settings and frame check, and monitor a
-//! master backend live (state, rate, age, latency, rejections), optionally recording its stream.
+//! `ds4d teleop ...`: show the resolved teleoperation settings and frame check, monitor a
+//! master backend live (state, rate, age, latency, rejections), optionally recording its stream,
+//! and run the simulation following a master without a window (`headless`).
 
 use std::path::Path;
 use std::process::ExitCode;
@@ -283,5 +284,151 @@ pub fn delta(
             std::thread::sleep(next - now);
         }
     }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Which master backend `ds4d teleop headless` reads.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum MasterInputKind {
+    Udp,
+    Ros1,
+    Ros2,
+    Replay,
+}
+
+/// Backend options of `ds4d teleop headless` (each overrides the settings file).
+#[derive(Debug, Default)]
+pub struct BackendOptions {
+    pub bind: Option<String>,
+    pub master_uri: Option<String>,
+    pub domain_id: Option<u16>,
+    pub replay_file: Option<std::path::PathBuf>,
+}
+
+/// `ds4d teleop headless`: the task's simulation follows a master, paced to the wall clock,
+/// for `duration_secs`; prints a line per second and a summary (rate, receive-to-substep
+/// latency, samples, tracking error, real-time shortfall).
+#[allow(clippy::too_many_arguments)]
+pub fn headless(
+    mut config: TeleopConfig,
+    input: MasterInputKind,
+    backend: &BackendOptions,
+    task: &str,
+    camera: &str,
+    seed: u64,
+    duration_secs: f64,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use crate::operate::{OperateConfig, OperatorInput, Session};
+    use crate::teleop::BackendKind;
+    config.backend.kind = match input {
+        MasterInputKind::Udp => BackendKind::Udp,
+        MasterInputKind::Ros1 => BackendKind::Ros1,
+        MasterInputKind::Ros2 => BackendKind::Ros2,
+        MasterInputKind::Replay => BackendKind::Replay,
+    };
+    if let Some(bind) = &backend.bind {
+        config.backend.udp.bind = bind.clone();
+    }
+    if let Some(uri) = &backend.master_uri {
+        config.backend.ros.master_uri = uri.clone();
+    }
+    if let Some(domain) = backend.domain_id {
+        config.backend.ros.domain_id = domain;
+    }
+    if let Some(file) = &backend.replay_file {
+        config.backend.replay_file = file.to_string_lossy().into_owned();
+    }
+    anyhow::ensure!(
+        duration_secs.is_finite() && duration_secs > 0.0,
+        "--duration-secs must be a positive number of seconds"
+    );
+    let spec = super::headless_cmd::task_spec(task)?;
+    let env = crate::env::Env::new(spec, crate::env::EnvConfig::default(), seed)?;
+    let teleop = Teleop::open(&config)?;
+    let operate = OperateConfig {
+        camera: camera.to_string(),
+        ..OperateConfig::default()
+    };
+    let mut session = Session::new(env, OperatorInput::Master(teleop), &operate)?;
+    let mut next_print = Instant::now() + Duration::from_secs(1);
+    let started = Instant::now();
+    session.run_for(Duration::from_secs_f64(duration_secs), |session, report| {
+        if !json && Instant::now() >= next_print {
+            next_print += Duration::from_secs(1);
+            let s = session.summary();
+            let state = report.teleop.map(|o| o.state.reason()).unwrap_or("-");
+            println!(
+                "{:5.1}s | {} | {:.0} Hz | latency newest p99 {:.2} ms | received {}, applied {}, \
+                 rejected {}, lost {} | tracking median {:.1} mm | {}",
+                started.elapsed().as_secs_f64(),
+                state,
+                s.link.as_ref().map_or(0.0, |l| l.message_rate_hz),
+                s.newest_sample_latency_ms.p99,
+                s.samples.received,
+                s.samples.applied,
+                s.samples.rejected,
+                s.samples.lost_in_queue,
+                s.tracking.position_error_m.median * 1e3,
+                report.realtime.describe(),
+            );
+        }
+        false
+    })?;
+    let s = session.summary();
+    if json {
+        println!("{}", serde_json::to_string_pretty(&s)?);
+        return Ok(ExitCode::SUCCESS);
+    }
+    let c = &s.samples.input;
+    println!(
+        "input {} on task {} (camera {camera}), {:.1} s",
+        s.input,
+        session.env().spec().name,
+        duration_secs
+    );
+    println!("  message rate      {:.1} Hz", s.message_rate_hz);
+    println!(
+        "  latency           receive -> applying substep: newest sample median {:.3} ms, p99 {:.3} ms, max {:.3} ms; \
+         oldest new sample median {:.3} ms, p99 {:.3} ms ({} substeps with a new sample)",
+        s.newest_sample_latency_ms.median,
+        s.newest_sample_latency_ms.p99,
+        s.newest_sample_latency_ms.max,
+        s.oldest_sample_latency_ms.median,
+        s.oldest_sample_latency_ms.p99,
+        s.newest_sample_latency_ms.count,
+    );
+    println!(
+        "  samples           received {}, applied {}, superseded {}, rejected {} (malformed {}, \
+         non-finite {}, not orthonormal {}, invalid {}, jump {}), lost in our queues {}",
+        s.samples.received,
+        s.samples.applied,
+        s.samples.superseded,
+        s.samples.rejected,
+        c.rejected_malformed,
+        c.rejected_non_finite,
+        c.rejected_not_orthonormal,
+        c.rejected_invalid,
+        c.rejected_jump,
+        s.samples.lost_in_queue
+    );
+    println!(
+        "  tracking          {} control steps following: position error median {:.2} mm, max \
+         {:.2} mm; orientation median {:.2} deg, max {:.2} deg",
+        s.tracking.following_steps,
+        s.tracking.position_error_m.median * 1e3,
+        s.tracking.position_error_m.max * 1e3,
+        s.tracking.rotation_error_rad.median.to_degrees(),
+        s.tracking.rotation_error_rad.max.to_degrees(),
+    );
+    println!(
+        "  real time         sim {:.3} s of {:.3} s clock; {}; {} substeps late, {} given up",
+        s.realtime.sim_time_secs,
+        s.realtime.clock_time_secs,
+        s.realtime.describe(),
+        s.realtime.late_substeps,
+        s.realtime.dropped_substeps
+    );
+    println!("  state             {}", s.reason);
     Ok(ExitCode::SUCCESS)
 }

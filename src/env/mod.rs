@@ -246,6 +246,12 @@ impl Env {
         self.obs.world_from_gripper
     }
 
+    /// The gripper frame in the world now, from the current joint positions (within a control
+    /// step `world_from_gripper` is still the observation from the step's start).
+    pub fn measured_world_from_gripper(&mut self) -> Result<Se3, EnvError> {
+        Ok(self.osc.ee_pose(self.world.robot_q())?)
+    }
+
     /// The last action as an absolute pose: goal position (3), goal axis-angle (3), gripper.
     pub fn last_action_abs(&self) -> [f64; 7] {
         self.last_action_abs

@@ -170,6 +170,27 @@ impl TeleopMapping {
         self.world_from_camera
     }
 
+    /// Replaces the monitor camera `W_X_C` (e.g. with the task's camera the operator watches)
+    /// and starts over like `reset`, so the goal cannot jump. A non-finite pose is refused.
+    pub fn set_world_from_camera(&mut self, world_from_camera: &Se3) -> Result<(), ConfigError> {
+        if !world_from_camera.is_finite() {
+            return Err(ConfigError::Invalid(
+                "world_from_camera is not finite".into(),
+            ));
+        }
+        let rotation = crate::spatial::quaternion_wxyz_to_matrix(
+            crate::spatial::matrix_to_quaternion_wxyz(&world_from_camera.rotation),
+        );
+        self.world_from_camera = Se3::new(rotation, world_from_camera.translation);
+        self.camera_from_world = self.world_from_camera.inverse();
+        self.config.world_from_camera = super::config::PoseConfig {
+            position_m: world_from_camera.translation.into(),
+            quaternion_wxyz: crate::spatial::matrix_to_quaternion_wxyz(&rotation),
+        };
+        self.reset();
+        Ok(())
+    }
+
     /// Seeds the held width (m) with the robot's actual opening (default: fully open).
     pub fn set_gripper_width_m(&mut self, width_m: f64) {
         if width_m.is_finite() {

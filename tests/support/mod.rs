@@ -262,3 +262,197 @@ impl Drop for GroupChild {
         self.stop(Duration::from_secs(3));
     }
 }
+
+/// roll, pitch, yaw of a rotation (`rpy_to_matrix`'s inverse, away from pitch = +-90 deg).
+pub fn matrix_to_rpy(r: &Matrix3<f64>) -> [f64; 3] {
+    let pitch = (-r[(2, 0)]).clamp(-1.0, 1.0).asin();
+    [
+        r[(2, 1)].atan2(r[(2, 2)]),
+        pitch,
+        r[(1, 0)].atan2(r[(0, 0)]),
+    ]
+}
+
+/// Lift (seed 0) and a teleop config for it whose constant tip -> gripper rotation `M_R_G` makes
+/// the trajectory's zero-yaw master orientation command the robot's start orientation, so the
+/// scripted master drives a gripper that points down.
+pub fn lift_env_and_config(
+    mut config: ds4d::teleop::TeleopConfig,
+    camera: &str,
+) -> (ds4d::env::Env, ds4d::teleop::TeleopConfig) {
+    let env = ds4d::env::Env::new(
+        ds4d::tasks::load_builtin("lift").unwrap(),
+        ds4d::env::EnvConfig::default(),
+        0,
+    )
+    .unwrap();
+    let world_r_camera = ds4d::operate::monitor_world_from_camera(env.spec(), camera)
+        .unwrap()
+        .rotation;
+    let operator_r_base = config.mapping.operator_frame.operator_from_base().unwrap();
+    let tip_r_gripper =
+        (world_r_camera * operator_r_base).transpose() * env.world_from_gripper().rotation;
+    config.mapping.tip_from_gripper_rpy_rad = matrix_to_rpy(&tip_r_gripper);
+    (env, config)
+}
+
+/// What the simulation did while following a real peer.
+#[derive(Debug, Default)]
+pub struct FollowStats {
+    pub control_steps: u64,
+    pub following_steps: u64,
+    /// Worst |goal - hand-computed map of the sample it used| (m, rad): the mapping is exact.
+    pub max_goal_error_m: f64,
+    pub max_goal_rotation_error_rad: f64,
+    /// Measured gripper (end of each control step spent following) against the hand-computed
+    /// map of the sample applied last (m, rad).
+    pub tracking_error_m: Vec<f64>,
+    pub tracking_rotation_error_rad: Vec<f64>,
+    pub summary: ds4d::operate::SessionSummary,
+}
+
+/// Runs the session paced to the wall clock until `done` (checked at each control step) or
+/// `max`, comparing every following step with the seed paper's map of the scripted
+/// trajectory: `W_p_G = W_p_G0 + W_R_C lambda R_R_B (p(stamp) - p(stamp0))`,
+/// `W_R_G = W_R_C R_R_B R(stamp) M_R_G`.
+pub fn follow(
+    session: &mut ds4d::operate::Session,
+    max: Duration,
+    mut done: impl FnMut(&ds4d::operate::Session, &ds4d::operate::ControlStepReport) -> bool,
+) -> FollowStats {
+    let teleop = session.teleop().expect("a master session");
+    let mapping = teleop.mapping();
+    let world_r_camera = session.world_from_camera().rotation;
+    let operator_r_base = mapping.operator_from_base();
+    let scale = mapping.config().scale;
+    let [roll, pitch, yaw] = mapping.config().tip_from_gripper_rpy_rad;
+    let tip_r_gripper = ds4d::spatial::rpy_to_matrix(roll, pitch, yaw);
+    let mut stats = FollowStats::default();
+    let mut anchor: Option<(Vector3<f64>, f64)> = None;
+    session
+        .run_for(max, |session, report| {
+            stats.control_steps += 1;
+            match report.teleop.filter(|o| o.state == TeleopState::Following) {
+                Some(out) => {
+                    let stamp = out.sample_stamp_secs.unwrap_or(f64::NAN);
+                    let (p0, stamp0) =
+                        *anchor.get_or_insert((out.world_from_gripper_goal.translation, stamp));
+                    let expected_p = p0
+                        + world_r_camera
+                            * (scale
+                                * (operator_r_base
+                                    * (trajectory_position_m(stamp)
+                                        - trajectory_position_m(stamp0))));
+                    let expected_r = world_r_camera
+                        * operator_r_base
+                        * trajectory_rotation(stamp)
+                        * tip_r_gripper;
+                    let angle = |r: &Matrix3<f64>| {
+                        ds4d::spatial::matrix_to_axis_angle(&(expected_r.transpose() * r)).norm()
+                    };
+                    stats.following_steps += 1;
+                    let goal = &report.world_from_gripper_goal;
+                    stats.max_goal_error_m = stats
+                        .max_goal_error_m
+                        .max((goal.translation - expected_p).norm());
+                    stats.max_goal_rotation_error_rad =
+                        stats.max_goal_rotation_error_rad.max(angle(&goal.rotation));
+                    let after = &report.world_from_gripper_after;
+                    stats
+                        .tracking_error_m
+                        .push((after.translation - expected_p).norm());
+                    stats
+                        .tracking_rotation_error_rad
+                        .push(angle(&after.rotation));
+                }
+                None => anchor = None,
+            }
+            done(session, report)
+        })
+        .expect("the session runs");
+    stats.summary = session.summary();
+    stats
+}
+
+/// Prints what the issue asks the headless session to show, and returns it for asserts.
+pub fn report_follow(name: &str, stats: &FollowStats) {
+    let s = &stats.summary;
+    println!(
+        "{name} (sim following): {} control steps, {} following; rate {:.0} Hz; receive -> \
+         applying substep: newest sample median {:.3} ms p99 {:.3} ms max {:.3} ms, oldest new \
+         sample median {:.3} ms p99 {:.3} ms; samples received {} applied {} superseded {} \
+         rejected {} lost {}; goal vs hand-computed map max {:.1e} m {:.1e} rad; gripper vs \
+         mapped trajectory median {:.2} mm max {:.2} mm, orientation median {:.2} deg max {:.2} \
+         deg; {}",
+        stats.control_steps,
+        stats.following_steps,
+        s.message_rate_hz,
+        s.newest_sample_latency_ms.median,
+        s.newest_sample_latency_ms.p99,
+        s.newest_sample_latency_ms.max,
+        s.oldest_sample_latency_ms.median,
+        s.oldest_sample_latency_ms.p99,
+        s.samples.received,
+        s.samples.applied,
+        s.samples.superseded,
+        s.samples.rejected,
+        s.samples.lost_in_queue,
+        stats.max_goal_error_m,
+        stats.max_goal_rotation_error_rad,
+        percentile(&stats.tracking_error_m, 50.0) * 1e3,
+        percentile(&stats.tracking_error_m, 100.0) * 1e3,
+        percentile(&stats.tracking_rotation_error_rad, 50.0).to_degrees(),
+        percentile(&stats.tracking_rotation_error_rad, 100.0).to_degrees(),
+        s.realtime.describe(),
+    );
+}
+
+/// The checks every real-peer test makes of a followed stream (tolerances stated here):
+/// - each goal is the hand-computed map of its sample (1e-6 m, 1e-6 rad: the mapping is exact);
+/// - the measured gripper tracks the mapped trajectory: median under 10 mm and max under 25 mm
+///   (the OSC lags a target moving at up to 9 cm/s by a few mm), orientation max under 5 deg;
+/// - every substep with a new sample applied the newest one: latency p99 under 20 ms asserted
+///   (a generous bound for loaded CI machines; the real figure is printed, the target is 2 ms);
+/// - no sample lost to our queues; every accepted sample was applied or superseded.
+pub fn assert_sim_followed(name: &str, stats: &FollowStats) {
+    let s = &stats.summary;
+    assert!(
+        stats.following_steps >= 40,
+        "{name}: only {} control steps following",
+        stats.following_steps
+    );
+    assert!(
+        stats.max_goal_error_m < 1e-6,
+        "{name}: {}",
+        stats.max_goal_error_m
+    );
+    assert!(
+        stats.max_goal_rotation_error_rad < 1e-6,
+        "{name}: {}",
+        stats.max_goal_rotation_error_rad
+    );
+    let median = percentile(&stats.tracking_error_m, 50.0);
+    let max = percentile(&stats.tracking_error_m, 100.0);
+    assert!(median < 0.010, "{name}: tracking median {median} m");
+    assert!(max < 0.025, "{name}: tracking max {max} m");
+    let rot_max = percentile(&stats.tracking_rotation_error_rad, 100.0);
+    assert!(
+        rot_max < 5f64.to_radians(),
+        "{name}: orientation max {rot_max} rad"
+    );
+    assert!(
+        s.newest_sample_latency_ms.p99 < 20.0,
+        "{name}: newest-sample latency p99 {} ms",
+        s.newest_sample_latency_ms.p99
+    );
+    assert_eq!(s.samples.lost_in_queue, 0, "{name}: samples lost");
+    // (a sample still in flight when the run ended may be received but not yet applied)
+    let seen = s.samples.applied + s.samples.superseded;
+    assert!(
+        seen <= s.samples.received && s.samples.received - seen <= 2,
+        "{name}: accepted {} but applied {} + superseded {}",
+        s.samples.received,
+        s.samples.applied,
+        s.samples.superseded
+    );
+}
