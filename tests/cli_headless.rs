@@ -199,10 +199,7 @@ fn study_simulate_writes_the_table_figures_and_demonstrations() {
     for name in ["completion_time_by_operator", "learning_curve", "metrics"] {
         let (w, h, rgb) = decode_png(&out.join(format!("{name}.png")));
         assert!(w >= 800 && h >= 400);
-        let inked = rgb
-            .chunks(3)
-            .filter(|p| p.iter().any(|&c| c < 200))
-            .count();
+        let inked = rgb.chunks(3).filter(|p| p.iter().any(|&c| c < 200)).count();
         let fraction = inked as f64 / (w * h) as f64;
         assert!(fraction > 0.01 && fraction < 0.6, "{name}: {fraction}");
         // coloured series, not only black text and grey grid
@@ -212,7 +209,10 @@ fn study_simulate_writes_the_table_figures_and_demonstrations() {
             "{name}"
         );
         let svg = std::fs::read_to_string(out.join(format!("{name}.svg"))).unwrap();
-        assert!(svg.starts_with("<svg") && svg.contains("SIMULATED operators"), "{name}");
+        assert!(
+            svg.starts_with("<svg") && svg.contains("SIMULATED operators"),
+            "{name}"
+        );
     }
     // the input streams in the replay format, one file per trial
     let inputs = std::fs::read_dir(out.join("inputs")).unwrap().count();
@@ -227,7 +227,10 @@ fn study_simulate_writes_the_table_figures_and_demonstrations() {
         again.to_str().unwrap(),
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert_eq!(std::fs::read_to_string(again.join("report.md")).unwrap(), md);
+    assert_eq!(
+        std::fs::read_to_string(again.join("report.md")).unwrap(),
+        md
+    );
     assert!(again.join("metrics.svg").exists());
     // h5py: every trial's demonstration carries its metrics
     let python = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
@@ -255,8 +258,14 @@ print(json.dumps(out))
     let h5: serde_json::Value = serde_json::from_slice(&result.stdout).unwrap();
     assert_eq!(h5["demos"], 8);
     assert_eq!(h5["row"]["operator_kind"], "simulated");
-    let first = rows.iter().find(|r| r.demonstration.ends_with("/data/demo_0")).unwrap();
-    assert!((h5["completion"].as_f64().unwrap() - first.metrics.completion_time_s.unwrap()).abs() < 1e-9);
+    let first = rows
+        .iter()
+        .find(|r| r.demonstration.ends_with("/data/demo_0"))
+        .unwrap();
+    assert!(
+        (h5["completion"].as_f64().unwrap() - first.metrics.completion_time_s.unwrap()).abs()
+            < 1e-9
+    );
     assert_eq!(h5["steps"], first.control_steps);
     let _ = std::fs::remove_dir_all(&dir);
 }
@@ -273,15 +282,29 @@ fn study_plan_lists_the_seeded_order_and_bad_files_name_the_field() {
     assert!(stdout.contains("8 trials"), "{stdout}");
     assert!(stdout.contains("-- rest 60 s --"), "{stdout}");
     let bad = dir.join("bad.toml");
-    std::fs::write(&bad, SMALL_STUDY.replace("kind = \"keyboard\"", "kind = \"joystick\"")).unwrap();
+    std::fs::write(
+        &bad,
+        SMALL_STUDY.replace("kind = \"keyboard\"", "kind = \"joystick\""),
+    )
+    .unwrap();
     let (code, _, stderr) = ds4d(&["study", "simulate", "--config", bad.to_str().unwrap()]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("interfaces[1].kind") && stderr.contains("joystick"), "{stderr}");
+    assert!(
+        stderr.contains("interfaces[1].kind") && stderr.contains("joystick"),
+        "{stderr}"
+    );
     let door = dir.join("door.toml");
-    std::fs::write(&door, SMALL_STUDY.replace("name = \"lift\"", "name = \"door\"")).unwrap();
+    std::fs::write(
+        &door,
+        SMALL_STUDY.replace("name = \"lift\"", "name = \"door\""),
+    )
+    .unwrap();
     let (code, _, stderr) = ds4d(&["study", "simulate", "--config", door.to_str().unwrap()]);
     assert_eq!(code, 2);
-    assert!(stderr.contains("tasks[0].name") && stderr.contains("no plan"), "{stderr}");
+    assert!(
+        stderr.contains("tasks[0].name") && stderr.contains("no plan"),
+        "{stderr}"
+    );
     let (code, _, stderr) = ds4d(&["study", "report", dir.to_str().unwrap()]);
     assert_eq!(code, 2);
     assert!(stderr.contains("trials.csv"), "{stderr}");

@@ -132,5 +132,10 @@ pub fn simulate(config_path: &Path, out: Option<&Path>, json: bool) -> anyhow::R
             .map_err(anyhow::Error::msg)
             .with_context(|| format!("writing the report into {}", out.display()))?,
     );
-    print_summary(&run.rows, &files, json, Some((run.sim_seconds, run.wall_seconds)))
+    print_summary(
+        &run.rows,
+        &files,
+        json,
+        Some((run.sim_seconds, run.wall_seconds)),
+    )
 }

@@ -189,9 +189,7 @@ impl SimulatedOperatorConfig {
         ];
         for (name, value, lo, hi) in checks {
             if !(value.is_finite() && value >= lo && value <= hi) {
-                return Err(format!(
-                    "{field}.{name}: {value} is outside [{lo}, {hi}]"
-                ));
+                return Err(format!("{field}.{name}: {value} is outside [{lo}, {hi}]"));
             }
         }
         Ok(())
@@ -314,7 +312,11 @@ impl StudyConfig {
         let line_of = |span: Option<std::ops::Range<usize>>| {
             span.map(|s| {
                 let end = s.start.min(text.len());
-                text.as_bytes()[..end].iter().filter(|b| **b == b'\n').count() + 1
+                text.as_bytes()[..end]
+                    .iter()
+                    .filter(|b| **b == b'\n')
+                    .count()
+                    + 1
             })
         };
         let deserializer =
@@ -334,12 +336,14 @@ impl StudyConfig {
                 message: inner.message().to_string(),
             }
         })?;
-        config.validate().map_err(|(field, message)| StudyConfigError::Parse {
-            file: file.into(),
-            field,
-            line: None,
-            message,
-        })?;
+        config
+            .validate()
+            .map_err(|(field, message)| StudyConfigError::Parse {
+                file: file.into(),
+                field,
+                line: None,
+                message,
+            })?;
         Ok(config)
     }
 
@@ -373,7 +377,10 @@ impl StudyConfig {
         for (list, ids) in [
             (
                 "operators",
-                self.operators.iter().map(|o| o.id.as_str()).collect::<Vec<_>>(),
+                self.operators
+                    .iter()
+                    .map(|o| o.id.as_str())
+                    .collect::<Vec<_>>(),
             ),
             (
                 "interfaces",
@@ -423,9 +430,7 @@ impl StudyConfig {
                     return Err((field(name), format!("{v} is outside (0, 10]")));
                 }
             }
-            if i.kind != InterfaceKind::Mtm
-                && (i.teleop_config.is_some() || i.scale.is_some())
-            {
+            if i.kind != InterfaceKind::Mtm && (i.teleop_config.is_some() || i.scale.is_some()) {
                 return Err((
                     field("kind"),
                     "teleop_config and scale apply to kind = \"mtm\" only".into(),
@@ -446,10 +451,8 @@ impl StudyConfig {
                 ));
             }
         }
-        let total = self.operators.len()
-            * self.interfaces.len()
-            * self.tasks.len()
-            * s.trials_per_cell;
+        let total =
+            self.operators.len() * self.interfaces.len() * self.tasks.len() * s.trials_per_cell;
         if total > 100_000 {
             return Err((
                 "study.trials_per_cell".into(),
@@ -601,7 +604,10 @@ mod tests {
             .iter()
             .filter(|p| p.operator == config.operators[0].id)
             .collect();
-        let changes = first.windows(2).filter(|w| w[0].interface != w[1].interface).count();
+        let changes = first
+            .windows(2)
+            .filter(|w| w[0].interface != w[1].interface)
+            .count();
         assert_eq!(changes, config.interfaces.len() - 1);
         for w in first.windows(2) {
             if w[0].interface != w[1].interface {
@@ -623,19 +629,32 @@ mod tests {
     #[test]
     fn errors_name_the_field() {
         let bad_kind = EXAMPLE.replacen("kind = \"spacemouse\"", "kind = \"trackball\"", 1);
-        let e = StudyConfig::from_toml_str(&bad_kind, "s.toml").unwrap_err().to_string();
-        assert!(e.contains("interfaces[1].kind") && e.contains("trackball"), "{e}");
+        let e = StudyConfig::from_toml_str(&bad_kind, "s.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("interfaces[1].kind") && e.contains("trackball"),
+            "{e}"
+        );
         let zero = EXAMPLE.replacen("trials_per_cell = 3", "trials_per_cell = 0", 1);
-        let e = StudyConfig::from_toml_str(&zero, "s.toml").unwrap_err().to_string();
+        let e = StudyConfig::from_toml_str(&zero, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("study.trials_per_cell"), "{e}");
         let unknown = EXAMPLE.replacen("[study]", "[study]\ncolour = 1", 1);
-        let e = StudyConfig::from_toml_str(&unknown, "s.toml").unwrap_err().to_string();
+        let e = StudyConfig::from_toml_str(&unknown, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("colour") && e.contains("s.toml:"), "{e}");
         let twice = EXAMPLE.replacen("id = \"P2\"", "id = \"P1\"", 1);
-        let e = StudyConfig::from_toml_str(&twice, "s.toml").unwrap_err().to_string();
+        let e = StudyConfig::from_toml_str(&twice, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("operators[1].id") && e.contains("twice"), "{e}");
         let noisy = EXAMPLE.replacen("tremor_rms_m = 0.00015", "tremor_rms_m = 0.5", 1);
-        let e = StudyConfig::from_toml_str(&noisy, "s.toml").unwrap_err().to_string();
+        let e = StudyConfig::from_toml_str(&noisy, "s.toml")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("operators[0].simulated.tremor_rms_m"), "{e}");
     }
 }

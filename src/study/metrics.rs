@@ -375,7 +375,11 @@ mod tests {
         assert!((m.completion_time_s.unwrap() - 0.45).abs() < 1e-12);
         assert!((m.active_time_s - 0.45).abs() < 1e-12);
         // window steps 4..13: moving at 4-8 and 10-12 (8 steps, 8 cm), still at 9
-        assert!((m.gripper_path_m - 0.08).abs() < 1e-12, "{}", m.gripper_path_m);
+        assert!(
+            (m.gripper_path_m - 0.08).abs() < 1e-12,
+            "{}",
+            m.gripper_path_m
+        );
         assert!((m.idle_time_s - 0.05).abs() < 1e-12);
         assert_eq!(m.collisions, 2);
         assert!((m.contact_time_s - 0.15).abs() < 1e-12);

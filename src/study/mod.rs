@@ -34,10 +34,12 @@ pub fn write_report(rows: &[TrialRow], out: &Path) -> Result<Vec<PathBuf>, Strin
     let study = rows[0].study.clone();
     let mut files = Vec::new();
     let md = out.join("report.md");
-    std::fs::write(&md, table::markdown(rows, &study)).map_err(|e| format!("{}: {e}", md.display()))?;
+    std::fs::write(&md, table::markdown(rows, &study))
+        .map_err(|e| format!("{}: {e}", md.display()))?;
     files.push(md);
     let csv = out.join("table1.csv");
-    std::fs::write(&csv, table::summary_csv(rows)).map_err(|e| format!("{}: {e}", csv.display()))?;
+    std::fs::write(&csv, table::summary_csv(rows))
+        .map_err(|e| format!("{}: {e}", csv.display()))?;
     files.push(csv);
     files.extend(plot::write_figures(out, rows)?);
     Ok(files)

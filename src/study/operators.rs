@@ -175,14 +175,16 @@ impl TaskPlan {
                 self.offset = Vector3::zeros();
                 Some(goal(grasp.translation, 0.008, true, 0.5))
             }
-            (TaskKind::Lift, 2) => {
-                Some(goal(grasp.translation + up(0.10), 0.03, true, 0.0))
-            }
+            (TaskKind::Lift, 2) => Some(goal(grasp.translation + up(0.10), 0.03, true, 0.0)),
             (TaskKind::Stack, 2) => {
                 let b = Self::pose(env, "cubeB");
                 self.offset = gripper.translation - grasp.translation;
                 Some(goal(
-                    Vector3::new(grasp.translation.x, grasp.translation.y, b.translation.z + 0.12),
+                    Vector3::new(
+                        grasp.translation.x,
+                        grasp.translation.y,
+                        b.translation.z + 0.12,
+                    ),
                     0.03,
                     true,
                     0.0,
@@ -240,7 +242,10 @@ impl Memory {
 
     /// Gripper speed over the last 0.1 s, m/s.
     fn speed(&self) -> f64 {
-        let (Some(last), Some(before)) = (self.seen.back(), self.at(self.seen.back().map_or(0.0, |p| p.t_s), 0.1)) else {
+        let (Some(last), Some(before)) = (
+            self.seen.back(),
+            self.at(self.seen.back().map_or(0.0, |p| p.t_s), 0.1),
+        ) else {
             return 0.0;
         };
         let dt = last.t_s - before.t_s;
@@ -417,7 +422,13 @@ impl MasterOperator {
     }
 
     /// Decide at `t` what to do next, given the plan and the scene.
-    fn decide(&mut self, t: f64, plan: &mut TaskPlan, env: &Env, events: &mut Vec<(f64, RawInput)>) {
+    fn decide(
+        &mut self,
+        t: f64,
+        plan: &mut TaskPlan,
+        env: &Env,
+        events: &mut Vec<(f64, RawInput)>,
+    ) {
         if let Some(m) = self.movement {
             if t < m.end() {
                 return;
@@ -428,7 +439,13 @@ impl MasterOperator {
             self.movement = None;
             if self.clutch == ClutchPhase::Returning {
                 self.clutch = ClutchPhase::Released;
-                events.push((t, RawInput::Pedal { pedal: Pedal::Clutch, pressed: false }));
+                events.push((
+                    t,
+                    RawInput::Pedal {
+                        pedal: Pedal::Clutch,
+                        pressed: false,
+                    },
+                ));
                 self.next_decision_s = t + self.config.reaction_time_s;
                 return;
             }
@@ -456,7 +473,11 @@ impl MasterOperator {
             if goal.gripper_closed != self.gripper_closed {
                 self.gripper_closed = goal.gripper_closed;
                 self.gripper_from = self.gripper_at(t);
-                self.gripper_to = if goal.gripper_closed { 0.0 } else { OPEN_ANGLE_RAD };
+                self.gripper_to = if goal.gripper_closed {
+                    0.0
+                } else {
+                    OPEN_ANGLE_RAD
+                };
                 self.gripper_t0 = t;
                 self.next_decision_s = t + GRIPPER_MOVE_S + goal.dwell_s;
                 return;
@@ -482,13 +503,21 @@ impl MasterOperator {
         let hand_target = self.hand + self.base_from_world * aimed;
         let rot_target = self.hand_rotation_for(&downward(goal.yaw_rad));
         let radius = self.config.hand_workspace_radius_m;
-        if (hand_target - self.home).norm() > radius && (self.hand - self.home).norm() > 0.3 * radius {
+        if (hand_target - self.home).norm() > radius
+            && (self.hand - self.home).norm() > 0.3 * radius
+        {
             // clutch: hold the robot, bring the hand back toward home (against the reach)
             let direction = (self.base_from_world * aimed).normalize();
             let back = self.home - direction * (0.5 * radius);
             let distance = (back - self.hand).norm();
             let duration = fitts_time_s(self.config.fitts_a_s, self.fitts_b, distance, 0.04);
-            events.push((t, RawInput::Pedal { pedal: Pedal::Clutch, pressed: true }));
+            events.push((
+                t,
+                RawInput::Pedal {
+                    pedal: Pedal::Clutch,
+                    pressed: true,
+                },
+            ));
             self.clutches += 1;
             self.clutch = ClutchPhase::Returning;
             let keep_r = self.hand_r;
@@ -568,7 +597,12 @@ fn spacemouse_reports(control: [f64; 6], buttons: u8) -> [Vec<u8>; 2] {
     let raw = |x: f64| ((x.clamp(-1.0, 1.0) * 350.0).round() as i16).to_le_bytes();
     let mut axes = vec![1u8];
     for value in [
-        control[1], control[0], -control[2], control[3], control[4], control[5],
+        control[1],
+        control[0],
+        -control[2],
+        control[3],
+        control[4],
+        control[5],
     ] {
         axes.extend_from_slice(&raw(value));
     }
@@ -628,7 +662,9 @@ impl SpaceMouseOperator {
         self.next_decision_s = t + 0.1;
         let buttons = |closed: bool| u8::from(closed);
         let Some(goal) = plan.goal(env) else {
-            out.extend(spacemouse_reports([0.0; 6], buttons(self.gripper_closed)).map(|r| (t_to, r)));
+            out.extend(
+                spacemouse_reports([0.0; 6], buttons(self.gripper_closed)).map(|r| (t_to, r)),
+            );
             return out;
         };
         let Some(seen) = self.memory.at(t, self.config.reaction_time_s) else {
@@ -638,7 +674,10 @@ impl SpaceMouseOperator {
         let yaw_error = wrap(goal.yaw_rad - yaw_of(&seen.world_from_gripper.rotation));
         let mut control = [0.0; 6];
         let now_error = goal.position_m - env.world_from_gripper().translation;
-        if now_error.norm() <= goal.tolerance_m && error.norm() <= goal.tolerance_m && yaw_error.abs() < 0.1 {
+        if now_error.norm() <= goal.tolerance_m
+            && error.norm() <= goal.tolerance_m
+            && yaw_error.abs() < 0.1
+        {
             // there: let go of the puck, then act on the gripper once the robot is still
             if self.memory.speed() < SETTLED_SPEED_M_PER_S && t >= self.settle_until_s {
                 if goal.gripper_closed != self.gripper_closed {
@@ -770,7 +809,8 @@ impl KeyboardOperator {
         let now_error = (goal.position_m - now.world_from_gripper.translation).norm();
         let seen_error = (goal.position_m - seen.world_from_gripper.translation).norm();
         let per_axis = goal.tolerance_m * 0.6;
-        if now_error <= goal.tolerance_m && seen_error <= goal.tolerance_m && errors[3].abs() < 0.1 {
+        if now_error <= goal.tolerance_m && seen_error <= goal.tolerance_m && errors[3].abs() < 0.1
+        {
             if self.memory.speed() > SETTLED_SPEED_M_PER_S {
                 self.next_decision_s = t + 0.05;
                 return out;
@@ -791,7 +831,11 @@ impl KeyboardOperator {
         let axis = if errors[3].abs() >= 0.1 {
             3
         } else if horizontal > per_axis && (errors[2] < 0.0 || errors[2].abs() <= per_axis) {
-            if errors[0].abs() >= errors[1].abs() { 0 } else { 1 }
+            if errors[0].abs() >= errors[1].abs() {
+                0
+            } else {
+                1
+            }
         } else if errors[2].abs() > per_axis {
             2
         } else if errors[0].abs() >= errors[1].abs() {
@@ -801,7 +845,11 @@ impl KeyboardOperator {
         };
         let (neg, pos) = axis_keys(axis);
         let key = if errors[axis] < 0.0 { neg } else { pos };
-        let big = if axis == 3 { 0.3 } else { self.hold_threshold_m };
+        let big = if axis == 3 {
+            0.3
+        } else {
+            self.hold_threshold_m
+        };
         let press_at = t + self.rng.random_range(0.0..(t_to - t_from).max(1e-6));
         out.push((press_at, key));
         if errors[axis].abs() > big {

@@ -181,9 +181,7 @@ fn learning_curve<DB: DrawingBackend>(
 ) -> DrawResult {
     root.fill(&WHITE).map_err(err)?;
     let title = format!("Learning curve — {}", population_label(rows));
-    let root = root
-        .titled(&title, ("sans-serif", 17))
-        .map_err(err)?;
+    let root = root.titled(&title, ("sans-serif", 17)).map_err(err)?;
     let panels = root.split_evenly((1, 2));
     let interfaces = interfaces_of(rows);
     let max_trial = rows.iter().map(|r| r.trial).max().unwrap_or(1).max(1);
@@ -232,8 +230,10 @@ fn learning_curve<DB: DrawingBackend>(
                 let y = if p == 0 {
                     Some(at.iter().filter(|r| r.metrics.success).count() as f64 / at.len() as f64)
                 } else {
-                    let times: Vec<f64> =
-                        at.iter().filter_map(|r| r.metrics.completion_time_s).collect();
+                    let times: Vec<f64> = at
+                        .iter()
+                        .filter_map(|r| r.metrics.completion_time_s)
+                        .collect();
                     Summary::of(&times).map(|s| s.mean)
                 };
                 if let Some(y) = y {
@@ -252,9 +252,15 @@ fn learning_curve<DB: DrawingBackend>(
                 .draw_series(LineSeries::new(points.clone(), c.stroke_width(2)))
                 .map_err(err)?
                 .label(format!("{interface} ({n_text})"))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 16, y)], c.stroke_width(2))
+                });
             chart
-                .draw_series(points.iter().map(|&(x, y)| Circle::new((x, y), 4, c.filled())))
+                .draw_series(
+                    points
+                        .iter()
+                        .map(|&(x, y)| Circle::new((x, y), 4, c.filled())),
+                )
                 .map_err(err)?;
         }
         chart
@@ -317,7 +323,11 @@ fn metrics_panels<DB: DrawingBackend>(
         let span = (hi - lo).max(1e-6);
         let (lo, hi) = (
             if lo < 0.0 { lo - 0.1 * span } else { 0.0 },
-            if hi > 0.0 { hi + 0.1 * span } else { 0.1 * span },
+            if hi > 0.0 {
+                hi + 0.1 * span
+            } else {
+                0.1 * span
+            },
         );
         let caption = if unit.is_empty() {
             (*label).to_string()
@@ -409,7 +419,9 @@ fn write_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<(), Str
     writer
         .write_image_data(rgb)
         .map_err(|e| format!("{}: {e}", path.display()))?;
-    writer.finish().map_err(|e| format!("{}: {e}", path.display()))
+    writer
+        .finish()
+        .map_err(|e| format!("{}: {e}", path.display()))
 }
 
 fn both(
@@ -454,12 +466,6 @@ pub fn write_figures(dir: &Path, rows: &[TrialRow]) -> Result<Vec<PathBuf>, Stri
         rows,
         Figure::LearningCurve,
     )?);
-    files.extend(both(
-        dir,
-        "metrics",
-        (1400, 720),
-        rows,
-        Figure::Metrics,
-    )?);
+    files.extend(both(dir, "metrics", (1400, 720), rows, Figure::Metrics)?);
     Ok(files)
 }

@@ -1,37 +1,39 @@
 //! `study simulate`: a whole study run headless by simulated operators (stand-ins, never human
 //! data) on a virtual clock, as fast as the simulation steps.
 //!
-//! Each trial drives the real input path of its interface:
+//! Each trial is an operator session (`operate::Session`, virtual pacing: the clock advances
+//! 2 ms per substep, as fast as the machine steps) fed by the real input path of its interface:
 //! - `mtm`: the operator model's pose / gripper / pedal events, in the `replay` record format,
-//!   are pushed into a `teleop::InputLink` (validation, jump checks, counters) with virtual
-//!   receive times, and `teleop::Teleop::update` (the mapping: alignment, clutch re-anchoring,
-//!   presence, workspace, gripper ramp) turns them into the gripper goal. The goal is applied
-//!   once per 20 Hz control step as an absolute action (`env::Action::Absolute`); the operator
-//!   session module that sets it every 2 ms substep is not on this branch yet.
-//! - `spacemouse`: HID reports into `SpaceMouseState::apply_report`, its robosuite action.
-//! - `keyboard`: key presses into `Keyboard::press`, its robosuite action.
+//!   are pushed into a `teleop::InputLink` (validation, jump checks, counters) at their virtual
+//!   receive times as the clock passes them; at every 2 ms substep the session maps the newest
+//!   sample (`teleop::Teleop::update`: alignment, clutch re-anchoring, presence, workspace,
+//!   gripper ramp) into the controller's goal.
+//! - `spacemouse`: HID reports into `SpaceMouseState::apply_report`; the session takes its
+//!   robosuite action at each control step.
+//! - `keyboard`: key presses into `Keyboard::press`, likewise.
 //!
 //! Every trial's input stream is written next to the table (`inputs/*.jsonl`, the replay
 //! format), and its episode into `demos_<task>.hdf5` (successes as `/data/demo_N`, give-ups
 //! under `/rejected`) with the trial's row as metadata.
 
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::config::{InterfaceEntry, InterfaceKind, PlannedTrial, Schedule, StudyConfig};
 use super::metrics::{InputRecord, TrialSeries};
 use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan};
 use super::table::{OperatorKind, TrialRow};
-use crate::env::{Action, CONTROL_RATE_HZ, Env, EnvConfig};
+use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
+use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
 use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
 use crate::sim::BodyId as SimBody;
 use crate::tasks::TaskSpec;
-use crate::teleop::delta::keyboard::Keyboard;
+use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
-use crate::teleop::delta::{DeltaDevice, Sensitivity};
+use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
 use crate::teleop::replay::RecordLine;
-use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig};
+use crate::teleop::{InputLink, MasterDevice, Pedal, RawInput, Teleop, TeleopConfig};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -75,12 +77,17 @@ pub fn load_task(name: &str, study_dir: &Path) -> Result<TaskSpec, String> {
     if path.exists() {
         return crate::tasks::load_task(&path).map_err(|e| e.to_string());
     }
-    Err(format!("no task '{name}': not a built-in task and no file {}", path.display()))
+    Err(format!(
+        "no task '{name}': not a built-in task and no file {}",
+        path.display()
+    ))
 }
 
 fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopConfig, String> {
     let mut config = match &interface.teleop_config {
-        Some(file) => TeleopConfig::from_toml_file(&study_dir.join(file)).map_err(|e| e.to_string())?,
+        Some(file) => {
+            TeleopConfig::from_toml_file(&study_dir.join(file)).map_err(|e| e.to_string())?
+        }
         None => TeleopConfig::default(),
     };
     if let Some(scale) = interface.scale {
@@ -114,8 +121,9 @@ pub fn check(config: &StudyConfig, study_dir: &Path) -> Result<(), SimulateError
     }
     for (k, interface) in config.interfaces.iter().enumerate() {
         if interface.kind == InterfaceKind::Mtm {
-            teleop_config(interface, study_dir)
-                .map_err(|m| SimulateError::Config(format!("interfaces[{k}].teleop_config: {m}")))?;
+            teleop_config(interface, study_dir).map_err(|m| {
+                SimulateError::Config(format!("interfaces[{k}].teleop_config: {m}"))
+            })?;
         }
     }
     Ok(())
@@ -137,25 +145,49 @@ fn robot_touches_non_target(env: &Env, targets: &[String]) -> bool {
     })
 }
 
-/// The input device of one trial, with its operator model.
-enum Device {
+/// A delta device whose state the study runner feeds (the operator model's key presses or HID
+/// reports land in it between control steps; the session takes its action at each step).
+#[derive(Debug, Clone)]
+enum SharedDelta {
+    Keyboard(Arc<Mutex<Keyboard>>),
+    SpaceMouse(Arc<Mutex<SpaceMouseState>>, Sensitivity),
+}
+
+impl DeltaDevice for SharedDelta {
+    fn name(&self) -> &'static str {
+        match self {
+            SharedDelta::Keyboard(_) => "keyboard",
+            SharedDelta::SpaceMouse(..) => "spacemouse",
+        }
+    }
+
+    fn take_action(&mut self) -> DeltaAction {
+        match self {
+            SharedDelta::Keyboard(k) => k.lock().unwrap_or_else(|e| e.into_inner()).take_action(),
+            SharedDelta::SpaceMouse(state, sensitivity) => state
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .action(*sensitivity),
+        }
+    }
+}
+
+/// The operator model of one trial and where its output goes.
+enum Operator {
     Master {
-        operator: Box<MasterOperator>,
-        teleop: Box<Teleop>,
+        model: Box<MasterOperator>,
         link: Arc<InputLink>,
-        max_width_m: f64,
         pending: Vec<(f64, RawInput)>,
     },
     SpaceMouse {
-        operator: SpaceMouseOperator,
-        state: SpaceMouseState,
-        sensitivity: Sensitivity,
+        model: SpaceMouseOperator,
+        state: Arc<Mutex<SpaceMouseState>>,
         pending: Vec<(f64, Vec<u8>)>,
     },
     Keyboard {
-        operator: KeyboardOperator,
-        keyboard: Keyboard,
-        pending: Vec<(f64, crate::teleop::delta::keyboard::Key)>,
+        model: KeyboardOperator,
+        keyboard: Arc<Mutex<Keyboard>>,
+        pending: Vec<(f64, Key)>,
     },
 }
 
@@ -169,20 +201,43 @@ pub struct TrialRun {
     pub regrasps: usize,
 }
 
-const MASTER_COLUMNS: [&str; 7] = ["t_s", "x_m", "y_m", "z_m", "gripper_rad", "clutch", "present"];
+const MASTER_COLUMNS: [&str; 7] = [
+    "t_s",
+    "x_m",
+    "y_m",
+    "z_m",
+    "gripper_rad",
+    "clutch",
+    "present",
+];
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
 
-/// Runs one trial on a virtual clock.
+/// What the runner records of the master stream as it delivers it.
+#[derive(Default)]
+struct MasterLog {
+    t_s: Vec<f64>,
+    tip_m: Vec<[f64; 3]>,
+    angle_rad: Vec<f64>,
+    clutch_presses: Vec<f64>,
+    clutch: bool,
+    present: bool,
+    angle: f64,
+    last_tip: [f64; 3],
+}
+
+/// Runs one trial in an operator session on a virtual clock; returns the env for the next.
 pub fn run_trial(
     config: &StudyConfig,
     planned: &PlannedTrial,
-    env: &mut Env,
+    mut env: Env,
     study_dir: &Path,
-) -> Result<TrialRun, String> {
+) -> Result<(TrialRun, Env), String> {
     let interface = config
         .interface(&planned.interface)
         .ok_or("unknown interface")?;
-    let operator = config.operator(&planned.operator).ok_or("unknown operator")?;
+    let operator = config
+        .operator(&planned.operator)
+        .ok_or("unknown operator")?;
     let task_entry = config.task(&planned.task).ok_or("unknown task")?;
     let targets = task_entry.targets();
     env.reset(planned.layout_seed).map_err(|e| e.to_string())?;
@@ -191,7 +246,13 @@ pub fn run_trial(
         ^ (planned.index as u64 + 1).wrapping_mul(0x9e37_79b9_7f4a_7c15)
         ^ planned.layout_seed;
     let sim = &operator.simulated;
-    let mut device = match interface.kind {
+    let session_config = OperateConfig {
+        pacing: Pacing::Virtual,
+        ..OperateConfig::default()
+    };
+    let task_name = env.spec().name.clone();
+    let hold_steps = env.spec().success_hold_steps as usize;
+    let (mut session, mut operator) = match interface.kind {
         InterfaceKind::Mtm => {
             let teleop_config = teleop_config(interface, study_dir)?;
             let link = InputLink::new(teleop_config.limits.clone());
@@ -201,45 +262,59 @@ pub fn run_trial(
                 &teleop_config,
             )
             .map_err(|e| e.to_string())?;
-            let operator = MasterOperator::new(
-                sim,
-                teleop.mapping(),
-                interface.master_rate_hz,
-                planned.trial,
-                seed,
-            );
-            Device::Master {
-                operator: Box::new(operator),
-                teleop: Box::new(teleop),
+            let session = Session::new(env, OperatorInput::Master(teleop), &session_config)
+                .map_err(|e| e.to_string())?;
+            // the mapping as the session set it up (its monitor camera is the task camera)
+            let mapping = session.teleop().ok_or("no master")?.mapping();
+            let model =
+                MasterOperator::new(sim, mapping, interface.master_rate_hz, planned.trial, seed);
+            let operator = Operator::Master {
+                model: Box::new(model),
                 link,
-                max_width_m: teleop_config.mapping.gripper_max_width_m,
                 pending: Vec::new(),
-            }
+            };
+            (session, operator)
         }
-        InterfaceKind::Spacemouse => Device::SpaceMouse {
-            operator: SpaceMouseOperator::new(sim, planned.trial, seed),
-            state: SpaceMouseState::default(),
-            sensitivity: Sensitivity {
+        InterfaceKind::Spacemouse => {
+            let state = Arc::new(Mutex::new(SpaceMouseState::default()));
+            let sensitivity = Sensitivity {
                 position: interface.position_sensitivity(),
                 rotation: interface.rotation_sensitivity(),
-            },
-            pending: Vec::new(),
-        },
-        InterfaceKind::Keyboard => Device::Keyboard {
-            operator: KeyboardOperator::new(sim, planned.trial, seed),
-            keyboard: Keyboard::new(Sensitivity {
+            };
+            let device = SharedDelta::SpaceMouse(state.clone(), sensitivity);
+            let session =
+                Session::new(env, OperatorInput::Delta(Box::new(device)), &session_config)
+                    .map_err(|e| e.to_string())?;
+            let operator = Operator::SpaceMouse {
+                model: SpaceMouseOperator::new(sim, planned.trial, seed),
+                state,
+                pending: Vec::new(),
+            };
+            (session, operator)
+        }
+        InterfaceKind::Keyboard => {
+            let keyboard = Arc::new(Mutex::new(Keyboard::new(Sensitivity {
                 position: interface.position_sensitivity(),
                 rotation: interface.rotation_sensitivity(),
-            }),
-            pending: Vec::new(),
-        },
+            })));
+            let device = SharedDelta::Keyboard(keyboard.clone());
+            let session =
+                Session::new(env, OperatorInput::Delta(Box::new(device)), &session_config)
+                    .map_err(|e| e.to_string())?;
+            let operator = Operator::Keyboard {
+                model: KeyboardOperator::new(sim, planned.trial, seed),
+                keyboard,
+                pending: Vec::new(),
+            };
+            (session, operator)
+        }
     };
     let columns: &[&str] = match interface.kind {
         InterfaceKind::Mtm => &MASTER_COLUMNS,
         _ => &DELTA_COLUMNS,
     };
     let mut meta = EpisodeMeta::new(
-        &env.spec().name,
+        &task_name,
         planned.layout_seed,
         &planned.operator,
         &format!("simulated-{}", interface.kind.label()),
@@ -249,147 +324,120 @@ pub fn run_trial(
     }
     let mut episode = Episode::new(meta, columns);
     let period = 1.0 / CONTROL_RATE_HZ;
+    let substep_s = SUBSTEP.as_secs_f64();
     let max_steps = (config.study.give_up_after_secs * CONTROL_RATE_HZ).ceil() as usize;
     let clock_origin = Instant::now();
     let at = |t: f64| clock_origin + Duration::from_secs_f64(t.max(0.0));
     let mut series = TrialSeries {
         control_period_s: period,
-        gripper_position_m: vec![env.world_from_gripper().translation.into()],
-        success_hold_steps: env.spec().success_hold_steps as usize,
+        gripper_position_m: vec![session.env().world_from_gripper().translation.into()],
+        success_hold_steps: hold_steps,
         ..TrialSeries::default()
     };
-    let mut master_t = Vec::new();
-    let mut master_p = Vec::new();
-    let mut master_g = Vec::new();
-    let mut clutch_presses = Vec::new();
+    let mut log = MasterLog {
+        angle: 1.0,
+        ..MasterLog::default()
+    };
     let mut deltas = Vec::new();
     let mut input_lines = Vec::new();
-    let (mut clutch, mut present, mut angle) = (false, false, 1.0);
-    let mut last_tip = [0.0; 3];
-    // the device's input for the first step, from the scene at t = 0
-    let mut step = 0usize;
-    let gather = |device: &mut Device, env: &Env, plan: &mut TaskPlan, t0: f64| match device {
-        Device::Master {
-            operator, pending, ..
-        } => *pending = operator.events(t0, t0 + period, plan, env),
-        Device::SpaceMouse {
-            operator, pending, ..
-        } => *pending = operator.reports(t0, t0 + period, plan, env),
-        Device::Keyboard {
-            operator, pending, ..
-        } => *pending = operator.presses(t0, t0 + period, plan, env),
+    // what the operator does over (t0, t0 + period], having seen the scene at t0
+    let gather = |operator: &mut Operator, env: &Env, plan: &mut TaskPlan, t0: f64| match operator {
+        Operator::Master { model, pending, .. } => {
+            pending.extend(model.events(t0, t0 + period, plan, env))
+        }
+        Operator::SpaceMouse { model, pending, .. } => {
+            pending.extend(model.reports(t0, t0 + period, plan, env))
+        }
+        Operator::Keyboard { model, pending, .. } => {
+            pending.extend(model.presses(t0, t0 + period, plan, env))
+        }
     };
-    gather(&mut device, env, &mut plan, 0.0);
+    gather(&mut operator, session.env(), &mut plan, 0.0);
+    let mut step = 0usize;
     loop {
-        let t_next = (step + 1) as f64 * period;
-        let state = env.state();
-        let obs = env.observations().to_map();
-        // deliver what the device produced up to the start of this step's action... then act
-        let action = match &mut device {
-            Device::Master {
-                teleop,
-                link,
-                pending,
-                max_width_m,
-                ..
-            } => {
-                for (t, input) in pending.drain(..) {
-                    match &input {
-                        RawInput::Pose { translation_m, .. } => {
-                            master_t.push(t);
-                            master_p.push(*translation_m);
-                            master_g.push(angle);
-                            last_tip = *translation_m;
-                        }
-                        RawInput::Gripper { angle_rad, .. } => angle = *angle_rad,
-                        RawInput::Pedal { pedal, pressed } => match pedal {
-                            crate::teleop::Pedal::Clutch => {
-                                if *pressed && !clutch {
-                                    clutch_presses.push(t);
-                                }
-                                clutch = *pressed;
-                            }
-                            crate::teleop::Pedal::OperatorPresent => present = *pressed,
-                        },
-                        RawInput::Delta { .. } => {}
+        let t_step = step as f64 * period;
+        let mut report = None;
+        for substep in 0..SUBSTEPS_PER_CONTROL_STEP {
+            let now = t_step + substep as f64 * substep_s;
+            // the device delivers everything due by this substep, at its virtual time
+            match &mut operator {
+                Operator::Master { link, pending, .. } => {
+                    let due = pending.partition_point(|(t, _)| *t <= now + 1e-9);
+                    for (t, input) in pending.drain(..due) {
+                        log.note(t, &input, &mut episode);
+                        input_lines.push(RecordLine {
+                            t_secs: t,
+                            input: input.clone(),
+                        });
+                        let _ = link.push(input, at(t));
                     }
-                    input_lines.push(RecordLine {
-                        t_secs: t,
-                        input: input.clone(),
-                    });
-                    let _ = link.push(input, at(t));
-                    let row = [
-                        t,
-                        last_tip[0],
-                        last_tip[1],
-                        last_tip[2],
-                        angle,
-                        f64::from(u8::from(clutch)),
-                        f64::from(u8::from(present)),
-                    ];
-                    let _ = episode.input_stream.push(&row);
                 }
-                // the mapping at the start of the step that the goal is applied over
-                let now = at(t_next - period);
-                let out = teleop.update(now, &env.world_from_gripper());
-                let gripper = (1.0 - 2.0 * out.gripper_width_m / *max_width_m).clamp(-1.0, 1.0);
-                Action::Absolute {
-                    world_from_gripper_goal: out.world_from_gripper_goal,
-                    gripper,
+                Operator::SpaceMouse { state, pending, .. } => {
+                    let due = pending.partition_point(|(t, _)| *t <= now + 1e-9);
+                    let mut state = state.lock().unwrap_or_else(|e| e.into_inner());
+                    for (_, r) in pending.drain(..due) {
+                        state.apply_report(&r);
+                    }
+                }
+                Operator::Keyboard {
+                    keyboard, pending, ..
+                } => {
+                    let due = pending.partition_point(|(t, _)| *t <= now + 1e-9);
+                    let mut keyboard = keyboard.lock().unwrap_or_else(|e| e.into_inner());
+                    for (_, key) in pending.drain(..due) {
+                        keyboard.press(key);
+                    }
                 }
             }
-            Device::SpaceMouse {
-                state,
-                sensitivity,
-                pending,
-                ..
-            } => {
-                for (_, report) in pending.drain(..) {
-                    state.apply_report(&report);
-                }
-                let a = state.action(*sensitivity);
-                let action = [a.arm[0], a.arm[1], a.arm[2], a.arm[3], a.arm[4], a.arm[5], a.gripper];
-                Action::Delta(action)
+            let tick = session.tick(at(now)).map_err(|e| e.to_string())?;
+            if let Some(r) = tick.reports.into_iter().next_back() {
+                report = Some(r);
             }
-            Device::Keyboard {
-                keyboard, pending, ..
-            } => {
-                for (_, key) in pending.drain(..) {
-                    keyboard.press(key);
-                }
-                let a = keyboard.take_action();
-                Action::Delta([a.arm[0], a.arm[1], a.arm[2], a.arm[3], a.arm[4], a.arm[5], a.gripper])
-            }
-        };
-        // the normalised delta column robomimic trains on
-        let delta = match action {
-            Action::Delta(a) => a,
-            Action::Absolute {
-                world_from_gripper_goal,
-                gripper,
-            } => env.delta_action_toward(&world_from_gripper_goal, gripper),
-        };
-        if let Action::Delta(a) = action {
-            deltas.push(a);
-            let t = t_next - period;
+        }
+        let report = report.ok_or("the session closed no control step in 25 substeps")?;
+        if report.info.diverged {
+            return Err("the simulation diverged".into());
+        }
+        let delta = report.action_delta;
+        if interface.kind != InterfaceKind::Mtm {
+            deltas.push(delta);
             input_lines.push(RecordLine {
-                t_secs: t,
+                t_secs: t_step,
                 input: RawInput::Delta {
-                    arm: [a[0], a[1], a[2], a[3], a[4], a[5]],
-                    gripper: a[6],
+                    arm: [delta[0], delta[1], delta[2], delta[3], delta[4], delta[5]],
+                    gripper: delta[6],
                     reset: false,
                 },
             });
-            let _ = episode
-                .input_stream
-                .push(&[t, a[0], a[1], a[2], a[3], a[4], a[5], a[6]]);
+            let mut row = vec![t_step];
+            row.extend_from_slice(&delta);
+            let _ = episode.input_stream.push(&row);
         }
-        let info = env.step(&action).map_err(|e| e.to_string())?;
+        let done = report.info.success_held || step + 1 >= max_steps;
+        episode
+            .push_step(
+                &report.state_before,
+                &report.obs_before,
+                delta,
+                report.action_abs,
+                report.info.reward,
+                done,
+                &report.obs_after,
+            )
+            .map_err(|e| e.to_string())?;
+        let env = session.env();
+        series
+            .gripper_position_m
+            .push(report.world_from_gripper_after.translation.into());
+        series.success.push(report.info.success);
+        series
+            .non_target_contact
+            .push(robot_touches_non_target(env, &targets));
         if step % 5 == 0 {
-            let p = env.world_from_gripper().translation;
+            let p = report.world_from_gripper_after.translation;
             tracing::trace!(
                 trial = planned.index,
-                t_s = t_next,
+                t_s = t_step + period,
                 phase = plan.phase(),
                 x = p.x,
                 y = p.y,
@@ -398,64 +446,76 @@ pub fn run_trial(
                 "simulated trial"
             );
         }
-        if info.diverged {
-            return Err("the simulation diverged".into());
-        }
-        let done = info.success_held || step + 1 >= max_steps;
-        let next_obs = env.observations().to_map();
-        episode
-            .push_step(
-                &state,
-                &obs,
-                delta,
-                env.last_action_abs(),
-                info.reward,
-                done,
-                &next_obs,
-            )
-            .map_err(|e| e.to_string())?;
-        series
-            .gripper_position_m
-            .push(env.world_from_gripper().translation.into());
-        series.success.push(info.success);
-        series
-            .non_target_contact
-            .push(robot_touches_non_target(env, &targets));
         step += 1;
         if done {
-            episode.success = info.success_held;
+            episode.success = report.info.success_held;
             break;
         }
         let phase = plan.phase();
-        gather(&mut device, env, &mut plan, t_next);
+        gather(&mut operator, env, &mut plan, step as f64 * period);
         if plan.phase() != phase {
-            let p = env.world_from_gripper().translation;
             tracing::debug!(
                 trial = planned.index,
-                t_s = t_next,
+                t_s = step as f64 * period,
                 phase = plan.phase(),
-                x = p.x,
-                y = p.y,
-                z = p.z,
                 "simulated operator: next goal"
             );
         }
     }
     series.input = match interface.kind {
         InterfaceKind::Mtm => InputRecord::Master {
-            t_s: master_t,
-            tip_position_m: master_p,
-            gripper_angle_rad: master_g,
-            clutch_press_t_s: clutch_presses,
+            t_s: log.t_s,
+            tip_position_m: log.tip_m,
+            gripper_angle_rad: log.angle_rad,
+            clutch_press_t_s: log.clutch_presses,
         },
         _ => InputRecord::Delta { actions: deltas },
     };
-    Ok(TrialRun {
-        series,
-        episode,
-        input_lines,
-        regrasps: plan.regrasps,
-    })
+    let (env, _) = session.into_parts();
+    Ok((
+        TrialRun {
+            series,
+            episode,
+            input_lines,
+            regrasps: plan.regrasps,
+        },
+        env,
+    ))
+}
+
+impl MasterLog {
+    /// Notes one master event as delivered (and adds the row to the episode's input stream).
+    fn note(&mut self, t: f64, input: &RawInput, episode: &mut Episode) {
+        match input {
+            RawInput::Pose { translation_m, .. } => {
+                self.t_s.push(t);
+                self.tip_m.push(*translation_m);
+                self.angle_rad.push(self.angle);
+                self.last_tip = *translation_m;
+            }
+            RawInput::Gripper { angle_rad, .. } => self.angle = *angle_rad,
+            RawInput::Pedal { pedal, pressed } => match pedal {
+                Pedal::Clutch => {
+                    if *pressed && !self.clutch {
+                        self.clutch_presses.push(t);
+                    }
+                    self.clutch = *pressed;
+                }
+                Pedal::OperatorPresent => self.present = *pressed,
+            },
+            RawInput::Delta { .. } => return,
+        }
+        let row = [
+            t,
+            self.last_tip[0],
+            self.last_tip[1],
+            self.last_tip[2],
+            self.angle,
+            f64::from(u8::from(self.clutch)),
+            f64::from(u8::from(self.present)),
+        ];
+        let _ = episode.input_stream.push(&row);
+    }
 }
 
 /// The result of a whole simulated study.
@@ -506,12 +566,13 @@ pub fn simulate_study(
                 .map_err(|e| trial_error(e.to_string()))?;
             envs.insert(planned.task.clone(), env);
         }
-        let env = envs.get_mut(&planned.task).expect("inserted above");
-        let run = run_trial(config, planned, env, study_dir).map_err(trial_error)?;
+        let env = envs.remove(&planned.task).expect("inserted above");
+        let (run, env) = run_trial(config, planned, env, study_dir).map_err(trial_error)?;
+        let task_name = env.spec().name.clone();
+        envs.insert(planned.task.clone(), env);
         let metrics = run.series.metrics();
         sim_seconds += run.series.steps() as f64 / CONTROL_RATE_HZ;
         let interface = config.interface(&planned.interface).expect("scheduled");
-        let task_name = env.spec().name.clone();
         let base = format!(
             "{:04}_{}_{}_{}_{}",
             planned.index, planned.operator, planned.interface, task_name, planned.trial
@@ -534,7 +595,12 @@ pub fn simulate_study(
             trial: planned.trial,
             operator_sequence: planned.operator_sequence,
             layout_seed: planned.layout_seed,
-            outcome: if metrics.success { "success" } else { "give-up" }.into(),
+            outcome: if metrics.success {
+                "success"
+            } else {
+                "give-up"
+            }
+            .into(),
             control_steps: run.series.steps(),
             demonstration: String::new(),
             metrics,

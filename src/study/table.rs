@@ -263,7 +263,10 @@ pub fn parse_trials_csv(text: &str, file: &str) -> Result<Vec<TrialRow>, TableEr
         line,
         message,
     };
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (_, header) = lines
         .next()
         .ok_or_else(|| error(1, "empty: no header line".into()))?;
@@ -330,9 +333,15 @@ pub const METRICS: [(&str, &str, &str, MetricFn); 9] = [
     ("gripper_path_m", "gripper path", "m", |r| {
         Some(r.metrics.gripper_path_m)
     }),
-    ("master_path_m", "master path", "m", |r| r.metrics.master_path_m),
-    ("idle_time_s", "idle time", "s", |r| Some(r.metrics.idle_time_s)),
-    ("gripper_ldlj", "gripper LDLJ", "", |r| r.metrics.gripper_ldlj),
+    ("master_path_m", "master path", "m", |r| {
+        r.metrics.master_path_m
+    }),
+    ("idle_time_s", "idle time", "s", |r| {
+        Some(r.metrics.idle_time_s)
+    }),
+    ("gripper_ldlj", "gripper LDLJ", "", |r| {
+        r.metrics.gripper_ldlj
+    }),
     ("master_ldlj", "master LDLJ", "", |r| r.metrics.master_ldlj),
     ("collisions", "collisions", "", |r| {
         Some(r.metrics.collisions as f64)
@@ -432,7 +441,10 @@ fn fmt_summary(s: Option<&Summary>, decimals: usize) -> String {
     match s {
         None => "-".into(),
         Some(s) if s.n < 2 => format!("{:.*} (n = {})", decimals, s.mean, s.n),
-        Some(s) => format!("{:.*} ± {:.*} (n = {})", decimals, s.mean, decimals, s.sd, s.n),
+        Some(s) => format!(
+            "{:.*} ± {:.*} (n = {})",
+            decimals, s.mean, decimals, s.sd, s.n
+        ),
     }
 }
 
@@ -444,7 +456,10 @@ pub fn markdown(rows: &[TrialRow], study: &str) -> String {
     let operators = operators_of(rows);
     let mut md = String::new();
     md.push_str(&format!("# Study `{study}`: {population}\n\n"));
-    if rows.iter().any(|r| r.operator_kind == OperatorKind::Simulated) {
+    if rows
+        .iter()
+        .any(|r| r.operator_kind == OperatorKind::Simulated)
+    {
         md.push_str(
             "> These numbers come from simulated operators (minimum-jerk reaches with Fitts's-law \
              durations and tremor, a rate-controlled SpaceMouse model, a key-press model) driving \
@@ -473,7 +488,9 @@ pub fn markdown(rows: &[TrialRow], study: &str) -> String {
     for interface in interfaces_of(rows) {
         md.push_str(&format!("| {interface} |"));
         for t in &tasks {
-            let cell = cells.iter().find(|c| c.interface == interface && &c.task == t);
+            let cell = cells
+                .iter()
+                .find(|c| c.interface == interface && &c.task == t);
             let text = cell.map_or("-".into(), |c| {
                 fmt_summary(c.metrics.get("completion_time_s"), 2)
             });
@@ -522,8 +539,14 @@ pub fn markdown(rows: &[TrialRow], study: &str) -> String {
 
 /// The summary as tidy CSV: one line per interface x task x metric, with mean, sd and n.
 pub fn summary_csv(rows: &[TrialRow]) -> String {
-    let population = if rows.iter().any(|r| r.operator_kind == OperatorKind::Simulated) {
-        if rows.iter().all(|r| r.operator_kind == OperatorKind::Simulated) {
+    let population = if rows
+        .iter()
+        .any(|r| r.operator_kind == OperatorKind::Simulated)
+    {
+        if rows
+            .iter()
+            .all(|r| r.operator_kind == OperatorKind::Simulated)
+        {
             "simulated"
         } else {
             "mixed"
@@ -580,7 +603,12 @@ mod tests {
             trial,
             operator_sequence: trial,
             layout_seed: 7,
-            outcome: if completion.is_some() { "success" } else { "give-up" }.into(),
+            outcome: if completion.is_some() {
+                "success"
+            } else {
+                "give-up"
+            }
+            .into(),
             control_steps: 100,
             demonstration: "demos.hdf5:/data/demo_0".into(),
             metrics: TrialMetrics {
@@ -622,9 +650,13 @@ mod tests {
         assert!(summary.contains("simulated,mtm,lift,success_rate,0.666667,,3,3,2"));
         // errors name the line and the column
         let broken = text.replacen(",give-up,0,", ",give-up,maybe,", 1);
-        let e = parse_trials_csv(&broken, "trials.csv").unwrap_err().to_string();
+        let e = parse_trials_csv(&broken, "trials.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("trials.csv:4") && e.contains("`success`"), "{e}");
-        let e = parse_trials_csv("study,index\n", "x.csv").unwrap_err().to_string();
+        let e = parse_trials_csv("study,index\n", "x.csv")
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("operator_kind"), "{e}");
     }
 }
