@@ -728,7 +728,9 @@ pub struct KeyboardOperator {
     config: SimulatedOperatorConfig,
     rng: ChaCha8Rng,
     memory: Memory,
-    held: Option<(Key, f64, usize)>,
+    held: Option<(Key, usize)>,
+    /// The last held key and its axis, to notice an overshoot.
+    released: Option<(Key, usize)>,
     next_repeat_s: f64,
     gripper_closed: bool,
     next_decision_s: f64,
@@ -748,6 +750,7 @@ impl KeyboardOperator {
             rng: ChaCha8Rng::seed_from_u64(seed),
             memory: Memory::default(),
             held: None,
+            released: None,
             next_repeat_s: 0.0,
             gripper_closed: false,
             next_decision_s: config.reaction_time_s + 0.2 * practice,
@@ -771,17 +774,25 @@ impl KeyboardOperator {
         let t = t_from;
         let seen = self.memory.at(t, self.config.reaction_time_s);
         let goal = plan.goal(env);
-        // a held key: repeat it until the (delayed) view says the axis is nearly there
-        if let Some((key, since, axis)) = self.held {
-            let remaining = match (goal, seen) {
-                (Some(g), Some(s)) => axis_error(&g, &s, axis),
+        // a held key: repeat it until the (delayed) view, extrapolated by how fast the gripper
+        // moves, says the axis will be there once the key is up
+        if let Some((key, axis)) = self.held {
+            let delay = self.config.reaction_time_s;
+            let remaining = match (goal, seen, self.memory.at(t, delay + 0.1)) {
+                (Some(g), Some(s), Some(before)) => {
+                    let velocity = (axis_error(&g, &before, axis) - axis_error(&g, &s, axis))
+                        / (s.t_s - before.t_s).max(1e-3);
+                    axis_error(&g, &s, axis) - velocity * (delay + 0.15)
+                }
+                (Some(g), Some(s), None) => axis_error(&g, &s, axis),
                 _ => 0.0,
             };
             let (neg, _) = axis_keys(axis);
             let sign_ok = (remaining < 0.0) == (key == neg);
-            let limit = if axis == 3 { 0.15 } else { 0.025 };
+            let limit = if axis == 3 { 0.15 } else { 0.02 };
             if remaining.abs() < limit || !sign_ok {
                 self.held = None;
+                self.released = Some((key, axis));
                 self.next_decision_s = t + self.config.reaction_time_s;
             } else {
                 while self.next_repeat_s <= t_to {
@@ -790,7 +801,6 @@ impl KeyboardOperator {
                     }
                     self.next_repeat_s += 1.0 / REPEAT_RATE_HZ;
                 }
-                let _ = since;
                 return out;
             }
         }
@@ -845,6 +855,13 @@ impl KeyboardOperator {
         };
         let (neg, pos) = axis_keys(axis);
         let key = if errors[axis] < 0.0 { neg } else { pos };
+        if let Some((last, last_axis)) = self.released.take()
+            && last_axis == axis
+            && last != key
+        {
+            // the last hold overshot: hold only for longer distances from now on
+            self.hold_threshold_m = (self.hold_threshold_m * 2.0).min(0.16);
+        }
         let big = if axis == 3 {
             0.3
         } else {
@@ -853,7 +870,7 @@ impl KeyboardOperator {
         let press_at = t + self.rng.random_range(0.0..(t_to - t_from).max(1e-6));
         out.push((press_at, key));
         if errors[axis].abs() > big {
-            self.held = Some((key, press_at, axis));
+            self.held = Some((key, axis));
             self.next_repeat_s = press_at + REPEAT_DELAY_S;
         } else {
             // a tap, then look at what it did
