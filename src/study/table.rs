@@ -127,8 +127,13 @@ fn csv_split(line: &str) -> Result<Vec<String>, String> {
     Ok(fields)
 }
 
+/// Shortest text that reads back as the same f64 (the table round-trips exactly).
+fn num(value: f64) -> String {
+    format!("{value}")
+}
+
 fn opt(value: Option<f64>) -> String {
-    value.map(|v| format!("{v:.6}")).unwrap_or_default()
+    value.map(num).unwrap_or_default()
 }
 
 impl TrialRow {
@@ -149,15 +154,15 @@ impl TrialRow {
             u8::from(m.success).to_string(),
             opt(m.completion_time_s),
             opt(m.first_motion_s),
-            format!("{:.6}", m.active_time_s),
+            num(m.active_time_s),
             m.clutch_count.to_string(),
-            format!("{:.6}", m.gripper_path_m),
+            num(m.gripper_path_m),
             opt(m.master_path_m),
-            format!("{:.6}", m.idle_time_s),
+            num(m.idle_time_s),
             opt(m.gripper_ldlj),
             opt(m.master_ldlj),
             m.collisions.to_string(),
-            format!("{:.6}", m.contact_time_s),
+            num(m.contact_time_s),
             self.control_steps.to_string(),
             self.demonstration.clone(),
         ]
