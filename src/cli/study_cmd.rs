@@ -84,7 +84,13 @@ fn print_summary(
         let time = c
             .metrics
             .get("completion_time_s")
-            .map(|s| format!("{:.2} ± {:.2} (n = {})", s.mean, s.sd, s.n))
+            .map(|s| {
+                if s.n < 2 {
+                    format!("{:.2} (n = {})", s.mean, s.n)
+                } else {
+                    format!("{:.2} ± {:.2} (n = {})", s.mean, s.sd, s.n)
+                }
+            })
             .unwrap_or_else(|| "-".into());
         println!(
             "  {:<12} {:<20} {time}   success {}/{}",
