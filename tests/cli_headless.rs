@@ -217,6 +217,17 @@ fn study_simulate_writes_the_table_figures_and_demonstrations() {
     // the input streams in the replay format, one file per trial
     let inputs = std::fs::read_dir(out.join("inputs")).unwrap().count();
     assert_eq!(inputs, 8);
+    // a second run into the same folder is refused (it would mix two studies)
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("already holds a study"), "{stderr}");
     // `study report` rebuilds the same report from the table alone
     let again = dir.join("again");
     let (code, _, stderr) = ds4d(&[

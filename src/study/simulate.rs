@@ -544,12 +544,25 @@ pub fn simulate_study(
     mut progress: impl FnMut(&TrialRow),
 ) -> Result<StudyRun, SimulateError> {
     check(config, study_dir)?;
+    // a study's files belong together: never mix a new run into an old one
+    if let Ok(entries) = std::fs::read_dir(out) {
+        for entry in entries.flatten() {
+            let name = entry.file_name().to_string_lossy().to_string();
+            if name == "trials.csv" || (name.starts_with("demos_") && name.ends_with(".hdf5")) {
+                return Err(output_error(
+                    out,
+                    format!("already holds a study ({name}); choose another --out or remove it"),
+                ));
+            }
+        }
+    }
     let started = Instant::now();
     let schedule = Schedule::new(config);
     std::fs::create_dir_all(out.join("inputs")).map_err(|e| output_error(out, e))?;
     let mut envs: std::collections::BTreeMap<String, Env> = Default::default();
     let mut writers: std::collections::BTreeMap<String, DatasetWriter> = Default::default();
     let mut rows = Vec::new();
+    let mut rejected_counts: std::collections::BTreeMap<String, usize> = Default::default();
     let mut files = Vec::new();
     let mut sim_seconds = 0.0;
     for planned in &schedule.trials {
@@ -627,10 +640,12 @@ pub fn simulate_study(
         } else {
             String::new()
         };
+        let rejected = rejected_counts.entry(task_name.clone()).or_insert(0usize);
         row.demonstration = if row.metrics.success {
             format!("{file_name}:{group}")
         } else {
-            format!("{file_name}:/rejected")
+            // the file is new (checked above): attempts are numbered from 0
+            format!("{file_name}:/rejected/attempt_{rejected}")
         };
         episode.meta.study_trial = Some(serde_json::to_value(&row).unwrap_or_default());
         if row.metrics.success {
@@ -638,6 +653,7 @@ pub fn simulate_study(
                 .write_demo(&episode)
                 .map_err(|e| output_error(&dataset_path, e))?;
         } else {
+            *rejected += 1;
             let name = writer
                 .write_rejected(
                     &episode,
