@@ -188,7 +188,7 @@ impl SimulatedOperatorConfig {
             ),
         ];
         for (name, value, lo, hi) in checks {
-            if !(value.is_finite() && value >= lo && value <= hi) {
+            if !(lo..=hi).contains(&value) {
                 return Err(format!("{field}.{name}: {value} is outside [{lo}, {hi}]"));
             }
         }

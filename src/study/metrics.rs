@@ -95,7 +95,7 @@ pub fn path_length(points: &[[f64; 3]]) -> f64 {
 /// `(t2 - t1)^3 / v_peak^2 * integral |d^2 v / dt^2|^2 dt`, the motion taken to be at rest
 /// before the first and after the last sample. `None` for fewer than 4 samples or no motion.
 pub fn dimensionless_jerk(positions: &[[f64; 3]], dt_s: f64) -> Option<f64> {
-    if positions.len() < 4 || !(dt_s > 0.0) {
+    if positions.len() < 4 || dt_s.is_nan() || dt_s <= 0.0 {
         return None;
     }
     let first = positions[0];
@@ -119,7 +119,7 @@ pub fn dimensionless_jerk(positions: &[[f64; 3]], dt_s: f64) -> Option<f64> {
     let jerk = diff(&diff(&velocity));
     let norm = |v: &[f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
     let v_peak = velocity.iter().map(norm).fold(0.0, f64::max);
-    if !(v_peak > 1e-12) || !v_peak.is_finite() {
+    if v_peak.is_nan() || v_peak <= 1e-12 || !v_peak.is_finite() {
         return None;
     }
     let integral: f64 = jerk.iter().map(|j| norm(j).powi(2) * dt_s).sum();

@@ -530,7 +530,9 @@ impl MasterOperator {
         } else {
             hand_target
         };
-        let world_distance = (aimed.norm()).max((hand_target - self.hand).norm() * self.scale);
+        let world_distance = aimed
+            .norm()
+            .max((hand_target - self.hand).norm() * self.scale);
         let duration = fitts_time_s(
             self.config.fitts_a_s,
             self.fitts_b,

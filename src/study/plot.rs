@@ -72,12 +72,14 @@ fn upper(values: impl Iterator<Item = f64>) -> f64 {
     if max > 0.0 { max * 1.12 } else { 1.0 }
 }
 
+type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
 fn mean_sd_marker<DB: DrawingBackend>(
-    chart: &mut ChartContext<
-        '_,
-        DB,
-        Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
-    >,
+    chart: &mut Chart<'_, DB>,
     x: f64,
     s: &Summary,
     colour: RGBColor,
