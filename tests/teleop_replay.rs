@@ -1,6 +1,7 @@
 //! Recording and replay: a raw input stream recorded through the link plays back at its own
 //! timing and gives the same accepted/rejected counts and the same mapped goals; and the
-//! `ds4d teleop` commands (config with its frame check, monitor over a replay) as a user runs them.
+//! `ds4d teleop` commands (config with its frame check, monitor over a replay, the headless
+//! simulation following a replay) as a user runs them.
 
 mod support;
 
@@ -22,6 +23,11 @@ fn scratch(name: &str) -> std::path::PathBuf {
 
 /// Records a 0.5 s stream at 1 kHz (with a NaN sample and a pedal event) to `path`.
 fn record(path: &std::path::Path) -> ds4d::teleop::InputCounters {
+    record_samples(path, 500)
+}
+
+/// Records `samples` poses at 1 kHz (with a NaN sample and a pedal event) to `path`.
+fn record_samples(path: &std::path::Path, samples: u64) -> ds4d::teleop::InputCounters {
     let link = InputLink::new(InputLimits::default());
     let file = std::fs::File::create(path).unwrap();
     link.set_recorder(Some(Recorder::new(Box::new(std::io::BufWriter::new(file)))));
@@ -34,7 +40,7 @@ fn record(path: &std::path::Path) -> ds4d::teleop::InputCounters {
         t0,
     )
     .unwrap();
-    for k in 0..500u64 {
+    for k in 0..samples {
         let stamp = 10.0 + k as f64 * 1e-3;
         let pose = Se3::new(
             support::trajectory_rotation(stamp),
@@ -193,4 +199,62 @@ fn teleop_delta_replays_a_recorded_comparison_device_stream() {
         stdout.contains("arm [+0.000, +0.000, -0.250, +0.000, +0.000, +0.100] gripper +1"),
         "{stdout}"
     );
+}
+
+#[test]
+fn teleop_headless_follows_a_replayed_stream_and_reports_latency_tracking_and_real_time() {
+    let path = scratch("headless.jsonl");
+    record_samples(&path, 2000);
+    // M_R_G such that the stream's orientation commands a gripper pointing down
+    let mut config = TeleopConfig::default();
+    config.mapping.operator_frame = OperatorFramePreset::Identity;
+    let (_, config) = support::lift_env_and_config(config, "agentview");
+    let [r, p, y] = config.mapping.tip_from_gripper_rpy_rad;
+    let (code, stdout, stderr) = ds4d(&[
+        "teleop",
+        "headless",
+        "--task",
+        "lift",
+        "--input",
+        "replay",
+        "--replay-file",
+        path.to_str().unwrap(),
+        "--set",
+        "mapping.operator_frame=identity",
+        "--set",
+        "mapping.alignment_rate_rad_per_s=20",
+        "--set",
+        &format!("mapping.tip_from_gripper_rpy_rad=[{r:e}, {p:e}, {y:e}]"),
+        "--set",
+        "mapping.scale=0.5",
+        "--duration-secs",
+        "2.6",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let s: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    println!("{s}");
+    let f = |path: &str| {
+        s.pointer(path)
+            .and_then(|v| v.as_f64())
+            .unwrap_or_else(|| panic!("{path} in {s}"))
+    };
+    assert_eq!(s["input"], "replay");
+    assert_eq!(f("/samples/received"), 2000.0);
+    assert_eq!(f("/samples/rejected"), 1.0);
+    assert_eq!(f("/samples/lost_in_queue"), 0.0);
+    assert_eq!(f("/samples/applied") + f("/samples/superseded"), 2000.0);
+    // 2.6 s at 20 Hz, of which the stream's 2 s mostly following
+    assert!(f("/control_steps") >= 50.0);
+    assert!(f("/tracking/following_steps") >= 25.0, "{s}");
+    // the OSC trails a moving target by about 0.16 s (see tests/support: assert_sim_followed)
+    assert!(f("/tracking/position_error_m/median") < 0.015, "{s}");
+    assert!(f("/tracking/position_error_m/max") < 0.030, "{s}");
+    assert!(f("/newest_sample_latency_ms/count") > 500.0);
+    // a generous bound (a loaded CI machine); the figure is printed above
+    assert!(f("/newest_sample_latency_ms/p99") < 20.0, "{s}");
+    assert!((500.0..1100.0).contains(&f("/message_rate_hz")), "{s}");
+    assert!(f("/realtime/sim_time_secs") > 2.0);
+    // the stream ended: the robot holds and the summary says why
+    assert_eq!(s["state"], "input-stale");
 }

@@ -121,7 +121,8 @@ fn the_sim_follows_a_scripted_master_on_a_virtual_clock() {
     // on a virtual clock every substep applies the newest sample, at most 1 ms old
     assert!(summary.newest_sample_latency_ms.max <= 1.0 + 1e-9);
     assert_eq!(summary.samples.received, 6000);
-    assert_eq!(summary.samples.applied + summary.samples.superseded, 6000);
+    // the last sample (t = 5.999 s) arrived after the last substep due (5.998 s)
+    assert_eq!(summary.samples.applied + summary.samples.superseded, 5999);
     assert_eq!(summary.realtime.dropped_substeps, 0);
     assert!(summary.realtime.keeping_up);
     // each report is a recordable step: actions in range, states and observations present

@@ -409,8 +409,10 @@ pub fn report_follow(name: &str, stats: &FollowStats) {
 
 /// The checks every real-peer test makes of a followed stream (tolerances stated here):
 /// - each goal is the hand-computed map of its sample (1e-6 m, 1e-6 rad: the mapping is exact);
-/// - the measured gripper tracks the mapped trajectory: median under 10 mm and max under 25 mm
-///   (the OSC lags a target moving at up to 9 cm/s by a few mm), orientation max under 5 deg;
+/// - the measured gripper tracks the mapped trajectory: median under 15 mm and max under 30 mm,
+///   orientation max under 6 deg. The OSC is a critically damped PD (kp 150) without velocity
+///   feed-forward, so it trails a ramp by 2 / sqrt(kp) = 0.16 s: at the trajectory's mapped
+///   speeds (up to 9 cm/s) that is about 10 mm;
 /// - every substep with a new sample applied the newest one: latency p99 under 20 ms asserted
 ///   (a generous bound for loaded CI machines; the real figure is printed, the target is 2 ms);
 /// - no sample lost to our queues; every accepted sample was applied or superseded.
