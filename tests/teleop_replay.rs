@@ -250,7 +250,9 @@ fn teleop_headless_follows_a_replayed_stream_and_reports_latency_tracking_and_re
     // the OSC trails a moving target by about 0.16 s (see tests/support: assert_sim_followed)
     assert!(f("/tracking/position_error_m/median") < 0.015, "{s}");
     assert!(f("/tracking/position_error_m/max") < 0.030, "{s}");
-    assert!(f("/newest_sample_latency_ms/count") > 500.0);
+    // substeps that applied a new sample (on a punctual machine about 1000 of the 1000 due
+    // while streaming; a loaded one runs late substeps back to back, with nothing new between)
+    assert!(f("/newest_sample_latency_ms/count") > 100.0, "{s}");
     // a generous bound (a loaded CI machine); the figure is printed above
     assert!(f("/newest_sample_latency_ms/p99") < 20.0, "{s}");
     assert!((500.0..1100.0).contains(&f("/message_rate_hz")), "{s}");

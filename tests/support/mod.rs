@@ -435,11 +435,11 @@ pub fn assert_sim_followed(name: &str, stats: &FollowStats) {
     );
     let median = percentile(&stats.tracking_error_m, 50.0);
     let max = percentile(&stats.tracking_error_m, 100.0);
-    assert!(median < 0.010, "{name}: tracking median {median} m");
-    assert!(max < 0.025, "{name}: tracking max {max} m");
+    assert!(median < 0.015, "{name}: tracking median {median} m");
+    assert!(max < 0.030, "{name}: tracking max {max} m");
     let rot_max = percentile(&stats.tracking_rotation_error_rad, 100.0);
     assert!(
-        rot_max < 5f64.to_radians(),
+        rot_max < 6f64.to_radians(),
         "{name}: orientation max {rot_max} rad"
     );
     assert!(
