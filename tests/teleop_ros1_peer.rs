@@ -45,17 +45,6 @@ fn mtm_stand_in(port: u16, ros_home: &std::path::Path, seconds: &str) -> GroupCh
     )
 }
 
-fn summary(mut peer: GroupChild) -> serde_json::Value {
-    let mut text = String::new();
-    if let Some(mut out) = peer.child.stdout.take() {
-        use std::io::Read;
-        let _ = out.read_to_string(&mut text);
-    }
-    let status = peer.child.wait().unwrap();
-    assert!(status.success(), "ros1_mtm.py failed: {text}");
-    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
-}
-
 fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {
     let start = Instant::now();
     while !ok() {
@@ -110,7 +99,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         }
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
-    let sent = summary(peer);
+    let sent = support::peer_summary(peer);
     support::report_follow("ros1", &stats);
     let mut teleop = session.into_parts().1;
     let teleop = match &mut teleop {
@@ -169,7 +158,7 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());
-    let sent_again = summary(peer);
+    let sent_again = support::peer_summary(peer);
     support::report("ros1 after restart", &stats);
     let counters = teleop.device().link().counters();
     println!("ros1 counters after restart: {counters:?}");

@@ -49,17 +49,6 @@ fn mtm_stand_in(seconds: &str) -> GroupChild {
     )
 }
 
-fn summary(mut peer: GroupChild) -> serde_json::Value {
-    let mut text = String::new();
-    if let Some(mut out) = peer.child.stdout.take() {
-        use std::io::Read;
-        let _ = out.read_to_string(&mut text);
-    }
-    let status = peer.child.wait().unwrap();
-    assert!(status.success(), "ros2_mtm.py failed: {text}");
-    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
-}
-
 #[test]
 fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     if std::env::var_os("DS4D_IN_NETNS").is_none() {
@@ -97,7 +86,7 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     let stats = support::follow(&mut session, Duration::from_secs(60), |_, _| {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
-    let sent = summary(peer);
+    let sent = support::peer_summary(peer);
     support::report_follow("ros2", &stats);
     let teleop = session.teleop_mut().unwrap();
     let counters = teleop.device().link().counters();
@@ -126,7 +115,7 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     stats.attribute(&teleop.device().link().take_receipt_log());
-    let sent_again = summary(peer);
+    let sent_again = support::peer_summary(peer);
     support::report("ros2 after the peer came back", &stats);
     let counters = teleop.device().link().counters();
     assert_eq!(

@@ -94,6 +94,8 @@ impl Default for OperateConfig {
 }
 
 /// What drives the robot.
+// one per session, moved only when the session is built or taken apart: the size is irrelevant
+#[allow(clippy::large_enum_variant)]
 pub enum OperatorInput {
     /// A master (MTM over udp / ros1 / ros2, or a replayed stream): its newest target becomes the
     /// goal at every physics substep.

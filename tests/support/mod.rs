@@ -458,3 +458,16 @@ pub fn assert_sim_followed(name: &str, stats: &FollowStats) {
         s.samples.superseded
     );
 }
+
+/// Waits for a peer script and reads the JSON summary it prints on stdout (the ROS 1 and ROS 2
+/// MTM stand-ins both end this way).
+pub fn peer_summary(mut peer: GroupChild) -> serde_json::Value {
+    let mut text = String::new();
+    if let Some(mut out) = peer.child.stdout.take() {
+        use std::io::Read;
+        let _ = out.read_to_string(&mut text);
+    }
+    let status = peer.child.wait().unwrap();
+    assert!(status.success(), "{} failed: {text}", peer.name);
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
+}
