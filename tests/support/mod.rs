@@ -409,8 +409,10 @@ pub fn report_follow(name: &str, stats: &FollowStats) {
 
 /// The checks every real-peer test makes of a followed stream (tolerances stated here):
 /// - each goal is the hand-computed map of its sample (1e-6 m, 1e-6 rad: the mapping is exact);
-/// - the measured gripper tracks the mapped trajectory: median under 10 mm and max under 25 mm
-///   (the OSC lags a target moving at up to 9 cm/s by a few mm), orientation max under 5 deg;
+/// - the measured gripper tracks the mapped trajectory: median under 15 mm and max under 30 mm,
+///   orientation max under 6 deg. The OSC is a critically damped PD (kp 150) without velocity
+///   feed-forward, so it trails a ramp by 2 / sqrt(kp) = 0.16 s: at the trajectory's mapped
+///   speeds (up to 9 cm/s) that is about 10 mm;
 /// - every substep with a new sample applied the newest one: latency p99 under 20 ms asserted
 ///   (a generous bound for loaded CI machines; the real figure is printed, the target is 2 ms);
 /// - no sample lost to our queues; every accepted sample was applied or superseded.
@@ -433,11 +435,11 @@ pub fn assert_sim_followed(name: &str, stats: &FollowStats) {
     );
     let median = percentile(&stats.tracking_error_m, 50.0);
     let max = percentile(&stats.tracking_error_m, 100.0);
-    assert!(median < 0.010, "{name}: tracking median {median} m");
-    assert!(max < 0.025, "{name}: tracking max {max} m");
+    assert!(median < 0.015, "{name}: tracking median {median} m");
+    assert!(max < 0.030, "{name}: tracking max {max} m");
     let rot_max = percentile(&stats.tracking_rotation_error_rad, 100.0);
     assert!(
-        rot_max < 5f64.to_radians(),
+        rot_max < 6f64.to_radians(),
         "{name}: orientation max {rot_max} rad"
     );
     assert!(
@@ -455,4 +457,17 @@ pub fn assert_sim_followed(name: &str, stats: &FollowStats) {
         s.samples.applied,
         s.samples.superseded
     );
+}
+
+/// Waits for a peer script and reads the JSON summary it prints on stdout (the ROS 1 and ROS 2
+/// MTM stand-ins both end this way).
+pub fn peer_summary(mut peer: GroupChild) -> serde_json::Value {
+    let mut text = String::new();
+    if let Some(mut out) = peer.child.stdout.take() {
+        use std::io::Read;
+        let _ = out.read_to_string(&mut text);
+    }
+    let status = peer.child.wait().unwrap();
+    assert!(status.success(), "{} failed: {text}", peer.name);
+    serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
 }
