@@ -7,12 +7,14 @@ pub mod control;
 pub mod demo;
 pub mod env;
 pub mod model;
+pub mod operate;
 pub mod policy;
 pub mod record;
 #[cfg(feature = "gui")]
 pub mod render;
 pub mod sim;
 pub mod spatial;
+pub mod study;
 pub mod tasks;
 pub mod teleop;
 #[cfg(feature = "gui")]

@@ -6,6 +6,7 @@ mod model_cmd;
 mod record_cmd;
 #[cfg(feature = "gui")]
 mod render_cmd;
+mod study_cmd;
 mod teleop_cmd;
 
 use std::path::PathBuf;
@@ -35,6 +36,10 @@ pub enum Command {
     /// Teleoperation input: settings, frame check, live monitor of a master backend.
     #[command(subcommand)]
     Teleop(TeleopCommand),
+    /// Interface studies: the schedule of a study file, a study run by simulated operators, and
+    /// the report (Table 1, figures).
+    #[command(subcommand)]
+    Study(StudyCommand),
     /// Run whole episodes of a policy without a window; prints the success rate, mean episode
     /// length and wall time.
     Headless {
@@ -218,6 +223,41 @@ pub enum TeleopCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The task's simulation follows a master (udp / ros1 / ros2 / replay) without a window,
+    /// paced to the wall clock: prints message rate, receive-to-substep latency (median, p99),
+    /// samples received / applied / rejected / lost, tracking error and real-time shortfall.
+    Headless {
+        #[command(flatten)]
+        settings: TeleopSettings,
+        /// A built-in task or a task file.
+        #[arg(long, default_value = "lift")]
+        task: String,
+        /// The master backend.
+        #[arg(long, value_enum)]
+        input: teleop_cmd::MasterInputKind,
+        /// udp: the address to bind (default 127.0.0.1:48054).
+        #[arg(long)]
+        bind: Option<String>,
+        /// ros1: the ROS master, e.g. http://localhost:11311.
+        #[arg(long)]
+        master_uri: Option<String>,
+        /// ros2: the DDS domain.
+        #[arg(long)]
+        domain_id: Option<u16>,
+        /// replay: a recording made with `ds4d teleop monitor --record`.
+        #[arg(long)]
+        replay_file: Option<PathBuf>,
+        /// The task camera the operator watches (the mapping's monitor camera).
+        #[arg(long, default_value = "agentview")]
+        camera: String,
+        /// Layout seed.
+        #[arg(long, default_value_t = 0)]
+        seed: u64,
+        #[arg(long, visible_alias = "duration", default_value_t = 10.0)]
+        duration_secs: f64,
+        #[arg(long)]
+        json: bool,
+    },
     /// Read a comparison device (SpaceMouse, gamepad, or a recording) at the 20 Hz control rate
     /// and print its robosuite-style delta actions (entries in [-1, 1]; 1 = 0.05 m or 0.5 rad).
     Delta {
@@ -238,6 +278,37 @@ pub enum TeleopCommand {
         /// Record the actions (JSON lines) for `--device replay`.
         #[arg(long)]
         record: Option<PathBuf>,
+    },
+}
+
+#[derive(Debug, Subcommand)]
+pub enum StudyCommand {
+    /// The study file's trials in order (seeded), with the rest breaks.
+    Plan {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Run the whole study headless with SIMULATED operators (stand-ins, not people) on a
+    /// virtual clock; writes trials.csv, the input streams, the demonstrations (HDF5) and the
+    /// report into --out (default runs/<study name>).
+    Simulate {
+        #[arg(long)]
+        config: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Table 1 (per interface and task: mean, standard deviation, n) as Markdown and CSV, and
+    /// the figures as PNG and SVG, from DIR/trials.csv; into --out (default DIR).
+    Report {
+        dir: PathBuf,
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -402,6 +473,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             task,
             json,
         }) => record_cmd::render(&file, &cameras, &size, task.as_deref(), json),
+        Command::Study(StudyCommand::Plan { config, json }) => study_cmd::plan(&config, json),
+        Command::Study(StudyCommand::Simulate { config, out, json }) => {
+            study_cmd::simulate(&config, out.as_deref(), json)
+        }
+        Command::Study(StudyCommand::Report { dir, out, json }) => {
+            study_cmd::report(&dir, out.as_deref(), json)
+        }
         Command::Teleop(TeleopCommand::Config { settings, json }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::show_config(&config, json)
@@ -414,6 +492,36 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
         }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
             teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
+        }
+        Command::Teleop(TeleopCommand::Headless {
+            settings,
+            task,
+            input,
+            bind,
+            master_uri,
+            domain_id,
+            replay_file,
+            camera,
+            seed,
+            duration_secs,
+            json,
+        }) => {
+            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            teleop_cmd::headless(
+                config,
+                input,
+                &teleop_cmd::BackendOptions {
+                    bind,
+                    master_uri,
+                    domain_id,
+                    replay_file,
+                },
+                &task,
+                &camera,
+                seed,
+                duration_secs,
+                json,
+            )
         }
         Command::Teleop(TeleopCommand::Delta {
             device,
