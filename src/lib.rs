@@ -1,6 +1,8 @@
 //! ds4d: a da Vinci master (dVRK MTM) as a fast source of robot-learning demonstrations, with a
 //! simulated Franka Panda. See ARCHITECTURE.md for what each module owns.
 
+#[cfg(feature = "gui")]
+pub mod app;
 pub mod bench;
 pub mod cli;
 pub mod control;

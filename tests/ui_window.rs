@@ -1,11 +1,18 @@
-//! The operator window under a virtual X server (Xvfb, installed by scripts/install-deps.sh):
-//! `ds4d view` opens a window, draws the scene and the overlay on lavapipe for a number of
-//! frames and closes; refusals exit 2 with the reason.
+//! The operator window under a virtual X server (Xvfb, installed by scripts/install-deps.sh),
+//! with the simulation running on lavapipe: `ds4d` alone and `ds4d gui` open a window, draw
+//! frames, and a capture of the window (X11 GetImage) is not blank; real X key events (the
+//! XTEST extension, as xdotool sends them) reach the keyboard device through winit and the
+//! overlay, the robot moves, and Esc quits; refusals exit 2 with the reason.
 #![cfg(feature = "gui")]
 
+use std::io::IoSlice;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
+
+use x11rb::connection::{Connection, RequestConnection};
+use x11rb::protocol::xproto::{self, ConnectionExt as _};
+use x11rb::xcb_ffi::XCBConnection;
 
 /// An Xvfb server on a display of its own, killed on drop.
 struct VirtualDisplay {
@@ -14,8 +21,8 @@ struct VirtualDisplay {
 }
 
 impl VirtualDisplay {
-    fn start() -> VirtualDisplay {
-        let number = 90 + std::process::id() % 400;
+    fn start(offset: u32) -> VirtualDisplay {
+        let number = 90 + (std::process::id() % 400) * 2 + offset;
         let server = Command::new("Xvfb")
             .args([
                 format!(":{number}").as_str(),
@@ -49,14 +56,24 @@ impl Drop for VirtualDisplay {
     }
 }
 
-fn ds4d(args: &[&str], display: Option<&str>) -> (i32, String, String) {
+fn ds4d_command(args: &[&str], display: Option<&str>, dir: &Path) -> Command {
     let mut command = Command::new(env!("CARGO_BIN_EXE_ds4d"));
-    command.args(args).env_remove("WAYLAND_DISPLAY");
+    command
+        .args(args)
+        .current_dir(dir)
+        .env_remove("WAYLAND_DISPLAY")
+        .env("RUST_LOG", "warn");
     match display {
         Some(display) => command.env("DISPLAY", display),
         None => command.env_remove("DISPLAY"),
     };
-    let out = command.output().expect("ds4d runs");
+    command
+}
+
+fn ds4d(args: &[&str], display: Option<&str>, dir: &Path) -> (i32, String, String) {
+    let out = ds4d_command(args, display, dir)
+        .output()
+        .expect("ds4d runs");
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stdout).into(),
@@ -64,45 +81,307 @@ fn ds4d(args: &[&str], display: Option<&str>) -> (i32, String, String) {
     )
 }
 
+fn scratch_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("ds4d-ui-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A client of the virtual display: finds the ds4d window, captures it, types into it.
+struct XClient {
+    conn: XCBConnection,
+    root: xproto::Window,
+    xtest_opcode: u8,
+    min_keycode: u8,
+    keysyms_per_keycode: u8,
+    keysyms: Vec<u32>,
+}
+
+impl XClient {
+    fn connect(display: &str) -> XClient {
+        let (conn, screen) = XCBConnection::connect(Some(display)).expect("connect to Xvfb");
+        let root = conn.setup().roots[screen].root;
+        let xtest = conn.query_extension(b"XTEST").unwrap().reply().unwrap();
+        assert!(xtest.present, "Xvfb has the XTEST extension");
+        let (min, max) = (conn.setup().min_keycode, conn.setup().max_keycode);
+        let mapping = conn
+            .get_keyboard_mapping(min, max - min + 1)
+            .unwrap()
+            .reply()
+            .unwrap();
+        XClient {
+            root,
+            xtest_opcode: xtest.major_opcode,
+            min_keycode: min,
+            keysyms_per_keycode: mapping.keysyms_per_keycode,
+            keysyms: mapping.keysyms,
+            conn,
+        }
+    }
+
+    /// The top-level window whose name starts with `prefix`, once it is mapped.
+    fn wait_for_window(&self, prefix: &str, timeout: Duration) -> (xproto::Window, u16, u16) {
+        let deadline = Instant::now() + timeout;
+        loop {
+            let tree = self.conn.query_tree(self.root).unwrap().reply().unwrap();
+            for window in tree.children {
+                let name = self
+                    .conn
+                    .get_property(
+                        false,
+                        window,
+                        xproto::AtomEnum::WM_NAME,
+                        xproto::AtomEnum::ANY,
+                        0,
+                        256,
+                    )
+                    .unwrap()
+                    .reply()
+                    .unwrap();
+                let attributes = self
+                    .conn
+                    .get_window_attributes(window)
+                    .unwrap()
+                    .reply()
+                    .unwrap();
+                if name.value.starts_with(prefix.as_bytes())
+                    && attributes.map_state == xproto::MapState::VIEWABLE
+                {
+                    let geometry = self.conn.get_geometry(window).unwrap().reply().unwrap();
+                    return (window, geometry.width, geometry.height);
+                }
+            }
+            assert!(
+                Instant::now() < deadline,
+                "no window named {prefix:?} appeared"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    /// The window's pixels as RGB.
+    fn capture(&self, window: xproto::Window, width: u16, height: u16) -> Vec<[u8; 3]> {
+        let image = self
+            .conn
+            .get_image(
+                xproto::ImageFormat::Z_PIXMAP,
+                window,
+                0,
+                0,
+                width,
+                height,
+                !0,
+            )
+            .unwrap()
+            .reply()
+            .unwrap();
+        assert_eq!(image.depth, 24);
+        // 32 bits per pixel, little-endian BGRX
+        image
+            .data
+            .chunks_exact(4)
+            .map(|p| [p[2], p[1], p[0]])
+            .collect()
+    }
+
+    fn keycode(&self, keysym: u32) -> u8 {
+        let per = self.keysyms_per_keycode as usize;
+        let index = self
+            .keysyms
+            .chunks(per)
+            .position(|syms| syms.first() == Some(&keysym))
+            .unwrap_or_else(|| panic!("no keycode for keysym {keysym:#x}"));
+        self.min_keycode + index as u8
+    }
+
+    /// XTEST FakeInput (the request xdotool sends): a key press or release.
+    fn fake_key(&self, press: bool, keycode: u8) {
+        let mut request = [0u8; 36];
+        request[0] = self.xtest_opcode;
+        request[1] = 2; // FakeInput
+        request[2..4].copy_from_slice(&9u16.to_ne_bytes()); // length in 4-byte units
+        request[4] = if press { 2 } else { 3 }; // KeyPress, KeyRelease
+        request[5] = keycode;
+        // time 0 (now), root None, rootX/Y 0, device 0: all zero
+        self.conn
+            .send_request_without_reply(&[IoSlice::new(&request)], Vec::new())
+            .unwrap()
+            .check()
+            .unwrap();
+    }
+
+    /// Focuses the window and taps each key (keysyms) with a pause after each.
+    fn type_keys(&self, window: xproto::Window, keysyms: &[u32], pause: Duration) {
+        self.conn
+            .set_input_focus(xproto::InputFocus::PARENT, window, x11rb::CURRENT_TIME)
+            .unwrap()
+            .check()
+            .unwrap();
+        self.conn
+            .warp_pointer(x11rb::NONE, window, 0, 0, 0, 0, 300, 150)
+            .unwrap()
+            .check()
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(200));
+        for keysym in keysyms {
+            let keycode = self.keycode(*keysym);
+            self.fake_key(true, keycode);
+            std::thread::sleep(Duration::from_millis(30));
+            self.fake_key(false, keycode);
+            self.conn.flush().unwrap();
+            std::thread::sleep(pause);
+        }
+    }
+}
+
+const XK_UP: u32 = 0xff52;
+const XK_ESCAPE: u32 = 0xff1b;
+
+/// Distinct colours and the spread of brightness: a blank (or one-colour) window has ~1 and 0.
+fn image_variety(pixels: &[[u8; 3]]) -> (usize, f64) {
+    let mut colours: Vec<u32> = pixels
+        .iter()
+        .map(|p| u32::from(p[0]) << 16 | u32::from(p[1]) << 8 | u32::from(p[2]))
+        .collect();
+    colours.sort_unstable();
+    colours.dedup();
+    let luma: Vec<f64> = pixels
+        .iter()
+        .map(|p| (f64::from(p[0]) + f64::from(p[1]) + f64::from(p[2])) / 3.0)
+        .collect();
+    let mean = luma.iter().sum::<f64>() / luma.len() as f64;
+    let var = luma.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / luma.len() as f64;
+    (colours.len(), var.sqrt())
+}
+
+fn json(stdout: &str) -> serde_json::Value {
+    serde_json::from_str(stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"))
+}
+
 #[test]
-fn view_window_draws_frames_under_xvfb_and_refuses_clearly() {
-    let x = VirtualDisplay::start();
-    let (code, stdout, stderr) = ds4d(
+fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits() {
+    let x = VirtualDisplay::start(0);
+    let dir = scratch_dir("alone");
+    let child = ds4d_command(&[], Some(&x.display), &dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ds4d runs");
+    let client = XClient::connect(&x.display);
+    let (window, width, height) = client.wait_for_window("ds4d: lift", Duration::from_secs(60));
+    assert_eq!((width, height), (1280, 720));
+    // let it draw a few frames with the simulation running, then look at it
+    std::thread::sleep(Duration::from_millis(1500));
+    let pixels = client.capture(window, width, height);
+    let (colours, spread) = image_variety(&pixels);
+    assert!(
+        colours > 500 && spread > 10.0,
+        "the window looks blank: {colours} colours, brightness spread {spread:.1}"
+    );
+    // robosuite's keyboard map: each Up moves the goal 5 cm along -x; then Esc quits
+    client.type_keys(window, &[XK_UP; 4], Duration::from_millis(120));
+    std::thread::sleep(Duration::from_millis(1500));
+    client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    // "N frames in S s (median F fps) at 1280x720 on ..." then the session's line
+    assert!(stdout.contains("at 1280x720 on"), "{stdout}");
+    assert!(stdout.contains("lift: "), "{stdout}");
+    assert!(stdout.contains("with keyboard"), "{stdout}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
+    let x = VirtualDisplay::start(1);
+    let dir = scratch_dir("stack");
+    let child = ds4d_command(
         &[
-            "view",
-            "--task",
-            "lift",
-            "--pointing-cue",
-            "--frames",
-            "12",
-            "--size",
-            "640x360",
-            "--json",
+            "gui", "--task", "stack", "--input", "keyboard", "--size", "640x360", "--frames",
+            "100000", "--json",
         ],
         Some(&x.display),
+        &dir,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("ds4d runs");
+    let client = XClient::connect(&x.display);
+    let (window, width, height) = client.wait_for_window("ds4d: stack", Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(1000));
+    let before = client.capture(window, width, height);
+    let (colours, spread) = image_variety(&before);
+    assert!(
+        colours > 300 && spread > 10.0,
+        "{colours} colours, {spread:.1}"
     );
-    assert_eq!(code, 0, "{stdout}{stderr}");
-    let report: serde_json::Value =
-        serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"));
-    assert_eq!(report["frames"], 12);
-    assert_eq!(
-        (report["width"].as_u64(), report["height"].as_u64()),
-        (Some(640), Some(360))
+    client.type_keys(window, &[XK_UP; 4], Duration::from_millis(120));
+    std::thread::sleep(Duration::from_millis(1500));
+    let after = client.capture(window, width, height);
+    let changed = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let report = json(&stdout);
+    let session = &report["session"];
+    assert_eq!(session["task"], "stack");
+    assert_eq!(session["input"], "keyboard");
+    // 4 Ups and an Esc reached the app (Esc is the overlay's; the app sees every key)
+    assert!(report["keys_forwarded"].as_u64().unwrap() >= 5, "{report}");
+    let frames = report["frames"].as_u64().unwrap();
+    let seconds = report["seconds"].as_f64().unwrap();
+    assert!(frames >= 10, "{report}");
+    // the simulation ran in real time alongside: about 20 control steps per second
+    let steps = session["control_steps"].as_f64().unwrap();
+    assert!(
+        steps > 0.8 * 20.0 * (seconds - 0.5),
+        "{steps} steps in {seconds} s"
     );
-    assert!(report["seconds"].as_f64().unwrap() > 0.0);
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    // the gripper moved along -x by several centimetres (4 presses of 5 cm each asked)
+    let start = session["episode_start_gripper_m"][0].as_f64().unwrap();
+    let end = session["gripper_m"][0].as_f64().unwrap();
+    assert!(
+        start - end > 0.08,
+        "the gripper went from x {start:.3} to {end:.3} m"
+    );
+    // and the window shows it: a good part of the picture changed
+    assert!(
+        changed > before.len() / 100,
+        "{changed} of {} pixels changed",
+        before.len()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
 
-    // an unknown camera is refused before a window opens
-    let (code, _, stderr) = ds4d(
-        &["view", "--task", "lift", "--camera", "sideview"],
-        Some(&x.display),
-    );
+#[test]
+fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
+    let dir = scratch_dir("refuse");
+    // no display at all: a clear error, exit 2 (`view` is an alias of `gui`)
+    for args in [
+        &["gui", "--task", "lift", "--frames", "1"][..],
+        &["view", "--task", "lift", "--frames", "1"][..],
+    ] {
+        let (code, _, stderr) = ds4d(args, None, &dir);
+        assert_eq!(code, 2, "{stderr}");
+        assert!(stderr.contains("cannot open a window"), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    // an unknown camera, input or scale is refused before a window opens
+    let (code, _, stderr) = ds4d(&["gui", "--camera", "sideview"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("unknown camera `sideview`"), "{stderr}");
-
-    // no display at all: a clear error, exit 2
-    let (code, _, stderr) = ds4d(&["view", "--task", "lift", "--frames", "1"], None);
-    assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("cannot open a window"), "{stderr}");
-    assert!(!stderr.contains("panicked"), "{stderr}");
+    let (code, _, stderr) = ds4d(&["gui", "--input", "joystick"], None, &dir);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("unknown input `joystick`"), "{stderr}");
+    let (code, _, stderr) = ds4d(&["gui", "--scale", "-1"], None, &dir);
+    assert_eq!(code, 2);
+    assert!(stderr.contains("--scale"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
 }

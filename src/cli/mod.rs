@@ -1,6 +1,8 @@
 //! The `ds4d` command line: argument parsing (clap) and the commands, each printing text or JSON.
 
 mod bench_cmd;
+#[cfg(feature = "gui")]
+mod gui_cmd;
 mod headless_cmd;
 mod model_cmd;
 #[cfg(feature = "gui")]
@@ -19,8 +21,9 @@ use clap::{Parser, Subcommand};
     about = "dVRK-Simulator-for-Demonstration: teleoperate a simulated Panda, record robomimic datasets"
 )]
 pub struct Cli {
+    /// Without a command: the operator window on Lift with the keyboard (`ds4d gui`).
     #[command(subcommand)]
-    pub command: Command,
+    pub command: Option<Command>,
 }
 
 #[derive(Debug, Subcommand)]
@@ -75,27 +78,13 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
-    /// The operator window over a task (robot at rest until the simulator is wired in): the
-    /// monitor view with the overlay; keys and buttons select cameras and the pointing cue.
+    /// The operator window: the task's live simulation driven by an input device, the monitor
+    /// view with the pointing cue and the overlay (teleop state, input health, timer, success,
+    /// recording); records demonstrations into a robomimic dataset. `ds4d` alone runs this on
+    /// Lift with the keyboard. Exits 2 with the reason when no window can open (no DISPLAY).
     #[cfg(feature = "gui")]
-    View {
-        #[arg(long)]
-        task: String,
-        #[arg(long, default_value = "agentview")]
-        camera: String,
-        /// Window size, WIDTHxHEIGHT pixels.
-        #[arg(long, default_value = "1280x720")]
-        size: String,
-        #[arg(long, default_value_t = 0)]
-        seed: u64,
-        #[arg(long)]
-        pointing_cue: bool,
-        /// Close after this many frames.
-        #[arg(long)]
-        frames: Option<u64>,
-        #[arg(long)]
-        json: bool,
-    },
+    #[command(alias = "view")]
+    Gui(gui_cmd::GuiArgs),
 }
 
 /// Policies `ds4d headless` can run.
@@ -239,7 +228,15 @@ pub enum BenchCommand {
 
 /// Runs a parsed command; errors are printed by the caller.
 pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
-    match cli.command {
+    let Some(command) = cli.command else {
+        #[cfg(feature = "gui")]
+        return gui_cmd::run(&gui_cmd::GuiArgs::defaults());
+        #[cfg(not(feature = "gui"))]
+        anyhow::bail!(
+            "this ds4d was built without the `gui` feature: name a command (ds4d --help)"
+        );
+    };
+    match command {
         Command::Model(ModelCommand::Info { urdf, locked, json }) => {
             model_cmd::info(urdf.as_deref(), &locked, json)
         }
@@ -313,14 +310,6 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
         } => render_cmd::screenshot(&task, &camera, &size, seed, pointing_cue, &out),
         #[cfg(feature = "gui")]
-        Command::View {
-            task,
-            camera,
-            size,
-            seed,
-            pointing_cue,
-            frames,
-            json,
-        } => render_cmd::view(&task, &camera, &size, seed, pointing_cue, frames, json),
+        Command::Gui(args) => gui_cmd::run(&args),
     }
 }

@@ -1,16 +1,20 @@
 //! The window loop (winit 0.30): one window whose surface gets the scene (the renderer) and the
-//! overlay (egui) each frame. View commands (camera, pointing cue) stay in the window; every
-//! other command goes to the `OperatorApp`, which owns the simulation.
+//! overlay (egui) each frame. View commands (camera, pointing cue, the file dialog) stay in the
+//! window; every other command goes to the `OperatorApp`, which owns the simulation. Keys that
+//! no text field takes go to the app too (the keyboard input device).
 
+use std::path::PathBuf;
 use std::sync::Arc;
+use std::sync::mpsc;
 use std::time::Instant;
 
 use winit::application::ApplicationHandler;
-use winit::event::WindowEvent;
+use winit::event::{ElementState, WindowEvent};
 use winit::event_loop::{ActiveEventLoop, EventLoop};
+use winit::keyboard::{Key, NamedKey};
 use winit::window::{Window, WindowId};
 
-use super::{OperatorView, UiCommand, UiError, draw_overlay};
+use super::{KeyPress, OperatorView, UiCommand, UiError, draw_overlay};
 use crate::render::{
     FrameOptions, Gpu, RenderScene, Renderer, RendererOptions, SceneGeometry, SceneState,
 };
@@ -26,6 +30,25 @@ pub trait OperatorApp {
     fn frame(&mut self, dt_s: f64) -> (&SceneState, OperatorView);
     /// A command the window does not handle itself.
     fn apply(&mut self, command: UiCommand);
+    /// A key press (or auto-repeat) that no text field took.
+    fn key(&mut self, key: &KeyPress);
+}
+
+/// A winit key as `KeyPress::name` spells it: arrows "up"/"down"/"left"/"right", "space",
+/// "enter", "escape", "backspace", characters lower-cased ("e", ".", ";"); None for the rest.
+pub fn key_name(key: &Key) -> Option<String> {
+    Some(match key {
+        Key::Named(NamedKey::ArrowUp) => "up".into(),
+        Key::Named(NamedKey::ArrowDown) => "down".into(),
+        Key::Named(NamedKey::ArrowLeft) => "left".into(),
+        Key::Named(NamedKey::ArrowRight) => "right".into(),
+        Key::Named(NamedKey::Space) => "space".into(),
+        Key::Named(NamedKey::Enter) => "enter".into(),
+        Key::Named(NamedKey::Escape) => "escape".into(),
+        Key::Named(NamedKey::Backspace) => "backspace".into(),
+        Key::Character(c) => c.to_lowercase(),
+        _ => return None,
+    })
 }
 
 /// How the window starts.
@@ -49,6 +72,11 @@ pub struct WindowReport {
     pub seconds: f64,
     pub width: u32,
     pub height: u32,
+    /// Median time between frames (ms) and its inverse.
+    pub median_frame_ms: f64,
+    pub median_fps: f64,
+    /// Keys handed to the app (not taken by a text field).
+    pub keys_forwarded: u64,
 }
 
 struct Running {
@@ -74,6 +102,12 @@ struct Handler<'a> {
     last_frame: Option<Instant>,
     commands: Vec<UiCommand>,
     report: Option<WindowReport>,
+    frame_intervals_s: Vec<f64>,
+    keys_forwarded: u64,
+    /// The file dialog's answer, while one is open.
+    dialog: Option<mpsc::Receiver<Option<PathBuf>>>,
+    /// The window's own line for the operator (the file dialog's outcome).
+    note: String,
 }
 
 /// Opens the window and runs until the operator quits, the window closes or `max_frames`.
@@ -94,6 +128,10 @@ pub fn run_window(
         last_frame: None,
         commands: Vec::new(),
         report: None,
+        frame_intervals_s: Vec::new(),
+        keys_forwarded: 0,
+        dialog: None,
+        note: String::new(),
     };
     event_loop
         .run_app(&mut handler)
@@ -178,6 +216,7 @@ impl Handler<'_> {
 
     /// Draws one frame; returns false when the window should close.
     fn redraw(&mut self) -> Result<bool, UiError> {
+        self.poll_dialog();
         let Some(running) = self.running.as_mut() else {
             return Ok(true);
         };
@@ -185,6 +224,9 @@ impl Handler<'_> {
         let dt_s = self
             .last_frame
             .map_or(0.0, |last| now.duration_since(last).as_secs_f64());
+        if self.last_frame.is_some() {
+            self.frame_intervals_s.push(dt_s);
+        }
         self.last_frame = Some(now);
         self.started.get_or_insert(now);
         if self.app.take_new_scene() {
@@ -220,6 +262,12 @@ impl Handler<'_> {
             .collect();
         view.camera = self.camera.clone();
         view.pointing_cue = self.pointing_cue;
+        if !self.note.is_empty() {
+            if !view.status.is_empty() {
+                view.status.push('\n');
+            }
+            view.status.push_str(&self.note);
+        }
         let camera = running.scene.geometry.camera_view(state, &self.camera)?;
         let options = FrameOptions {
             pointing_cue: self.pointing_cue,
@@ -240,6 +288,13 @@ impl Handler<'_> {
         let ctx = running.egui_state.egui_ctx().clone();
         let commands = &mut self.commands;
         let output = ctx.run_pass(input, |ctx| draw_overlay(ctx, &view, commands));
+        // a clicked button keeps keyboard focus, and Space or Enter would click it again: only
+        // a text field being typed into keeps the keys from the robot
+        if !ctx.egui_wants_keyboard_input()
+            && let Some(id) = ctx.memory(|m| m.focused())
+        {
+            ctx.memory_mut(|m| m.surrender_focus(id));
+        }
         running
             .egui_state
             .handle_platform_output(&running.window, output.platform_output);
@@ -295,18 +350,67 @@ impl Handler<'_> {
 
         // commands: what is shown stays here, the rest goes to the app
         let mut keep_open = true;
-        for command in self.commands.drain(..) {
+        let mut commands = std::mem::take(&mut self.commands);
+        for command in commands.drain(..) {
             match command {
                 UiCommand::SelectCamera(name) => self.camera = name,
                 UiCommand::SetPointingCue(on) => self.pointing_cue = on,
+                UiCommand::ChooseDataset => self.open_dialog(),
                 UiCommand::Quit => keep_open = false,
                 other => self.app.apply(other),
             }
         }
+        self.commands = commands;
         if self.options.max_frames.is_some_and(|n| self.frames >= n) {
             keep_open = false;
         }
         Ok(keep_open)
+    }
+
+    /// Opens the dataset file dialog on a thread of its own (the XDG desktop portal over
+    /// D-Bus, or zenity); the window keeps drawing while it is open.
+    fn open_dialog(&mut self) {
+        if self.dialog.is_some() {
+            return;
+        }
+        let (answer, receiver) = mpsc::channel();
+        let spawned = std::thread::Builder::new()
+            .name("ui-file-dialog".into())
+            .spawn(move || {
+                let path = rfd::FileDialog::new()
+                    .set_title("ds4d: where demonstrations go")
+                    .add_filter("HDF5 dataset", &["hdf5", "h5"])
+                    .set_file_name("demos.hdf5")
+                    .save_file();
+                let _ = answer.send(path);
+            });
+        match spawned {
+            Ok(_) => {
+                self.dialog = Some(receiver);
+                self.note = "choosing the dataset file...".into();
+            }
+            Err(error) => self.note = format!("cannot open a file dialog: {error}"),
+        }
+    }
+
+    fn poll_dialog(&mut self) {
+        let Some(receiver) = &self.dialog else {
+            return;
+        };
+        match receiver.try_recv() {
+            Ok(Some(path)) => {
+                self.dialog = None;
+                self.note.clear();
+                self.app.apply(UiCommand::SetDataset(path));
+            }
+            Ok(None) | Err(mpsc::TryRecvError::Disconnected) => {
+                self.dialog = None;
+                self.note = "no file chosen (without a desktop file dialog, type the path into \
+                             the dataset field and press Enter)"
+                    .into();
+            }
+            Err(mpsc::TryRecvError::Empty) => {}
+        }
     }
 
     fn close(&mut self, event_loop: &ActiveEventLoop) {
@@ -318,6 +422,9 @@ impl Handler<'_> {
                 seconds: self.started.map_or(0.0, |s| s.elapsed().as_secs_f64()),
                 width: size.width,
                 height: size.height,
+                median_frame_ms: 1e3 * median(&mut self.frame_intervals_s),
+                median_fps: 1.0 / median(&mut self.frame_intervals_s).max(1e-9),
+                keys_forwarded: self.keys_forwarded,
             });
         }
         event_loop.exit();
@@ -346,7 +453,19 @@ impl ApplicationHandler for Handler<'_> {
             return;
         };
         let _ = running.egui_state.on_window_event(&running.window, &event);
+        let text_field_has_keys = running.egui_state.egui_ctx().egui_wants_keyboard_input();
         match event {
+            WindowEvent::KeyboardInput { event, .. }
+                if event.state == ElementState::Pressed && !text_field_has_keys =>
+            {
+                if let Some(name) = key_name(&event.logical_key) {
+                    self.keys_forwarded += 1;
+                    self.app.key(&KeyPress {
+                        name,
+                        repeat: event.repeat,
+                    });
+                }
+            }
             WindowEvent::CloseRequested => self.close(event_loop),
             WindowEvent::Resized(size) if size.width > 0 && size.height > 0 => {
                 running.config.width = size.width;
@@ -369,5 +488,19 @@ impl ApplicationHandler for Handler<'_> {
             },
             _ => {}
         }
+    }
+}
+
+/// The median of `values` (0 for none); sorts them.
+fn median(values: &mut [f64]) -> f64 {
+    if values.is_empty() {
+        return 0.0;
+    }
+    values.sort_by(f64::total_cmp);
+    let mid = values.len() / 2;
+    if values.len() % 2 == 1 {
+        values[mid]
+    } else {
+        0.5 * (values[mid - 1] + values[mid])
     }
 }

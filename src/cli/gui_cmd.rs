@@ -1,0 +1,153 @@
+//! `ds4d gui` (and `ds4d` alone): the operator window over a live session.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::bail;
+
+use super::TeleopSettings;
+use super::render_cmd::parse_size;
+use crate::app::{InputKind, Session, SessionOptions};
+use crate::teleop::delta::Sensitivity;
+use crate::ui::{WindowOptions, run_window};
+
+fn parse_input(name: &str) -> Result<InputKind, String> {
+    InputKind::from_name(name).ok_or_else(|| {
+        let known: Vec<&str> = InputKind::ALL.iter().map(|k| k.name()).collect();
+        format!("unknown input `{name}`; one of {}", known.join(", "))
+    })
+}
+
+#[derive(Debug, clap::Args)]
+pub struct GuiArgs {
+    /// A built-in task (lift, stack, pick_place_can, nut_assembly_square, nut_assembly_round,
+    /// door) or a task file.
+    #[arg(long, default_value = "lift")]
+    task: String,
+    /// What drives the robot: keyboard, spacemouse, gamepad (delta devices), or an MTM backend:
+    /// udp, ros1, ros2 (settings from --config / --set).
+    #[arg(long, default_value = "keyboard", value_parser = parse_input)]
+    input: InputKind,
+    /// The operator's name, stored with each demonstration (default: $USER).
+    #[arg(long)]
+    operator: Option<String>,
+    /// The robomimic dataset demonstrations go to (created at the first demonstration).
+    #[arg(long, default_value = "demos.hdf5")]
+    out: PathBuf,
+    /// lambda, the MTM motion scale (overrides mapping.scale).
+    #[arg(long)]
+    scale: Option<f64>,
+    #[command(flatten)]
+    settings: TeleopSettings,
+    /// The camera shown first.
+    #[arg(long, default_value = "agentview")]
+    camera: String,
+    /// Window size, WIDTHxHEIGHT pixels.
+    #[arg(long, default_value = "1280x720")]
+    size: String,
+    /// Layout seed of the first episode.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Start with the pointing cue off (C switches it).
+    #[arg(long)]
+    no_pointing_cue: bool,
+    /// Close after this many frames (smoke runs, tests).
+    #[arg(long)]
+    frames: Option<u64>,
+    /// Print the window's and the session's report as JSON when it closes.
+    #[arg(long)]
+    json: bool,
+}
+
+impl GuiArgs {
+    /// `ds4d gui` with every default (what `ds4d` alone runs).
+    pub fn defaults() -> GuiArgs {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Defaults {
+            #[command(flatten)]
+            args: GuiArgs,
+        }
+        Defaults::parse_from(["ds4d"]).args
+    }
+}
+
+#[derive(serde::Serialize)]
+struct GuiReport {
+    #[serde(flatten)]
+    window: crate::ui::WindowReport,
+    session: crate::app::SessionSummary,
+}
+
+pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
+    let (width, height) = parse_size(&args.size)?;
+    let mut teleop =
+        super::teleop_cmd::load_config(args.settings.config.as_deref(), &args.settings.overrides)?;
+    if let Some(scale) = args.scale {
+        if !(scale.is_finite() && scale > 0.0) {
+            bail!("--scale {scale}: lambda must be a finite number > 0");
+        }
+        teleop.mapping.scale = scale;
+        teleop.validate()?;
+    }
+    let operator = args
+        .operator
+        .clone()
+        .or_else(|| std::env::var("USER").ok())
+        .filter(|name| !name.trim().is_empty())
+        .unwrap_or_else(|| "operator".into());
+    let mut session = Session::new(SessionOptions {
+        task: args.task.clone(),
+        input: args.input,
+        operator,
+        dataset: args.out.clone(),
+        seed: args.seed,
+        teleop,
+        sensitivity: Sensitivity::default(),
+    })?;
+    // refuse an unknown camera before opening a window
+    {
+        use crate::ui::OperatorApp;
+        let geometry = session.scene();
+        let state = crate::render::SceneState::new(
+            geometry,
+            &vec![crate::spatial::Se3::identity(); geometry.robot_body_count],
+        )?;
+        geometry.camera_view(&state, &args.camera)?;
+    }
+    let options = WindowOptions {
+        title: format!("ds4d: {}", session.env().spec().name),
+        width,
+        height,
+        camera: args.camera.clone(),
+        pointing_cue: !args.no_pointing_cue,
+        max_frames: args.frames,
+    };
+    let window = run_window(options, &mut session)?;
+    let report = GuiReport {
+        window,
+        session: session.summary(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        let w = &report.window;
+        let s = &report.session;
+        println!(
+            "{} frames in {:.1} s (median {:.1} fps) at {}x{} on {}",
+            w.frames, w.seconds, w.median_fps, w.width, w.height, w.adapter
+        );
+        println!(
+            "{}: {} control steps with {} ({:.2}x real time, {} dropped), {} demonstrations \
+             written to {}",
+            s.task,
+            s.control_steps,
+            s.input,
+            s.realtime_ratio,
+            s.dropped_steps,
+            s.demos_written,
+            s.dataset
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
