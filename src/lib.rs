@@ -6,6 +6,7 @@ pub mod app;
 pub mod bench;
 pub mod cli;
 pub mod control;
+pub mod demo;
 pub mod env;
 pub mod model;
 pub mod operate;
