@@ -120,20 +120,44 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     let path = dir.join("lift.hdf5");
     let p = path.to_str().unwrap();
     let (code, stdout, stderr) = ds4d(&[
-        "record", "--task", "lift", "--policy", "scripted", "--episodes", "2", "--seed", "3",
-        "--operator", "robot-a", "--out", p, "--json",
+        "record",
+        "--task",
+        "lift",
+        "--policy",
+        "scripted",
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--operator",
+        "robot-a",
+        "--out",
+        p,
+        "--json",
     ]);
     assert_eq!(code, 0, "{stderr}");
     // the progress bar went to stderr, the report to stdout
-    assert!(stderr.contains("record lift [") && stderr.contains("2/2"), "{stderr}");
+    assert!(
+        stderr.contains("record lift [") && stderr.contains("2/2"),
+        "{stderr}"
+    );
     let report = json_of(&stdout);
     assert_eq!(report["report"]["demos"], 2);
     assert_eq!(report["first_demo"], "demo_0");
     assert!(report["report"]["steps_per_s"].as_f64().unwrap() > 20.0);
     // a second session appends, from another seed, as another operator
     let (code, _, stderr) = ds4d(&[
-        "record", "--task", "lift", "--episodes", "1", "--seed", "7", "--operator", "robot-b",
-        "--out", p,
+        "record",
+        "--task",
+        "lift",
+        "--episodes",
+        "1",
+        "--seed",
+        "7",
+        "--operator",
+        "robot-b",
+        "--out",
+        p,
     ]);
     assert_eq!(code, 0, "{stderr}");
     // a horizon too short for the expert: the attempt is kept apart, with its reason
@@ -148,10 +172,19 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     )
     .unwrap();
     let (code, stdout, stderr) = ds4d(&[
-        "record", "--task", short_task.to_str().unwrap(), "--episodes", "1", "--out", p,
+        "record",
+        "--task",
+        short_task.to_str().unwrap(),
+        "--episodes",
+        "1",
+        "--out",
+        p,
     ]);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains("0 demos from demo_3, 1 rejected"), "{stdout}");
+    assert!(
+        stdout.contains("0 demos from demo_3, 1 rejected"),
+        "{stdout}"
+    );
 
     let report = check_with(&path, ROBOMIMIC_LOW_DIM, "");
     assert_eq!(report["env_name"], "Lift");
@@ -165,11 +198,20 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     );
     assert_eq!(kwargs["robots"], serde_json::json!(["Panda"]));
     assert_eq!(kwargs["use_camera_obs"], false);
-    assert_eq!(report["demos"], serde_json::json!(["demo_0", "demo_1", "demo_2"]));
+    assert_eq!(
+        report["demos"],
+        serde_json::json!(["demo_0", "demo_1", "demo_2"])
+    );
     assert_eq!(report["action_dim"], 7);
     assert_eq!(report["obs_shapes"]["object"], serde_json::json!([10]));
-    assert_eq!(report["obs_shapes"]["robot0_eef_quat"], serde_json::json!([4]));
-    assert_eq!(report["obs_shapes"]["robot0_joint_pos"], serde_json::json!([7]));
+    assert_eq!(
+        report["obs_shapes"]["robot0_eef_quat"],
+        serde_json::json!([4])
+    );
+    assert_eq!(
+        report["obs_shapes"]["robot0_joint_pos"],
+        serde_json::json!([7])
+    );
     let attrs = &report["first_demo_attrs"];
     assert_eq!(attrs["operator"], "robot-a");
     assert_eq!(attrs["interface"], "scripted");
@@ -186,10 +228,12 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     assert_eq!(dones.iter().sum::<i64>(), 1);
     assert_eq!(dones[n - 1], 1);
     assert_eq!(report["step_wall_s_len"], n);
-    assert!(report["rejected"]["attempt_0"]
-        .as_str()
-        .unwrap()
-        .contains("horizon of 15 steps"));
+    assert!(
+        report["rejected"]["attempt_0"]
+            .as_str()
+            .unwrap()
+            .contains("horizon of 15 steps")
+    );
     assert_eq!(report["masks"]["train"].as_array().unwrap().len(), 2);
     assert_eq!(report["masks"]["valid"], serde_json::json!(["demo_2"]));
 
@@ -198,14 +242,20 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     let info = json_of(&stdout);
     assert_eq!(info["demos"], 3);
     assert_eq!(info["successes"], 3);
-    assert_eq!(info["operators"], serde_json::json!({"robot-a": 2, "robot-b": 1}));
+    assert_eq!(
+        info["operators"],
+        serde_json::json!({"robot-a": 2, "robot-b": 1})
+    );
     assert_eq!(info["interfaces"], serde_json::json!({"scripted": 3}));
     assert_eq!(info["rejected"][0]["rejection"], "failed");
     assert_eq!(info["rejected"][0]["num_samples"], 15);
     assert_eq!(info["samples"], report["total"]);
     let (code, stdout, _) = ds4d(&["dataset", "info", p]);
     assert_eq!(code, 0);
-    assert!(stdout.contains("operators: robot-a (2), robot-b (1)"), "{stdout}");
+    assert!(
+        stdout.contains("operators: robot-a (2), robot-b (1)"),
+        "{stdout}"
+    );
 
     let (code, stdout, stderr) = ds4d(&["dataset", "replay", p, "--verify", "--json"]);
     assert_eq!(code, 0, "{stdout}{stderr}");
@@ -225,10 +275,17 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
         .args(["-c", &corrupt])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let (code, stdout, _) = ds4d(&["dataset", "replay", p, "--verify"]);
     assert_eq!(code, 1, "{stdout}");
-    assert!(stdout.contains("demo_1") && stdout.contains("MISMATCH"), "{stdout}");
+    assert!(
+        stdout.contains("demo_1") && stdout.contains("MISMATCH"),
+        "{stdout}"
+    );
     // bad input: a missing file is a clear error, exit 2
     let (code, _, stderr) = ds4d(&["dataset", "info", dir.join("none.hdf5").to_str().unwrap()]);
     assert_eq!(code, 2);
@@ -246,7 +303,14 @@ fn record_with_images_and_render_from_states_give_the_same_pixels() {
     let low_dim = dir.join("low_dim.hdf5");
     for (path, extra) in [(&images, Some("--images")), (&low_dim, None)] {
         let mut args = vec![
-            "record", "--task", "lift", "--episodes", "1", "--seed", "1", "--out",
+            "record",
+            "--task",
+            "lift",
+            "--episodes",
+            "1",
+            "--seed",
+            "1",
+            "--out",
             path.to_str().unwrap(),
         ];
         args.extend(extra);
@@ -256,15 +320,23 @@ fn record_with_images_and_render_from_states_give_the_same_pixels() {
     }
     let keys = "agentview_image,robot0_eye_in_hand_image";
     let report = check_with(&images, ROBOMIMIC_LOW_DIM, keys);
-    assert_eq!(report["obs_shapes"]["agentview_image"], serde_json::json!([84, 84, 3]));
+    assert_eq!(
+        report["obs_shapes"]["agentview_image"],
+        serde_json::json!([84, 84, 3])
+    );
     assert_eq!(report["env_kwargs"]["use_camera_obs"], true);
     assert_eq!(
         report["env_kwargs"]["camera_names"],
         serde_json::json!(["agentview", "robot0_eye_in_hand"])
     );
     let (code, stdout, stderr) = ds4d(&[
-        "dataset", "render", low_dim.to_str().unwrap(), "--cameras",
-        "agentview,robot0_eye_in_hand", "--size", "84x84",
+        "dataset",
+        "render",
+        low_dim.to_str().unwrap(),
+        "--cameras",
+        "agentview,robot0_eye_in_hand",
+        "--size",
+        "84x84",
     ]);
     assert_eq!(code, 0, "{stdout}{stderr}");
     let rendered = check_with(&low_dim, ROBOMIMIC_LOW_DIM, keys);
@@ -296,7 +368,11 @@ fn record_with_images_and_render_from_states_give_the_same_pixels() {
     );
     // unknown cameras are refused before anything is written
     let (code, _, stderr) = ds4d(&[
-        "dataset", "render", low_dim.to_str().unwrap(), "--cameras", "agentview,wristcam",
+        "dataset",
+        "render",
+        low_dim.to_str().unwrap(),
+        "--cameras",
+        "agentview,wristcam",
     ]);
     assert_eq!(code, 2);
     assert!(stderr.contains("wristcam"), "{stderr}");
@@ -335,22 +411,19 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     let mut expert = ScriptedExpert::new(Plan::for_task("lift").unwrap());
     let mut wall_s = 100.0;
     // one control step as a session runs it; the input device delivers 4 rows per step
-    let step = |env: &mut Env,
-                    recorder: &mut Recorder,
-                    action: [f64; 7],
-                    wall_s: f64|
-     -> StepEvent {
-        for k in 0..4 {
+    let step =
+        |env: &mut Env, recorder: &mut Recorder, action: [f64; 7], wall_s: f64| -> StepEvent {
+            for k in 0..4 {
+                recorder
+                    .push_input(&[wall_s - 0.05 + 0.0125 * k as f64, action[0]])
+                    .unwrap();
+            }
+            recorder.observe_before(env).unwrap();
+            let info = env.step(&Action::Delta(action)).unwrap();
             recorder
-                .push_input(&[wall_s - 0.05 + 0.0125 * k as f64, action[0]])
-                .unwrap();
-        }
-        recorder.observe_before(env).unwrap();
-        let info = env.step(&Action::Delta(action)).unwrap();
-        recorder
-            .record_step(env, action, env.last_action_abs(), &info, wall_s)
-            .unwrap()
-    };
+                .record_step(env, action, env.last_action_abs(), &info, wall_s)
+                .unwrap()
+        };
     let expert_action = |expert: &mut ScriptedExpert, env: &Env| match expert.act(env) {
         Action::Delta(a) => a.map(|x| x.clamp(-1.0, 1.0)),
         Action::Absolute {
@@ -364,12 +437,20 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     let still = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0];
     for _ in 0..3 {
         wall_s += 0.05;
-        assert_eq!(step(&mut env, &mut recorder, still, wall_s), StepEvent::NotRecording);
+        assert_eq!(
+            step(&mut env, &mut recorder, still, wall_s),
+            StepEvent::NotRecording
+        );
     }
     for k in 0..12 {
         // one step arrives 0.2 s after the previous: the loop fell behind
         wall_s += if k == 6 { 0.2 } else { 0.05 };
-        let event = step(&mut env, &mut recorder, expert_action(&mut expert, &env), wall_s);
+        let event = step(
+            &mut env,
+            &mut recorder,
+            expert_action(&mut expert, &env),
+            wall_s,
+        );
         match event {
             StepEvent::Recorded { step, late, .. } => {
                 assert_eq!(step, k);
@@ -392,7 +473,12 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     expert.reset();
     for _ in 0..5 {
         wall_s += 0.05;
-        step(&mut env, &mut recorder, expert_action(&mut expert, &env), wall_s);
+        step(
+            &mut env,
+            &mut recorder,
+            expert_action(&mut expert, &env),
+            wall_s,
+        );
     }
     recorder.redo("bad grasp").unwrap();
     env.reset(1).unwrap();
@@ -400,9 +486,19 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     let mut steps = 0;
     let end = loop {
         wall_s += 0.05;
-        let event = step(&mut env, &mut recorder, expert_action(&mut expert, &env), wall_s);
+        let event = step(
+            &mut env,
+            &mut recorder,
+            expert_action(&mut expert, &env),
+            wall_s,
+        );
         steps += 1;
-        if let StepEvent::Ended { end, steps, late_steps } = event {
+        if let StepEvent::Ended {
+            end,
+            steps,
+            late_steps,
+        } = event
+        {
             assert_eq!(late_steps, 0);
             break (end, steps);
         }
@@ -442,7 +538,11 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
         .args(["-c", &check])
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let h5: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(h5["late"], 1);
     assert_eq!(h5["flag"], 1);

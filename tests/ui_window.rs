@@ -100,7 +100,9 @@ struct XClient {
 
 impl XClient {
     fn connect(display: &str) -> XClient {
-        let (conn, screen) = XCBConnection::connect(Some(display)).expect("connect to Xvfb");
+        let name = std::ffi::CString::new(display).unwrap();
+        let (conn, screen) =
+            XCBConnection::connect(Some(name.as_c_str())).expect("connect to Xvfb");
         let root = conn.setup().roots[screen].root;
         let xtest = conn.query_extension(b"XTEST").unwrap().reply().unwrap();
         assert!(xtest.present, "Xvfb has the XTEST extension");
@@ -237,6 +239,8 @@ impl XClient {
 
 const XK_UP: u32 = 0xff52;
 const XK_ESCAPE: u32 = 0xff1b;
+const XK_RETURN: u32 = 0xff0d;
+const XK_BACKSPACE: u32 = 0xff08;
 
 /// Distinct colours and the spread of brightness: a blank (or one-colour) window has ~1 and 0.
 fn image_variety(pixels: &[[u8; 3]]) -> (usize, f64) {
@@ -324,6 +328,10 @@ fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
     std::thread::sleep(Duration::from_millis(1500));
     let after = client.capture(window, width, height);
     let changed = before.iter().zip(&after).filter(|(a, b)| a != b).count();
+    // Enter starts a demonstration, Backspace discards it: an attempt kept under /rejected
+    client.type_keys(window, &[XK_RETURN], Duration::from_millis(600));
+    client.type_keys(window, &[XK_UP], Duration::from_millis(600));
+    client.type_keys(window, &[XK_BACKSPACE], Duration::from_millis(800));
     client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
     let out = child.wait_with_output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
@@ -333,8 +341,11 @@ fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
     let session = &report["session"];
     assert_eq!(session["task"], "stack");
     assert_eq!(session["input"], "keyboard");
-    // 4 Ups and an Esc reached the app (Esc is the overlay's; the app sees every key)
-    assert!(report["keys_forwarded"].as_u64().unwrap() >= 5, "{report}");
+    // every key reached the app (Enter, Backspace and Esc are also the overlay's)
+    assert!(report["keys_forwarded"].as_u64().unwrap() >= 8, "{report}");
+    assert_eq!(session["attempts_rejected"], 1, "{report}");
+    assert_eq!(session["demos_written"], 0, "{report}");
+    assert!(dir.join("demos.hdf5").is_file(), "the dataset was created");
     let frames = report["frames"].as_u64().unwrap();
     let seconds = report["seconds"].as_f64().unwrap();
     assert!(frames >= 10, "{report}");
@@ -344,11 +355,13 @@ fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
         steps > 0.8 * 20.0 * (seconds - 0.5),
         "{steps} steps in {seconds} s"
     );
-    // the gripper moved along -x by several centimetres (4 presses of 5 cm each asked)
+    // the gripper moved along -x by centimetres: each of the 5 presses offsets the goal by 5 cm
+    // from the current pose for one control step (robosuite's delta semantics), about 1.3 cm
+    // of motion each
     let start = session["episode_start_gripper_m"][0].as_f64().unwrap();
     let end = session["gripper_m"][0].as_f64().unwrap();
     assert!(
-        start - end > 0.08,
+        start - end > 0.03,
         "the gripper went from x {start:.3} to {end:.3} m"
     );
     // and the window shows it: a good part of the picture changed
@@ -376,11 +389,11 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
     // an unknown camera, input or scale is refused before a window opens
     let (code, _, stderr) = ds4d(&["gui", "--camera", "sideview"], None, &dir);
     assert_eq!(code, 2);
-    assert!(stderr.contains("unknown camera `sideview`"), "{stderr}");
+    assert!(stderr.contains("no camera 'sideview'"), "{stderr}");
     let (code, _, stderr) = ds4d(&["gui", "--input", "joystick"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("unknown input `joystick`"), "{stderr}");
-    let (code, _, stderr) = ds4d(&["gui", "--scale", "-1"], None, &dir);
+    let (code, _, stderr) = ds4d(&["gui", "--scale", "0"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("--scale"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);

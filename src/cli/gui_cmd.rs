@@ -48,6 +48,9 @@ pub struct GuiArgs {
     /// Layout seed of the first episode.
     #[arg(long, default_value_t = 0)]
     seed: u64,
+    /// Record low-dimensional observations only (no 84x84 agentview / eye-in-hand images).
+    #[arg(long)]
+    no_images: bool,
     /// Start with the pointing cue off (C switches it).
     #[arg(long)]
     no_pointing_cue: bool,
@@ -101,7 +104,9 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         input: args.input,
         operator,
         dataset: args.out.clone(),
+        images: !args.no_images,
         seed: args.seed,
+        mapping_camera: args.camera.clone(),
         teleop,
         sensitivity: Sensitivity::default(),
     })?;
@@ -116,17 +121,19 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         geometry.camera_view(&state, &args.camera)?;
     }
     let options = WindowOptions {
-        title: format!("ds4d: {}", session.env().spec().name),
+        title: format!("ds4d: {}", session.task_name()),
         width,
         height,
         camera: args.camera.clone(),
         pointing_cue: !args.no_pointing_cue,
         max_frames: args.frames,
     };
-    let window = run_window(options, &mut session)?;
+    let window = run_window(options, &mut session);
+    // the session ends with the window (a demonstration in progress is kept as rejected)
+    let summary = session.stop();
     let report = GuiReport {
-        window,
-        session: session.summary(),
+        window: window?,
+        session: summary,
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -138,14 +145,16 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
             w.frames, w.seconds, w.median_fps, w.width, w.height, w.adapter
         );
         println!(
-            "{}: {} control steps with {} ({:.2}x real time, {} dropped), {} demonstrations \
-             written to {}",
+            "{}: {} control steps with {} ({:.2}x real time; substeps {} late, {} given up), \
+             {} demonstrations and {} rejected attempts written to {}",
             s.task,
             s.control_steps,
             s.input,
-            s.realtime_ratio,
-            s.dropped_steps,
+            s.realtime_factor,
+            s.late_substeps,
+            s.dropped_substeps,
             s.demos_written,
+            s.attempts_rejected,
             s.dataset
         );
     }

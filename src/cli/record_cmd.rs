@@ -232,7 +232,11 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
         }
     }
     if !failed_writes.is_empty() {
-        bail!("{} episodes could not be written: {}", failed_writes.len(), failed_writes.join("; "));
+        bail!(
+            "{} episodes could not be written: {}",
+            failed_writes.len(),
+            failed_writes.join("; ")
+        );
     }
     Ok(ExitCode::SUCCESS)
 }
@@ -280,7 +284,11 @@ pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
         "{}: {} ({}), env {}",
         path.display(),
         summary.format_version,
-        if summary.format_version.is_empty() { "not written by ds4d" } else { "robomimic layout" },
+        if summary.format_version.is_empty() {
+            "not written by ds4d"
+        } else {
+            "robomimic layout"
+        },
         summary.env_args["env_name"].as_str().unwrap_or("?")
     );
     println!(
@@ -375,11 +383,19 @@ pub fn replay(
                 r.states.max_state_error,
                 r.states.max_obs_error,
                 r.actions.start,
-                if r.actions.exact { "bit for bit" } else { "diverged" },
+                if r.actions.exact {
+                    "bit for bit"
+                } else {
+                    "diverged"
+                },
                 1e3 * r.actions.max_eef_error_m,
                 1e3 * r.actions.final_eef_error_m,
                 1e3 * r.actions.max_object_error_m,
-                if r.actions.success { "still succeeds" } else { "no longer succeeds" },
+                if r.actions.success {
+                    "still succeeds"
+                } else {
+                    "no longer succeeds"
+                },
             );
         }
         println!(
@@ -550,21 +566,37 @@ pub fn bench_record(
         println!(
             "record {}{}: median {:.0} steps/s = {:.1}x real time (target {:.0}x: ratio {:.2}, {})",
             spec.name,
-            if images { " with 2 cameras at 84x84" } else { "" },
+            if images {
+                " with 2 cameras at 84x84"
+            } else {
+                ""
+            },
             steps_per_s,
             factor,
             RECORD_TARGET_REAL_TIME_FACTOR,
             factor / RECORD_TARGET_REAL_TIME_FACTOR,
-            if factor >= RECORD_TARGET_REAL_TIME_FACTOR { "met" } else { "NOT met" }
+            if factor >= RECORD_TARGET_REAL_TIME_FACTOR {
+                "met"
+            } else {
+                "NOT met"
+            }
         );
         println!(
             "per step: recording {:.1} us, cameras {:.0} us, env {:.0} us; episode write {:.1} ms (max {:.1} ms, background), start waited {:.1} ms per episode",
-            out["recording_us_per_step_median"].as_f64().unwrap_or(f64::NAN),
-            out["cameras_us_per_step_median"].as_f64().unwrap_or(f64::NAN),
-            out["env_step_us_per_step_median"].as_f64().unwrap_or(f64::NAN),
+            out["recording_us_per_step_median"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            out["cameras_us_per_step_median"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
+            out["env_step_us_per_step_median"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
             out["episode_write_ms_median"].as_f64().unwrap_or(f64::NAN),
             out["episode_write_ms_max"].as_f64().unwrap_or(f64::NAN),
-            out["durability_wait_ms_per_episode_median"].as_f64().unwrap_or(f64::NAN),
+            out["durability_wait_ms_per_episode_median"]
+                .as_f64()
+                .unwrap_or(f64::NAN),
         );
     }
     Ok(ExitCode::SUCCESS)

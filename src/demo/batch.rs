@@ -117,8 +117,14 @@ pub fn record_scripted(
     let simulated_s = steps as f64 / crate::env::CONTROL_RATE_HZ;
     Ok(BatchReport {
         episodes,
-        demos: writes.iter().filter(|w| w.demo && w.error.is_none()).count(),
-        rejected: writes.iter().filter(|w| !w.demo && w.error.is_none()).count(),
+        demos: writes
+            .iter()
+            .filter(|w| w.demo && w.error.is_none())
+            .count(),
+        rejected: writes
+            .iter()
+            .filter(|w| !w.demo && w.error.is_none())
+            .count(),
         control_steps: steps,
         wall_s,
         simulated_s,

@@ -6,7 +6,9 @@
 use crate::env::Env;
 use crate::model::{Data, Model, algo};
 use crate::record::{ObsValue, Observation};
-use crate::render::{Gpu, ObservationRenderer, RenderError, RenderScene, SceneGeometry, SceneState};
+use crate::render::{
+    Gpu, ObservationRenderer, RenderError, RenderScene, SceneGeometry, SceneState,
+};
 
 use super::recorder::ObservationSource;
 
@@ -102,12 +104,8 @@ impl EnvCameras {
             .set_robot(&self.scene.geometry, &self.data.world_from_body)?;
         self.scene_state
             .set_task_bodies_from(env.spec(), &env.scene())?;
-        self.observer.render(
-            &self.gpu,
-            &self.scene,
-            &self.scene_state,
-            &mut self.pixels,
-        )?;
+        self.observer
+            .render(&self.gpu, &self.scene, &self.scene_state, &mut self.pixels)?;
         Ok(&self.pixels)
     }
 
@@ -202,7 +200,10 @@ pub fn add_images(
     let started = Instant::now();
     let names = dataset::demo_names(path)?;
     let mut env_args = dataset::read_env_args(path)?;
-    if let Some(kwargs) = env_args.get_mut("env_kwargs").and_then(|k| k.as_object_mut()) {
+    if let Some(kwargs) = env_args
+        .get_mut("env_kwargs")
+        .and_then(|k| k.as_object_mut())
+    {
         kwargs.insert("has_offscreen_renderer".into(), true.into());
         kwargs.insert("use_camera_obs".into(), true.into());
         kwargs.insert("camera_names".into(), serde_json::json!(cameras));
@@ -219,7 +220,9 @@ pub fn add_images(
         let spec = task_for(&demo.task).map_err(|e| ImageError::Task(format!("{e:#}")))?;
         let mut env = crate::env::Env::new(spec, config.clone(), demo.seed)?;
         if cams.is_none() {
-            let g = gpu.take().ok_or_else(|| ImageError::Task("no GPU".into()))?;
+            let g = gpu
+                .take()
+                .ok_or_else(|| ImageError::Task("no GPU".into()))?;
             adapter = g.adapter_description();
             cams = Some(EnvCameras::with_gpu(g, &env, cameras, width, height)?);
         }
@@ -260,8 +263,13 @@ pub fn add_images(
         for (key, frame) in keys.iter().zip(frames) {
             let mut column = image_column(h, w);
             let mut next = image_column(h, w);
-            if let (Column::Image { pixels, .. }, Column::Image { pixels: next_pixels, .. }) =
-                (&mut column, &mut next)
+            if let (
+                Column::Image { pixels, .. },
+                Column::Image {
+                    pixels: next_pixels,
+                    ..
+                },
+            ) = (&mut column, &mut next)
             {
                 *pixels = frame[..n * bytes].to_vec();
                 *next_pixels = frame[bytes..].to_vec();

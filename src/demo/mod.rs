@@ -3,9 +3,9 @@
 //! env (feature `gui`), the scripted batch behind `ds4d record`, and replay/verification and
 //! image extraction of recorded datasets (`ds4d dataset ...`).
 
+pub mod batch;
 #[cfg(feature = "gui")]
 pub mod cameras;
-pub mod batch;
 pub mod env_args;
 pub mod recorder;
 pub mod replay;

@@ -511,8 +511,8 @@ impl Recorder {
                     StartMode::FirstMotion { threshold } => threshold,
                     StartMode::Immediate => 0.0,
                 };
-                let moves = action_delta[..6].iter().any(|a| a.abs() > threshold)
-                    || action_delta[6] > 0.0;
+                let moves =
+                    action_delta[..6].iter().any(|a| a.abs() > threshold) || action_delta[6] > 0.0;
                 if !moves || info.diverged {
                     self.before = None;
                     self.pending_rows.clear();

@@ -88,7 +88,10 @@ fn low_dim_map(env: &Env) -> BTreeMap<String, Vec<f64>> {
 }
 
 /// Restores every stored state and compares what the env reads back and observes.
-pub fn replay_states(env: &mut Env, demo: &StoredDemo) -> Result<StateReplay, crate::env::EnvError> {
+pub fn replay_states(
+    env: &mut Env,
+    demo: &StoredDemo,
+) -> Result<StateReplay, crate::env::EnvError> {
     let mut report = StateReplay {
         exact: true,
         mismatched_steps: 0,

@@ -897,8 +897,7 @@ fn read_low_dim(
         if dataset.ndim() != 2 {
             continue;
         }
-        let array: ndarray::Array2<f64> =
-            h5(path, &format!("reading {key}"), dataset.read_2d())?;
+        let array: ndarray::Array2<f64> = h5(path, &format!("reading {key}"), dataset.read_2d())?;
         let width = array.ncols();
         out.insert(
             key,
@@ -914,7 +913,11 @@ fn read_low_dim(
 /// Reads one demonstration (`demo_N` under `/data`).
 pub fn read_demo(path: &Path, name: &str) -> Result<StoredDemo, DatasetError> {
     let file = h5(path, "opening", hdf5::File::open(path))?;
-    let g = h5(path, &format!("opening {name}"), file.group(&format!("data/{name}")))?;
+    let g = h5(
+        path,
+        &format!("opening {name}"),
+        file.group(&format!("data/{name}")),
+    )?;
     let states: ndarray::Array2<f64> = h5(
         path,
         "reading states",
@@ -982,7 +985,11 @@ pub fn write_observation_columns(
     image_compression_level: u8,
 ) -> Result<(), DatasetError> {
     let file = h5(path, "opening", hdf5::File::open_rw(path))?;
-    let g = h5(path, &format!("opening {demo}"), file.group(&format!("data/{demo}")))?;
+    let g = h5(
+        path,
+        &format!("opening {demo}"),
+        file.group(&format!("data/{demo}")),
+    )?;
     let n = h5(
         path,
         "reading num_samples",

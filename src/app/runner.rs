@@ -1,0 +1,649 @@
+//! The session thread (`operator-session`): the `operate::Session` (env + input on the wall
+//! clock, the newest target at every 2 ms substep), ticked to each control-step boundary so the
+//! recorder sees every step's start, the demonstration recorder, pedal gestures, and what the
+//! window draws, published a little faster than the monitor refreshes.
+
+use std::path::PathBuf;
+use std::sync::mpsc::{Receiver, TryRecvError};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+use super::input::{self, InputKind, KeyLog, SharedKeyboard};
+use super::pedals::PedalGestures;
+use super::{Published, Request, SessionError, SessionOptions, SessionSummary, load_task};
+use crate::demo::{EpisodeEnd, Recorder, RecorderConfig, RecorderState, StepEvent, env_args};
+use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
+use crate::operate::{
+    ControlStepReport, OperateConfig, OperatorInput, SUBSTEP, Session as OperateSession,
+};
+use crate::record::dataset::WriterOptions;
+use crate::spatial::Se3;
+use crate::tasks::{self, BodyId};
+use crate::teleop::delta::keyboard::Key;
+use crate::ui::{OperatorView, RealTime, RecordingState, UiCommand};
+
+/// The window is sent a new picture of the session this often.
+const PUBLISH_PERIOD: Duration = Duration::from_millis(8);
+/// Image observations of recorded demonstrations (robomimic's two cameras).
+const DATASET_CAMERAS: [&str; 2] = ["agentview", "robot0_eye_in_hand"];
+const DATASET_IMAGE_SIZE: u32 = 84;
+
+/// What a rebuild goes on with.
+struct Rebuilt {
+    env: Env,
+    input: OperatorInput,
+    /// A new input device (and its keyboard handle), when it changed.
+    input_kind: Option<(InputKind, Option<SharedKeyboard>)>,
+    error: Option<String>,
+}
+
+impl Rebuilt {
+    fn new(env: Env, input: OperatorInput) -> Rebuilt {
+        Rebuilt {
+            env,
+            input,
+            input_kind: None,
+            error: None,
+        }
+    }
+}
+
+pub(super) struct Runner {
+    options: SessionOptions,
+    env_config: EnvConfig,
+    operate_config: OperateConfig,
+    /// Always Some outside `rebuild`.
+    session: Option<OperateSession>,
+    keyboard: Option<SharedKeyboard>,
+    keys: KeyLog,
+    recorder: Option<Recorder>,
+    /// The step now running was observed by the recorder at its start.
+    observed: bool,
+    pedals: PedalGestures,
+    status: String,
+    outcome: RecordingState,
+    success: bool,
+    success_streak: u32,
+    control_steps: u64,
+    episodes: u64,
+    key_count: u64,
+    demos_written: u64,
+    attempts_rejected: u64,
+    last_control_step: Option<Instant>,
+    episode_start_gripper_m: [f64; 3],
+    scene_version: u64,
+    started: Instant,
+}
+
+fn position(se3: &Se3) -> [f64; 3] {
+    se3.translation.into()
+}
+
+impl Runner {
+    pub(super) fn new(options: SessionOptions) -> Result<Runner, SessionError> {
+        let spec = load_task(&options.task)?;
+        let env_config = EnvConfig::default();
+        let env = Env::new(spec, env_config.clone(), options.seed)?;
+        let (input, keyboard) =
+            input::open_input(options.input, &options.teleop, options.sensitivity)
+                .map_err(SessionError::Input)?;
+        let operate_config = OperateConfig {
+            camera: options.mapping_camera.clone(),
+            // a stall of up to two control steps is caught up; longer ones are given up
+            max_catch_up_substeps: 2 * SUBSTEPS_PER_CONTROL_STEP,
+            ..OperateConfig::default()
+        };
+        let session = OperateSession::new(env, input, &operate_config)
+            .map_err(|e| SessionError::Input(e.to_string()))?;
+        let episode_start_gripper_m = position(&session.env().world_from_gripper());
+        Ok(Runner {
+            options,
+            env_config,
+            operate_config,
+            session: Some(session),
+            keyboard,
+            keys: KeyLog::default(),
+            recorder: None,
+            observed: false,
+            pedals: PedalGestures::default(),
+            status: String::new(),
+            outcome: RecordingState::Off,
+            success: false,
+            success_streak: 0,
+            control_steps: 0,
+            episodes: 1,
+            key_count: 0,
+            demos_written: 0,
+            attempts_rejected: 0,
+            last_control_step: None,
+            episode_start_gripper_m,
+            scene_version: 0,
+            started: Instant::now(),
+        })
+    }
+
+    fn session(&self) -> &OperateSession {
+        self.session
+            .as_ref()
+            .expect("the session is only taken inside rebuild")
+    }
+
+    fn session_mut(&mut self) -> &mut OperateSession {
+        self.session
+            .as_mut()
+            .expect("the session is only taken inside rebuild")
+    }
+
+    fn env(&self) -> &Env {
+        self.session().env()
+    }
+
+    /// Runs until the window asks to stop (or goes away); publishes as it goes.
+    pub(super) fn run(mut self, requests: Receiver<Request>, shared: Arc<Mutex<Published>>) {
+        let mut last_publish: Option<Instant> = None;
+        loop {
+            loop {
+                match requests.try_recv() {
+                    Ok(Request::Key(name)) => self.key(&name),
+                    Ok(Request::Command(command)) => self.apply(command),
+                    Ok(Request::Stop) | Err(TryRecvError::Disconnected) => {
+                        self.finish(&shared);
+                        return;
+                    }
+                    Err(TryRecvError::Empty) => break,
+                }
+            }
+            if let Err(error) = self.advance(Instant::now()) {
+                self.status = error;
+            }
+            let now = Instant::now();
+            if last_publish.is_none_or(|t| now.saturating_duration_since(t) >= PUBLISH_PERIOD) {
+                last_publish = Some(now);
+                self.publish(&shared, now);
+            }
+            self.session().sleep_until_due();
+        }
+    }
+
+    fn finish(&mut self, shared: &Arc<Mutex<Published>>) {
+        if let Some(recorder) = self.recorder.take() {
+            if recorder.state() == RecorderState::Recording {
+                self.status = "the window closed during a demonstration: kept as rejected".into();
+            }
+            let mut recorder = recorder;
+            let _ = recorder.discard("the window closed before success");
+            // finish returns every report of the recorder; the first `seen` are counted
+            let seen = recorder.reports().len();
+            match recorder.finish() {
+                Ok((reports, _)) => self.count_writes(reports.get(seen..).unwrap_or(&[])),
+                Err(error) => self.status = format!("dataset: {error}"),
+            }
+        }
+        self.publish(shared, Instant::now());
+    }
+
+    /// Ticks the session up to `now`, stopping at each control-step boundary so the recorder
+    /// observes the state every step starts from.
+    fn advance(&mut self, now: Instant) -> Result<(), String> {
+        loop {
+            let in_step = self.env().substeps_in_control_step();
+            if in_step == 0 && !self.observed {
+                let session = self.session.as_ref().expect("session");
+                if let Some(recorder) = self.recorder.as_mut()
+                    && recorder.state() != RecorderState::Idle
+                {
+                    recorder
+                        .observe_before(session.env())
+                        .map_err(|e| format!("recorder: {e}"))?;
+                    self.observed = true;
+                }
+            }
+            let remaining = SUBSTEPS_PER_CONTROL_STEP.saturating_sub(in_step).max(1);
+            let boundary = self.session().next_substep_due() + SUBSTEP * (remaining as u32 - 1);
+            let until = now.min(boundary);
+            let tick = self.session_mut().tick(until).map_err(|e| e.to_string())?;
+            for report in &tick.reports {
+                self.on_report(report)?;
+            }
+            if tick.substeps == 0 || until >= now {
+                return Ok(());
+            }
+        }
+    }
+
+    fn on_report(&mut self, report: &ControlStepReport) -> Result<(), String> {
+        let now = Instant::now();
+        self.control_steps += 1;
+        self.last_control_step = Some(now);
+        self.success = report.info.success;
+        self.success_streak = if report.info.success {
+            self.success_streak + 1
+        } else {
+            0
+        };
+        if report.info.diverged {
+            self.status = "the simulation diverged: the episode restarted".into();
+        }
+        let observed = std::mem::take(&mut self.observed);
+        let wall_time_s = now.saturating_duration_since(self.started).as_secs_f64();
+        let session = self.session.as_ref().expect("session");
+        let mut ended = None;
+        if observed && let Some(recorder) = self.recorder.as_mut() {
+            match recorder
+                .record_step(
+                    session.env(),
+                    report.action_delta,
+                    report.action_abs,
+                    &report.info,
+                    wall_time_s,
+                )
+                .map_err(|e| format!("recorder: {e}"))?
+            {
+                StepEvent::Ended { end, steps, .. } => ended = Some((end, steps)),
+                StepEvent::Recorded { .. } | StepEvent::NotRecording => {}
+            }
+        }
+        if let Some((end, steps)) = ended {
+            match end {
+                EpisodeEnd::Success => {
+                    self.status = format!("success held: demonstration saved ({steps} steps)");
+                }
+                EpisodeEnd::Rejected(why) => {
+                    self.status = format!("attempt kept as rejected: {}", why.reason());
+                    self.outcome = RecordingState::Discarded {
+                        reason: why.reason().to_string(),
+                    };
+                }
+            }
+            // the next attempt starts from a new layout
+            self.new_episode().map_err(|e| e.to_string())?;
+        } else if report.reset_requested {
+            self.apply(UiCommand::ResetEpisode);
+        }
+        if let Some(pedals) = input::pedals(self.session()) {
+            let recording = self.recording();
+            if let Some(command) = self.pedals.update(now, pedals, recording) {
+                self.apply(command);
+            }
+        }
+        Ok(())
+    }
+
+    fn recording(&self) -> bool {
+        self.recorder
+            .as_ref()
+            .is_some_and(|r| r.state() != RecorderState::Idle)
+    }
+
+    fn key(&mut self, name: &str) {
+        self.key_count += 1;
+        if let Some(keyboard) = &self.keyboard
+            && let Some(key) = Key::from_name(name)
+        {
+            keyboard.press(key);
+            self.keys.press(Instant::now());
+        }
+    }
+
+    /// A new episode with the next seed (the recorder is idle).
+    fn new_episode(&mut self) -> Result<(), SessionError> {
+        let seed = self.env().seed() + 1;
+        self.session_mut()
+            .reset_episode(seed)
+            .map_err(|e| SessionError::Input(e.to_string()))?;
+        self.began_episode();
+        Ok(())
+    }
+
+    fn began_episode(&mut self) {
+        self.observed = false;
+        self.success = false;
+        self.success_streak = 0;
+        self.episodes += 1;
+        self.scene_version += 1;
+        self.episode_start_gripper_m = position(&self.env().world_from_gripper());
+    }
+
+    /// Drops the attempt being recorded (kept under /rejected with the reason).
+    fn discard(&mut self, reason: &str) {
+        if let Some(recorder) = self.recorder.as_mut()
+            && recorder.state() != RecorderState::Idle
+        {
+            let steps = recorder.steps();
+            match recorder.discard(reason) {
+                Ok(()) => {
+                    self.outcome = RecordingState::Discarded {
+                        reason: format!("{reason} ({steps} steps)"),
+                    };
+                }
+                Err(error) => self.status = format!("discard: {error}"),
+            }
+        }
+    }
+
+    /// Closes the dataset (after the writes in flight).
+    fn close_recorder(&mut self) {
+        if let Some(mut recorder) = self.recorder.take() {
+            let _ = recorder.discard("the dataset or task changed");
+            let seen = recorder.reports().len();
+            match recorder.finish() {
+                Ok((reports, _)) => self.count_writes(reports.get(seen..).unwrap_or(&[])),
+                Err(error) => self.status = format!("dataset: {error}"),
+            }
+        }
+    }
+
+    fn count_writes(&mut self, reports: &[crate::demo::WriteReport]) {
+        for report in reports {
+            if let Some(error) = &report.error {
+                self.status = format!("a demonstration could not be written: {error}");
+            } else if report.demo {
+                self.demos_written += 1;
+                self.outcome = RecordingState::Saved {
+                    demo: report.name.clone(),
+                    steps: report.steps as u64,
+                };
+            } else {
+                self.attempts_rejected += 1;
+            }
+        }
+    }
+
+    fn open_recorder(&mut self) -> Result<(), String> {
+        if self.recorder.is_some() {
+            return Ok(());
+        }
+        let env = self.env();
+        let cameras: Vec<String> = if self.options.images {
+            DATASET_CAMERAS.iter().map(|c| c.to_string()).collect()
+        } else {
+            Vec::new()
+        };
+        let args = env_args(
+            env.spec(),
+            &self.env_config,
+            &cameras,
+            (DATASET_IMAGE_SIZE, DATASET_IMAGE_SIZE),
+        );
+        let mut config =
+            RecorderConfig::for_env(env, &self.options.operator, &self.options.input.interface());
+        if self.options.input.is_master() {
+            config.motion_scale = Some(self.options.teleop.mapping.scale);
+        }
+        let source: Option<Box<dyn crate::demo::ObservationSource>> = if self.options.images {
+            let cams = crate::demo::cameras::EnvCameras::new(
+                env,
+                &DATASET_CAMERAS,
+                DATASET_IMAGE_SIZE,
+                DATASET_IMAGE_SIZE,
+            )
+            .map_err(|e| format!("camera observations: {e}"))?;
+            Some(Box::new(cams))
+        } else {
+            None
+        };
+        let recorder = Recorder::new(
+            &self.options.dataset,
+            &args,
+            WriterOptions::default(),
+            config,
+            source,
+        )
+        .map_err(|e| format!("{}: {e}", self.options.dataset.display()))?;
+        self.recorder = Some(recorder);
+        Ok(())
+    }
+
+    /// Replaces the env and/or the input: the session is rebuilt from what `make` returns
+    /// (on failure `make` hands back what to go on with, and the reason).
+    fn rebuild(
+        &mut self,
+        make: impl FnOnce(&Self, Env, OperatorInput) -> Rebuilt,
+    ) -> Result<(), String> {
+        let session = self.session.take().expect("session");
+        let (env, input) = session.into_parts();
+        let rebuilt = make(self, env, input);
+        if let Some((kind, keyboard)) = rebuilt.input_kind {
+            self.options.input = kind;
+            self.keyboard = keyboard;
+        }
+        match OperateSession::new(rebuilt.env, rebuilt.input, &self.operate_config) {
+            Ok(session) => self.session = Some(session),
+            Err(e) => return Err(format!("cannot restart the session: {e}")),
+        }
+        rebuilt.error.map_or(Ok(()), Err)
+    }
+
+    fn apply(&mut self, command: UiCommand) {
+        let result = match command {
+            UiCommand::StartRecording => self.start_recording(),
+            UiCommand::StopRecording => {
+                self.discard("stopped by the operator before success");
+                Ok(())
+            }
+            UiCommand::DiscardEpisode => {
+                self.discard("discarded by the operator");
+                Ok(())
+            }
+            UiCommand::ResetEpisode => {
+                self.discard("reset by the operator");
+                self.new_episode().map_err(|e| e.to_string()).map(|()| {
+                    self.status = format!("new episode (layout seed {})", self.env().seed());
+                })
+            }
+            UiCommand::SelectTask(task) => self.select_task(&task),
+            UiCommand::SelectInput(name) => self.select_input(&name),
+            UiCommand::SetDataset(path) => {
+                self.discard("the dataset changed");
+                self.close_recorder();
+                self.status = format!("demonstrations go to {}", path.display());
+                self.options.dataset = path;
+                Ok(())
+            }
+            UiCommand::SelectCamera(_)
+            | UiCommand::SetPointingCue(_)
+            | UiCommand::ChooseDataset
+            | UiCommand::Quit => Ok(()),
+        };
+        if let Err(error) = result {
+            self.status = error;
+        }
+    }
+
+    fn start_recording(&mut self) -> Result<(), String> {
+        if self.recording() {
+            return Ok(());
+        }
+        self.open_recorder()?;
+        let recorder = self.recorder.as_mut().expect("opened above");
+        recorder.start().map_err(|e| format!("cannot start: {e}"))?;
+        // the step running now was not observed at its start: recording begins with the next
+        self.observed = false;
+        self.status = format!("recording {}", recorder.next_demo_name());
+        Ok(())
+    }
+
+    fn select_task(&mut self, task: &str) -> Result<(), String> {
+        let spec = load_task(task).map_err(|e| e.to_string())?;
+        self.discard("the task changed");
+        self.close_recorder();
+        let seed = self.options.seed;
+        let config = self.env_config.clone();
+        let mut loaded = false;
+        self.rebuild(|_, old_env, input| match Env::new(spec, config, seed) {
+            Ok(env) => {
+                loaded = true;
+                Rebuilt::new(env, input)
+            }
+            Err(e) => Rebuilt {
+                error: Some(format!("task {task}: {e}")),
+                ..Rebuilt::new(old_env, input)
+            },
+        })?;
+        if loaded {
+            self.options.task = task.to_string();
+            self.began_episode();
+            self.status = format!("task {}", self.env().spec().name);
+        }
+        Ok(())
+    }
+
+    fn select_input(&mut self, name: &str) -> Result<(), String> {
+        let kind = InputKind::from_name(name).ok_or_else(|| format!("unknown input `{name}`"))?;
+        if kind == self.options.input {
+            return Ok(());
+        }
+        self.discard("the input changed");
+        let old_kind = self.options.input;
+        self.rebuild(|runner, env, old| {
+            // the old device goes first: a backend may hold a port the new one needs
+            drop(old);
+            let open = |k| input::open_input(k, &runner.options.teleop, runner.options.sensitivity);
+            let (kind, input, keyboard, error) = match open(kind) {
+                Ok((input, keyboard)) => (kind, input, keyboard, None),
+                Err(error) => {
+                    let error = format!("cannot open {name}: {error}");
+                    match open(old_kind) {
+                        Ok((input, keyboard)) => (old_kind, input, keyboard, Some(error)),
+                        // the keyboard always opens
+                        Err(again) => {
+                            let (input, keyboard) =
+                                input::keyboard_input(runner.options.sensitivity);
+                            (
+                                InputKind::Keyboard,
+                                input,
+                                Some(keyboard),
+                                Some(format!("{error}; {again}; the keyboard drives now")),
+                            )
+                        }
+                    }
+                }
+            };
+            Rebuilt {
+                input_kind: Some((kind, keyboard)),
+                error,
+                ..Rebuilt::new(env, input)
+            }
+        })?;
+        self.status = format!("input: {}", self.options.input.name());
+        Ok(())
+    }
+
+    fn view(&mut self, now: Instant) -> OperatorView {
+        let session = self.session.as_ref().expect("session");
+        let env = session.env();
+        let spec = env.spec();
+        let (teleop, teleop_reason) = input::teleop_state(session);
+        let health = input::health(
+            self.options.input,
+            session,
+            &mut self.keys,
+            self.last_control_step,
+            now,
+        );
+        let rt = session.realtime();
+        let recording = match &self.recorder {
+            Some(r) if r.state() != RecorderState::Idle => RecordingState::Recording {
+                demo: r.next_demo_name().to_string(),
+                steps: r.steps() as u64,
+            },
+            _ => self.outcome.clone(),
+        };
+        OperatorView {
+            task: spec.name.clone(),
+            goal: spec.description.clone(),
+            tasks: tasks::builtin_tasks()
+                .iter()
+                .map(|t| t.name.to_string())
+                .collect(),
+            teleop,
+            teleop_reason,
+            input_kind: self.options.input.name().into(),
+            inputs: InputKind::ALL
+                .iter()
+                .map(|k| k.name().to_string())
+                .collect(),
+            input: Some(health),
+            operator: self.options.operator.clone(),
+            scale: self.options.teleop.mapping.scale,
+            episode_time_s: env.steps() as f64 / CONTROL_RATE_HZ,
+            success: self.success,
+            success_hold: (self.success_streak, spec.success_hold_steps),
+            recording,
+            demos: self.demos_written,
+            dataset: self.options.dataset.display().to_string(),
+            realtime: RealTime {
+                ratio: rt.realtime_factor,
+                behind_s: rt.behind_substeps as f64 * SUBSTEP.as_secs_f64(),
+                dropped_steps: rt
+                    .dropped_substeps
+                    .div_ceil(SUBSTEPS_PER_CONTROL_STEP as u64),
+            },
+            status: self.status.clone(),
+            ..OperatorView::new(&spec.name)
+        }
+    }
+
+    fn summary(&self) -> SessionSummary {
+        let rt = self.session().realtime();
+        SessionSummary {
+            task: self.env().spec().name.clone(),
+            input: self.options.input.name().into(),
+            control_steps: self.control_steps,
+            episodes: self.episodes,
+            episode_start_gripper_m: self.episode_start_gripper_m,
+            gripper_m: position(&self.env().world_from_gripper()),
+            keys: self.key_count,
+            dropped_substeps: rt.dropped_substeps,
+            late_substeps: rt.late_substeps,
+            realtime_factor: rt.realtime_factor,
+            demos_written: self.demos_written,
+            attempts_rejected: self.attempts_rejected,
+            dataset: PathBuf::from(&self.options.dataset).display().to_string(),
+        }
+    }
+
+    fn publish(&mut self, shared: &Arc<Mutex<Published>>, now: Instant) {
+        if let Some(recorder) = self.recorder.as_mut() {
+            let reports = recorder.poll_writes();
+            self.count_writes(&reports);
+        }
+        let view = self.view(now);
+        let summary = self.summary();
+        let env = self.env();
+        let spec = env.spec();
+        let scene = env.scene();
+        let mut published = shared.lock().unwrap_or_else(|e| e.into_inner());
+        published.robot_q.clear();
+        published.robot_q.extend_from_slice(env.world().robot_q());
+        published.task_bodies.clear();
+        for index in 0..spec.bodies.len() {
+            use crate::tasks::TaskScene;
+            published
+                .task_bodies
+                .push(scene.world_from_body(BodyId(index)));
+        }
+        if published.scene_version != self.scene_version {
+            published.spec = spec.clone();
+            published.layout = env.layout().clone();
+            published.scene_version = self.scene_version;
+        }
+        published.view = view;
+        published.summary = summary;
+    }
+
+    /// What the window needs before the first publish.
+    pub(super) fn initial(&mut self) -> Published {
+        let env = self.env();
+        Published {
+            scene_version: self.scene_version,
+            spec: env.spec().clone(),
+            layout: env.layout().clone(),
+            robot_q: env.world().robot_q().to_vec(),
+            task_bodies: Vec::new(),
+            view: self.view(Instant::now()),
+            summary: self.summary(),
+            stopped: None,
+        }
+    }
+}
