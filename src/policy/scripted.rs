@@ -6,7 +6,7 @@ use nalgebra::{Matrix3, Vector3};
 
 use crate::env::{Action, Env};
 use crate::spatial::{Se3, rotation_about_axis};
-use crate::tasks::BodyId;
+use crate::tasks::{BodyId, TaskScene};
 
 /// Which plan a task needs.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -19,6 +19,8 @@ pub enum Plan {
     PickPlace,
     /// Grasp the nut's handle and lower it over the peg.
     NutAssembly,
+    /// Turn the door's handle to release the latch, then pull the door open.
+    Door,
 }
 
 impl Plan {
@@ -28,7 +30,7 @@ impl Plan {
             "stack" => Plan::Stack,
             "pick_place_can" => Plan::PickPlace,
             "nut_assembly_square" | "nut_assembly_round" => Plan::NutAssembly,
-            // the door (turn the latch handle, then pull along the hinge arc) has no expert yet
+            "door" => Plan::Door,
             _ => return None,
         })
     }
@@ -130,6 +132,7 @@ impl ScriptedExpert {
             Plan::Stack => self.stack(env),
             Plan::PickPlace => self.pick_place(env),
             Plan::NutAssembly => self.nut(env),
+            Plan::Door => self.door(env),
         };
         Action::Delta(toward(env, &goal, gripper, self.speed))
     }
@@ -178,39 +181,67 @@ impl ScriptedExpert {
         preferred_yaw: f64,
         hover_m: f64,
     ) -> Option<(Se3, f64)> {
-        let current = env.world_from_gripper();
+        if self.phase == 0 && self.phase_steps == 1 {
+            self.yaw = nearest_yaw(yaw, period, preferred_yaw);
+        }
+        let rotation = downward(self.yaw);
         let open = self.open_command;
+        let above = grasp_point + Vector3::new(0.0, 0.0, hover_m);
         match self.phase {
-            0 => {
-                if self.phase_steps == 1 {
-                    self.yaw = nearest_yaw(yaw, period, preferred_yaw);
-                }
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    grasp_point + Vector3::new(0.0, 0.0, hover_m),
-                );
-                if reached(&current, &goal, 0.01, 0.05) {
-                    self.advance();
-                }
-                Some((goal, open))
-            }
-            1 => {
-                let goal = Se3::new(downward(self.yaw), grasp_point);
-                if reached(&current, &goal, 0.004, 0.05) {
-                    self.advance();
-                }
-                Some((goal, open))
-            }
-            2 => {
-                let goal = Se3::new(downward(self.yaw), grasp_point);
-                if self.phase_steps >= 8 {
-                    self.advance();
-                }
-                Some((goal, 1.0))
-            }
+            0 => Some(self.move_to(env, Se3::new(rotation, above), open, 0.01)),
+            1 => Some(self.move_to(env, Se3::new(rotation, grasp_point), open, 0.004)),
+            2 => Some(self.hold_for(Se3::new(rotation, grasp_point), 1.0, 8)),
             _ => None,
         }
     }
+
+    // ------------------------------------------------------------ phase building blocks
+
+    /// A phase that moves toward `goal` and ends once the gripper is within `tolerance_m` of it
+    /// (and 0.05 rad).
+    fn move_to(&mut self, env: &Env, goal: Se3, gripper: f64, tolerance_m: f64) -> (Se3, f64) {
+        if reached(&env.world_from_gripper(), &goal, tolerance_m, 0.05) {
+            self.advance();
+        }
+        (goal, gripper)
+    }
+
+    /// A phase that holds `goal` for `steps` control steps.
+    fn hold_for(&mut self, goal: Se3, gripper: f64, steps: usize) -> (Se3, f64) {
+        if self.phase_steps >= steps {
+            self.advance();
+        }
+        (goal, gripper)
+    }
+
+    /// A phase that rises straight up (at the grasp yaw) and ends 2 cm below `z_m`.
+    fn rise_to(&mut self, env: &Env, rotation: Matrix3<f64>, z_m: f64, gripper: f64) -> (Se3, f64) {
+        let p = env.world_from_gripper().translation;
+        if p.z > z_m - 0.02 {
+            self.advance();
+        }
+        (Se3::new(rotation, Vector3::new(p.x, p.y, z_m)), gripper)
+    }
+
+    /// The last two phases of a place: at `release_phase`, open where the gripper is for 6
+    /// steps; after it, rise to `xy` (default: straight up) at `z_m` with the fingers open.
+    fn release_and_rise(
+        &mut self,
+        env: &Env,
+        release_phase: usize,
+        rotation: Matrix3<f64>,
+        xy: Option<(f64, f64)>,
+        z_m: f64,
+    ) -> (Se3, f64) {
+        let p = env.world_from_gripper().translation;
+        if self.phase == release_phase {
+            return self.hold_for(Se3::new(rotation, p), -1.0, 6);
+        }
+        let (x, y) = xy.unwrap_or((p.x, p.y));
+        (Se3::new(rotation, Vector3::new(x, y, z_m)), -1.0)
+    }
+
+    // ------------------------------------------------------------ plans
 
     fn lift(&mut self, env: &Env) -> (Se3, f64) {
         let cube = Self::pose(env, "cube");
@@ -218,14 +249,9 @@ impl ScriptedExpert {
         if let Some(step) = self.grasp_phases(env, cube.translation, object_yaw(&cube), 0.08) {
             return step;
         }
-        let current = env.world_from_gripper();
-        (
-            Se3::new(
-                downward(self.yaw),
-                Vector3::new(current.translation.x, current.translation.y, 1.0),
-            ),
-            1.0,
-        )
+        let rotation = downward(self.yaw);
+        let p = env.world_from_gripper().translation;
+        (Se3::new(rotation, Vector3::new(p.x, p.y, 1.0)), 1.0)
     }
 
     fn stack(&mut self, env: &Env) -> (Se3, f64) {
@@ -247,57 +273,20 @@ impl ScriptedExpert {
         if let Some(step) = self.grasp_phases(env, a.translation, face_yaw, 0.08) {
             return step;
         }
+        let rotation = downward(self.yaw);
         let current = env.world_from_gripper();
         let b_top = b.translation.z + 0.025;
+        // the gripper's offset from cubeA's centre: cubeA's centre goes over cubeB's
         let offset = current.translation - a.translation;
+        let over_b = |z: f64| Vector3::new(b.translation.x + offset.x, b.translation.y + offset.y, z);
         match self.phase {
-            3 => {
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(current.translation.x, current.translation.y, b_top + 0.08),
-                );
-                if current.translation.z > b_top + 0.06 {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
-            4 => {
-                let over_b = Vector3::new(
-                    b.translation.x + offset.x,
-                    b.translation.y + offset.y,
-                    b_top + 0.08,
-                );
-                let goal = Se3::new(downward(self.yaw), over_b);
-                if reached(&current, &goal, 0.006, 0.05) {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
+            3 => self.rise_to(env, rotation, b_top + 0.08, 1.0),
+            4 => self.move_to(env, Se3::new(rotation, over_b(b_top + 0.08)), 1.0, 0.006),
             5 => {
-                let down = Vector3::new(
-                    b.translation.x + offset.x,
-                    b.translation.y + offset.y,
-                    b_top + 0.02 + offset.z + 0.004,
-                );
-                let goal = Se3::new(downward(self.yaw), down);
-                if reached(&current, &goal, 0.004, 0.05) {
-                    self.advance();
-                }
-                (goal, 1.0)
+                let down = over_b(b_top + 0.02 + offset.z + 0.004);
+                self.move_to(env, Se3::new(rotation, down), 1.0, 0.004)
             }
-            6 => {
-                if self.phase_steps >= 6 {
-                    self.advance();
-                }
-                (Se3::new(downward(self.yaw), current.translation), -1.0)
-            }
-            _ => (
-                Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(current.translation.x, current.translation.y, b_top + 0.15),
-                ),
-                -1.0,
-            ),
+            _ => self.release_and_rise(env, 6, rotation, None, b_top + 0.15),
         }
     }
 
@@ -311,53 +300,15 @@ impl ScriptedExpert {
         {
             return step;
         }
-        let current = env.world_from_gripper();
-        let target_xy = Vector3::new(0.1975, 0.4025, 0.0);
+        let rotation = downward(self.yaw);
+        let (target_x, target_y) = (0.1975, 0.4025);
         let carry_z = 1.02;
+        let over_target = |z: f64| Se3::new(rotation, Vector3::new(target_x, target_y, z));
         match self.phase {
-            3 => {
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(current.translation.x, current.translation.y, carry_z),
-                );
-                if current.translation.z > carry_z - 0.02 {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
-            4 => {
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(target_xy.x, target_xy.y, carry_z),
-                );
-                if reached(&current, &goal, 0.01, 0.05) {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
-            5 => {
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(target_xy.x, target_xy.y, 0.93),
-                );
-                if reached(&current, &goal, 0.01, 0.05) {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
-            6 => {
-                if self.phase_steps >= 6 {
-                    self.advance();
-                }
-                (Se3::new(downward(self.yaw), current.translation), -1.0)
-            }
-            _ => (
-                Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(target_xy.x, target_xy.y, 1.05),
-                ),
-                -1.0,
-            ),
+            3 => self.rise_to(env, rotation, carry_z, 1.0),
+            4 => self.move_to(env, over_target(carry_z), 1.0, 0.01),
+            5 => self.move_to(env, over_target(0.93), 1.0, 0.01),
+            _ => self.release_and_rise(env, 6, rotation, Some((target_x, target_y)), 1.05),
         }
     }
 
@@ -399,11 +350,12 @@ impl ScriptedExpert {
             handle + Vector3::new(0.0, 0.0, 0.004),
             object_yaw(&nut),
             std::f64::consts::PI,
-            self.carry_yaw - 0.0,
+            self.carry_yaw,
             0.08,
         ) {
             return step;
         }
+        let carry = downward(self.carry_yaw);
         let current = env.world_from_gripper();
         let peg = env
             .spec()
@@ -415,24 +367,9 @@ impl ScriptedExpert {
         let carry_z = 1.0;
         let over_peg = Vector3::new(peg.x + offset.x, peg.y + offset.y, carry_z);
         match self.phase {
-            3 => {
-                let goal = Se3::new(
-                    downward(self.yaw),
-                    Vector3::new(current.translation.x, current.translation.y, carry_z),
-                );
-                if current.translation.z > carry_z - 0.02 {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
-            4 => {
-                // turn while travelling; the target follows the nut's handle offset
-                let goal = Se3::new(downward(self.carry_yaw), over_peg);
-                if reached(&current, &goal, 0.004, 0.04) {
-                    self.advance();
-                }
-                (goal, 1.0)
-            }
+            3 => self.rise_to(env, downward(self.yaw), carry_z, 1.0),
+            // turn while travelling; the target follows the nut's handle offset
+            4 => self.move_to(env, Se3::new(carry, over_peg), 1.0, 0.004),
             5 => {
                 // lower the nut, still held and centred, until the peg is 3 cm into its hole
                 // (6.8 mm clearance per side for the square nut, 11 mm for the round one); a nut
@@ -440,10 +377,7 @@ impl ScriptedExpert {
                 let peg_top_z = peg.z + 0.1;
                 let nut_z_release = peg_top_z - 0.03;
                 let goal_z = current.translation.z + (nut_z_release - 0.01 - nut.translation.z);
-                let goal = Se3::new(
-                    downward(self.carry_yaw),
-                    Vector3::new(over_peg.x, over_peg.y, goal_z),
-                );
+                let goal = Se3::new(carry, Vector3::new(over_peg.x, over_peg.y, goal_z));
                 if nut.translation.z < nut_z_release + 0.005 {
                     self.advance();
                 } else if self.phase_steps > 40
@@ -456,25 +390,89 @@ impl ScriptedExpert {
                 }
                 (goal, 1.0)
             }
-            6 => {
-                if self.phase_steps >= 6 {
+            _ => self.release_and_rise(env, 6, carry, None, 1.0),
+        }
+    }
+
+    /// Door: pinch the handle's lever from the front (the gripper pointing at the door, the
+    /// fingers closing across the lever's height), roll the wrist to turn the lever down about
+    /// the latch axis until the latch tip clears the frame's post, then pull the grip along the
+    /// door's arc about the hinge, the lever still turned.
+    fn door(&mut self, env: &Env) -> (Se3, f64) {
+        let spec = env.spec();
+        let scene = env.scene();
+        let (Some(latch_body), Some(panel_body), Some(latch_joint), Some(hinge_joint)) = (
+            spec.body_id("door_latch"),
+            spec.body_id("door_panel"),
+            spec.joint_id("door_latch_joint"),
+            spec.joint_id("door_hinge"),
+        ) else {
+            return (env.world_from_gripper(), -1.0);
+        };
+        let world_from_latch = spec.world_from_body(&scene, latch_body);
+        let world_from_panel = spec.world_from_body(&scene, panel_body);
+        let hinge_anchor = spec
+            .objects
+            .iter()
+            .flat_map(|o| o.links.iter())
+            .find(|l| l.body == panel_body)
+            .map_or(Vector3::zeros(), |l| l.hinge.anchor_m);
+        let latch_angle = scene.joint_position_rad(latch_joint);
+        let hinge_angle = scene.joint_position_rad(hinge_joint);
+        // the grasp in the latch frame: the lever runs along the latch's x, 0.1 in front of the
+        // panel (latch -y); the gripper's z (approach) along latch +y, its fingers along latch z
+        // (the roll the arm reaches from its start without a wrist flip)
+        let latch_from_grasp = |stand_off_m: f64| {
+            Se3::new(
+                Matrix3::from_columns(&[-Vector3::x(), Vector3::z(), Vector3::y()]),
+                Vector3::new(DOOR_GRIP_ON_LEVER_M, -0.1 - stand_off_m, 0.0),
+            )
+        };
+        let latch_axis = world_from_latch.rotation * Vector3::y();
+        // the lever is turned up (a negative latch angle): with this grasp the wrist's last
+        // joint starts near 2.0 rad and turning down would meet its 2.9 rad limit first
+        let turn = |angle: f64| about_axis(&world_from_latch.translation, &latch_axis, angle);
+        self.set_open_width(0.06);
+        let open = self.open_command;
+        let grasp = world_from_latch * latch_from_grasp(0.0);
+        match self.phase {
+            0 => self.move_to(env, world_from_latch * latch_from_grasp(0.08), open, 0.01),
+            1 => self.move_to(env, grasp, open, 0.004),
+            2 => self.hold_for(grasp, 1.0, 8),
+            3 => {
+                if -latch_angle > DOOR_LATCH_RELEASE_RAD {
                     self.advance();
                 }
-                (
-                    Se3::new(downward(self.carry_yaw), current.translation),
-                    -1.0,
-                )
+                (turn(-0.3) * grasp, 1.0)
             }
-            _ => (
-                Se3::new(
-                    downward(self.carry_yaw),
-                    Vector3::new(current.translation.x, current.translation.y, 1.0),
-                ),
-                -1.0,
-            ),
+            _ => {
+                // pull round the hinge (opening is a positive hinge angle), holding the lever
+                // down until the latch tip is well past the post
+                let world_from_hinge = world_from_panel.transform_point(&hinge_anchor);
+                let hinge_axis = world_from_panel.rotation * Vector3::z();
+                let hold = if hinge_angle < 0.25 {
+                    -(DOOR_LATCH_RELEASE_RAD + 0.05 + latch_angle).max(0.0)
+                } else {
+                    0.0
+                };
+                let swing = about_axis(&world_from_hinge, &hinge_axis, 0.15);
+                (swing * turn(hold) * grasp, 1.0)
+            }
         }
     }
 }
+
+/// The rigid motion that turns by `angle_rad` about the world axis `axis` through `point`.
+fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 {
+    let rotation = rotation_about_axis(axis, angle_rad);
+    Se3::new(rotation, point - rotation * point)
+}
+
+/// Where the door expert pinches the handle's lever, m along it from the latch axis (the lever
+/// reaches 0.15).
+const DOOR_GRIP_ON_LEVER_M: f64 = 0.11;
+/// The latch angle at which the latch tip clears the frame's post, rad.
+const DOOR_LATCH_RELEASE_RAD: f64 = 1.4;
 
 fn wrap_angle(angle: f64) -> f64 {
     (angle + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI

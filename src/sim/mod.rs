@@ -608,6 +608,15 @@ impl World {
             joints,
             &|i| BodyId::Object(handles[i]).tag(),
         )?;
+        // links of an articulated object that are not parent and child collide (MuJoCo's rule):
+        // the door's latch tip meets the frame's post, which holds the door shut until the
+        // handle turns. Parent-child pairs stay filtered by their joints.
+        if let Some(multibody) = chain
+            .multibody
+            .and_then(|index| self.physics.multibody_joints.get_multibody_mut(index))
+        {
+            multibody.set_self_contacts_enabled(true);
+        }
         for (k, handle) in handles.iter().enumerate() {
             let name = if k == 0 {
                 spec.name.clone()
