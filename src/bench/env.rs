@@ -33,6 +33,12 @@ pub struct EnvBenchReport {
     pub mujoco_lift_step_us: f64,
     /// our substep / MuJoCo's Lift step (below 2 meets the target).
     pub substep_ratio_vs_mujoco: f64,
+    /// The same from CPU time instead of wall time (median over samples): on a shared, loaded
+    /// machine this is the cost of a step; the wall figures include time given to others.
+    pub cpu_env_steps_per_sec: f64,
+    pub cpu_substep_us: f64,
+    pub cpu_speedup_vs_robosuite: f64,
+    pub cpu_substep_ratio_vs_mujoco: f64,
 }
 
 /// Times `samples` batches of `steps` control steps of the scripted expert (episodes restart
@@ -49,8 +55,10 @@ pub fn run(
     let mut expert = ScriptedExpert::new(plan);
     let mut seed = 0;
     let mut rates = Vec::with_capacity(samples);
+    let mut cpu_rates = Vec::with_capacity(samples);
     for _ in 0..samples.max(1) {
         let start = Instant::now();
+        let cpu_start = super::process_cpu_secs();
         for _ in 0..steps.max(1) {
             let action = expert.act(&env);
             let info = env.step(&action)?;
@@ -61,15 +69,21 @@ pub fn run(
             }
         }
         rates.push(steps.max(1) as f64 / start.elapsed().as_secs_f64());
+        cpu_rates.push(steps.max(1) as f64 / (super::process_cpu_secs() - cpu_start));
     }
-    let mut sorted = rates.clone();
-    sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let median_of = |values: &[f64]| {
+        let mut sorted = values.to_vec();
+        sorted.sort_by(f64::total_cmp);
+        sorted[sorted.len() / 2]
+    };
+    let median = median_of(&rates);
+    let cpu_median = median_of(&cpu_rates);
     let reference = ROBOSUITE_ENV_STEPS_PER_SEC
         .iter()
         .find(|(n, _)| *n == task)
         .map_or(f64::NAN, |(_, r)| *r);
     let substep_us = 1e6 / (median * SUBSTEPS_PER_CONTROL_STEP as f64);
+    let cpu_substep_us = 1e6 / (cpu_median * SUBSTEPS_PER_CONTROL_STEP as f64);
     Ok(EnvBenchReport {
         task,
         env_steps_per_sec: median,
@@ -79,13 +93,17 @@ pub fn run(
         speedup_vs_robosuite: median / reference,
         mujoco_lift_step_us: MUJOCO_LIFT_STEP_US,
         substep_ratio_vs_mujoco: substep_us / MUJOCO_LIFT_STEP_US,
+        cpu_env_steps_per_sec: cpu_median,
+        cpu_substep_us,
+        cpu_speedup_vs_robosuite: cpu_median / reference,
+        cpu_substep_ratio_vs_mujoco: cpu_substep_us / MUJOCO_LIFT_STEP_US,
     })
 }
 
 impl EnvBenchReport {
     pub fn to_text(&self) -> String {
         format!(
-            "ds4d bench env: {}\nenv steps/s (median of {} samples): {:.0}  robosuite: {:.0}  speedup: {:.2}x\nwall us per 2 ms physics step (controllers included): {:.1}  MuJoCo mj_step (Lift): {:.0}  ratio: {:.2}\n",
+            "ds4d bench env: {}\nenv steps/s (median of {} samples): {:.0}  robosuite: {:.0}  speedup: {:.2}x\nwall us per 2 ms physics step (controllers included): {:.1}  MuJoCo mj_step (Lift): {:.0}  ratio: {:.2}\nby CPU time: env steps/s {:.0} (speedup {:.2}x), us per physics step {:.1} (ratio {:.2})\n",
             self.task,
             self.env_steps_per_sec_samples.len(),
             self.env_steps_per_sec,
@@ -93,7 +111,11 @@ impl EnvBenchReport {
             self.speedup_vs_robosuite,
             self.substep_us,
             self.mujoco_lift_step_us,
-            self.substep_ratio_vs_mujoco
+            self.substep_ratio_vs_mujoco,
+            self.cpu_env_steps_per_sec,
+            self.cpu_speedup_vs_robosuite,
+            self.cpu_substep_us,
+            self.cpu_substep_ratio_vs_mujoco
         )
     }
 }

@@ -7,4 +7,4 @@ pub mod env;
 pub mod render;
 mod timing;
 
-pub use timing::{Summary, measure};
+pub use timing::{Summary, measure, process_cpu_secs};

@@ -39,3 +39,19 @@ pub fn measure(samples: usize, calls_per_sample: usize, mut call: impl FnMut(usi
         calls_per_sample,
     }
 }
+
+/// CPU time (user + system) of this process and all its threads so far, seconds: a batch's CPU
+/// time is its cost on the machine whatever else the machine runs (wall time on a loaded
+/// machine includes the time the scheduler gave to others).
+pub fn process_cpu_secs() -> f64 {
+    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
+    // SAFETY: getrusage fills the struct it is given; RUSAGE_SELF is always valid.
+    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) };
+    if rc != 0 {
+        return f64::NAN;
+    }
+    // SAFETY: initialised by the successful call above.
+    let usage = unsafe { usage.assume_init() };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
+}

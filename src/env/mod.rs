@@ -53,8 +53,10 @@ pub struct EnvConfig {
 
 impl Default for EnvConfig {
     fn default() -> Self {
-        // two solver iterations per 2 ms step: 34 us instead of 57 us per physics step, at the
-        // price of a 0.03 mm stand-off in a 20 N pinch (the sim's measured trade-off)
+        // two solver substeps per 2 ms step: 34 us instead of 57 us per physics step, at the
+        // price of a 0.03 mm stand-off in a 20 N pinch (the sim's measured trade-off). One
+        // substep (even with two Gauss-Seidel sweeps) is not enough for 200 Hz contacts at 2 ms:
+        // cans and nuts were flung at 50 m/s in 3 of 30 scripted episodes
         let sim = SimConfig {
             solver_iterations: 2,
             ..SimConfig::default()

@@ -28,8 +28,13 @@ pub struct SimConfig {
     pub couple_mimic_joints: bool,
     /// Clip joint efforts to the model's effort limits (as robosuite does).
     pub clamp_efforts_to_limits: bool,
-    /// Solver substeps per step (Rapier's `num_solver_iterations`).
+    /// Solver substeps per step (Rapier's `num_solver_iterations`). Each one rebuilds the
+    /// multibodies' dense mass matrices and the contact constraints.
     pub solver_iterations: usize,
+    /// Gauss-Seidel sweeps over the constraints inside each solver substep (Rapier's
+    /// `num_internal_pgs_iterations`, default 1): convergence without another mass-matrix
+    /// rebuild.
+    pub pgs_iterations_per_substep: usize,
     /// Contact stiffness as a natural frequency, Hz, and its damping ratio (Rapier's soft
     /// contacts; its defaults are 30 Hz / 60 Hz against fixed bodies, with ratio 10).
     pub contact_natural_frequency_hz: f64,
@@ -106,6 +111,7 @@ impl Default for SimConfig {
             couple_mimic_joints: true,
             clamp_efforts_to_limits: true,
             solver_iterations: 4,
+            pgs_iterations_per_substep: 1,
             contact_natural_frequency_hz: 200.0,
             contact_damping_ratio: 10.0,
             contact_prediction_distance_m: 0.02,

@@ -256,7 +256,9 @@ fn robot_shape(geometry: &crate::model::Geometry) -> Result<RobotShape, SimError
                 .iter()
                 .map(|v| vector_to_rapier(&Vector3::new(v[0], v[1], v[2])))
                 .collect();
-            let shape = SharedShape::convex_hull(&points)
+            let hull = mesh::hull_vertices(&points, mesh::MAX_HULL_VERTICES)
+                .ok_or_else(|| SimError::Mesh(format!("{uri}: no convex hull")))?;
+            let shape = SharedShape::convex_hull(&hull)
                 .ok_or_else(|| SimError::Mesh(format!("{uri}: no convex hull")))?;
             (shape, Se3::identity())
         }
@@ -342,6 +344,7 @@ impl World {
         let parameters = &mut physics.integration_parameters;
         parameters.dt = dt as f32;
         parameters.num_solver_iterations = config.solver_iterations.max(1);
+        parameters.num_internal_pgs_iterations = config.pgs_iterations_per_substep.max(1);
         let softness = SpringCoefficients::new(
             config.contact_natural_frequency_hz as f32,
             config.contact_damping_ratio as f32,
