@@ -56,6 +56,67 @@ fn scripted_expert_fits_the_nuts_on_their_pegs() {
 }
 
 #[test]
+fn scripted_expert_turns_the_handle_and_opens_the_door() {
+    expert_solves("door", 3, 3);
+}
+
+/// The latch holds the door: with the lever grasped but not turned, pulling moves the door by
+/// less than the latch tip's 7.5 mm play at the post (0.017 rad); the expert then turns the
+/// lever and the same pull opens it past robosuite's 0.3 rad.
+#[test]
+fn the_latch_holds_the_door_until_the_handle_turns() {
+    let mut env = env("door");
+    let mut expert = ScriptedExpert::new(Plan::Door);
+    let hinge = env.spec().joint_id("door_hinge").unwrap();
+    let latch = env.spec().joint_id("door_latch_joint").unwrap();
+    let angle = |env: &Env, joint| {
+        use ds4d::tasks::TaskScene;
+        env.scene().joint_position_rad(joint)
+    };
+    // up to the grasp of the lever (phase 3 turns it)
+    for _ in 0..200 {
+        if expert.phase() >= 3 {
+            break;
+        }
+        let action = expert.act(&env);
+        env.step(&action).unwrap();
+    }
+    assert_eq!(expert.phase(), 3, "the expert grasps the lever");
+    let lever = env.spec().body_id("door_latch").unwrap();
+    {
+        use ds4d::tasks::TaskScene;
+        assert!(env.scene().is_grasped(lever), "both fingers on the lever");
+    }
+    // pull toward the robot (the door swings toward +y) without turning the lever
+    let mut max_hinge: f64 = 0.0;
+    for _ in 0..20 {
+        env.step(&Action::Delta([0.0, 0.6, 0.0, 0.0, 0.0, 0.0, 1.0]))
+            .unwrap();
+        max_hinge = max_hinge.max(angle(&env, hinge));
+    }
+    assert!(
+        max_hinge < 0.03,
+        "the latched door opened to {max_hinge} rad (latch {})",
+        angle(&env, latch)
+    );
+    let mut opened = false;
+    let mut max_turn: f64 = 0.0;
+    for _ in 0..300 {
+        let action = expert.act(&env);
+        let info = env.step(&action).unwrap();
+        max_turn = max_turn.max(angle(&env, latch).abs());
+        if info.success_held {
+            opened = true;
+            break;
+        }
+    }
+    assert!(opened, "hinge {} rad", angle(&env, hinge));
+    assert!(angle(&env, hinge) > 0.3);
+    // the latch tip clears the post only beyond about 1.3 rad
+    assert!(max_turn > 1.3, "the handle was turned to {max_turn} rad");
+}
+
+#[test]
 fn observations_have_robomimics_keys_and_sizes() {
     for (task, object_size) in [
         ("lift", 10),

@@ -278,7 +278,8 @@ impl ScriptedExpert {
         let b_top = b.translation.z + 0.025;
         // the gripper's offset from cubeA's centre: cubeA's centre goes over cubeB's
         let offset = current.translation - a.translation;
-        let over_b = |z: f64| Vector3::new(b.translation.x + offset.x, b.translation.y + offset.y, z);
+        let over_b =
+            |z: f64| Vector3::new(b.translation.x + offset.x, b.translation.y + offset.y, z);
         match self.phase {
             3 => self.rise_to(env, rotation, b_top + 0.08, 1.0),
             4 => self.move_to(env, Se3::new(rotation, over_b(b_top + 0.08)), 1.0, 0.006),
@@ -328,11 +329,18 @@ impl ScriptedExpert {
         // wrist travel for the grasp and the turn together.
         if self.phase == 0 && self.phase_steps <= 1 {
             let handle_angle = object_yaw(&nut);
+            // the square nut's hole must also line up with its peg (0.55 rad of play when
+            // centred): its handle goes to +-pi/2, the round nut's a little further round
+            let side = if square {
+                std::f64::consts::FRAC_PI_2
+            } else {
+                1.85
+            };
             let turn = if handle_angle.cos() > -0.2 {
                 let target = if handle_angle.sin() >= 0.0 {
-                    1.85
+                    side
                 } else {
-                    -1.85
+                    -side
                 };
                 wrap_angle(target - handle_angle)
             } else {
@@ -377,7 +385,21 @@ impl ScriptedExpert {
                 let peg_top_z = peg.z + 0.1;
                 let nut_z_release = peg_top_z - 0.03;
                 let goal_z = current.translation.z + (nut_z_release - 0.01 - nut.translation.z);
-                let goal = Se3::new(carry, Vector3::new(over_peg.x, over_peg.y, goal_z));
+                // the square nut may have turned in the grasp: turn the gripper by what lines
+                // its hole up with the peg again
+                let rotation = if square {
+                    let peg_yaw = env
+                        .spec()
+                        .fixture(peg_name)
+                        .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
+                    let nut_yaw = object_yaw(&nut);
+                    let misalignment =
+                        nearest_yaw(peg_yaw, std::f64::consts::FRAC_PI_2, nut_yaw) - nut_yaw;
+                    downward(yaw_of(&current.rotation) + misalignment)
+                } else {
+                    carry
+                };
+                let goal = Se3::new(rotation, Vector3::new(over_peg.x, over_peg.y, goal_z));
                 if nut.translation.z < nut_z_release + 0.005 {
                     self.advance();
                 } else if self.phase_steps > 40

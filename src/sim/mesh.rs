@@ -154,7 +154,11 @@ mod tests {
                 .collect();
             let full = hull_vertices(&points, usize::MAX).unwrap();
             let thin = hull_vertices(&points, MAX_HULL_VERTICES).unwrap();
-            assert!(full.len() > MAX_HULL_VERTICES, "{name}: {} vertices", full.len());
+            assert!(
+                full.len() > MAX_HULL_VERTICES,
+                "{name}: {} vertices",
+                full.len()
+            );
             assert_eq!(thin.len(), MAX_HULL_VERTICES);
             let hull = ConvexPolyhedron::from_convex_hull(&thin).unwrap();
             // every dropped vertex is within 4 mm of the thinned hull
@@ -162,7 +166,10 @@ mod tests {
                 .iter()
                 .map(|p| hull.distance_to_local_point(*p, true))
                 .fold(0.0f32, f32::max);
-            assert!(worst < 0.004, "{name}: a vertex {worst} m outside the thinned hull");
+            assert!(
+                worst < 0.004,
+                "{name}: a vertex {worst} m outside the thinned hull"
+            );
         }
     }
 
