@@ -49,8 +49,23 @@ fn headless_refuses_unknown_tasks_and_tasks_without_an_expert() {
         stderr.contains("no task 'juggle'") && stderr.contains("lift"),
         "{stderr}"
     );
-    let (code, _, stderr) = ds4d(&["headless", "--task", "door", "--episodes", "1"]);
-    assert_eq!(code, 2);
+    // a user's task file (here Lift under another name) has no scripted expert
+    let dir = std::env::temp_dir().join(format!("ds4d-headless-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let lift = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/tasks/lift.toml"))
+        .unwrap()
+        .replacen("name = \"lift\"", "name = \"lift_copy\"", 1);
+    let path = dir.join("lift_copy.toml");
+    std::fs::write(&path, lift).unwrap();
+    let (code, _, stderr) = ds4d(&[
+        "headless",
+        "--task",
+        path.to_str().unwrap(),
+        "--episodes",
+        "1",
+    ]);
+    std::fs::remove_dir_all(&dir).ok();
+    assert_eq!(code, 2, "{stderr}");
     assert!(stderr.contains("has no scripted expert"), "{stderr}");
 }
 

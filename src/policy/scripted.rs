@@ -385,17 +385,20 @@ impl ScriptedExpert {
                 let peg_top_z = peg.z + 0.1;
                 let nut_z_release = peg_top_z - 0.03;
                 let goal_z = current.translation.z + (nut_z_release - 0.01 - nut.translation.z);
-                // the square nut may have turned in the grasp: turn the gripper by what lines
-                // its hole up with the peg again
-                let rotation = if square {
+                // the square nut may have turned in the grasp: above the peg, turn the gripper
+                // by what lines its hole up with the peg again (at most 0.3 rad); once the peg
+                // is in the hole, hold the yaw
+                let rotation = if square && nut.translation.z > peg_top_z + 0.005 {
                     let peg_yaw = env
                         .spec()
                         .fixture(peg_name)
                         .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
                     let nut_yaw = object_yaw(&nut);
-                    let misalignment =
-                        nearest_yaw(peg_yaw, std::f64::consts::FRAC_PI_2, nut_yaw) - nut_yaw;
-                    downward(yaw_of(&current.rotation) + misalignment)
+                    let misalignment = (nearest_yaw(peg_yaw, std::f64::consts::FRAC_PI_2, nut_yaw)
+                        - nut_yaw)
+                        .clamp(-0.3, 0.3);
+                    self.carry_yaw = yaw_of(&current.rotation) + misalignment;
+                    downward(self.carry_yaw)
                 } else {
                     carry
                 };
