@@ -2,8 +2,6 @@
 
 use std::path::Path;
 
-use rapier3d::math::Vector;
-
 use super::SimError;
 
 /// The vertices of every triangle in an STL file, scaled per axis (duplicates kept: a convex hull
@@ -76,46 +74,6 @@ fn parse_ascii(text: &str) -> Result<Vec<[f64; 3]>, String> {
     Ok(vertices)
 }
 
-/// At most this many vertices per robot collision hull. The Panda's collision meshes have hulls
-/// of 102-152 vertices; every physics step computes each moving hull's bounding box and every
-/// contact query its support points by scanning the vertices, so the hulls are thinned (the
-/// thinned hull lies inside the full one; `thinned_hulls_stay_close_to_the_full_ones` bounds
-/// the difference).
-pub(crate) const MAX_HULL_VERTICES: usize = 48;
-
-/// The vertices of the convex hull of `points`, thinned to at most `max_vertices` by
-/// farthest-point sampling (starting from the vertex farthest from the centroid). `None` for a
-/// degenerate point set.
-pub(crate) fn hull_vertices(points: &[Vector], max_vertices: usize) -> Option<Vec<Vector>> {
-    let (vertices, _) = rapier3d::parry::transformation::try_convex_hull(points).ok()?;
-    if vertices.len() <= max_vertices.max(4) {
-        return Some(vertices);
-    }
-    let centroid = vertices.iter().copied().sum::<Vector>() / vertices.len() as f32;
-    let first = (0..vertices.len()).max_by(|&a, &b| {
-        (vertices[a] - centroid)
-            .length_squared()
-            .total_cmp(&(vertices[b] - centroid).length_squared())
-    })?;
-    let mut chosen = vec![vertices[first]];
-    let mut distance: Vec<f32> = vertices
-        .iter()
-        .map(|v| (*v - vertices[first]).length_squared())
-        .collect();
-    while chosen.len() < max_vertices {
-        let (next, _) = distance
-            .iter()
-            .enumerate()
-            .max_by(|a, b| a.1.total_cmp(b.1))?;
-        let picked = vertices[next];
-        chosen.push(picked);
-        for (d, v) in distance.iter_mut().zip(&vertices) {
-            *d = d.min((*v - picked).length_squared());
-        }
-    }
-    Some(chosen)
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -139,38 +97,6 @@ mod tests {
         assert_eq!(from_binary, from_ascii);
         assert_eq!(from_binary[2], [0.0, 0.5, 0.25]);
         assert!(parse_stl(b"garbage").is_err());
-    }
-
-    #[test]
-    fn thinned_hulls_stay_close_to_the_full_ones() {
-        use rapier3d::parry::query::PointQuery;
-        use rapier3d::parry::shape::ConvexPolyhedron;
-        let dir = crate::model::assets_dir().join("panda_urdf/meshes/collision");
-        for name in ["hand", "link0", "link1", "link4", "link7"] {
-            let points: Vec<Vector> = load_stl_vertices(&dir.join(format!("{name}.stl")), [1.0; 3])
-                .unwrap()
-                .iter()
-                .map(|v| Vector::new(v[0] as f32, v[1] as f32, v[2] as f32))
-                .collect();
-            let full = hull_vertices(&points, usize::MAX).unwrap();
-            let thin = hull_vertices(&points, MAX_HULL_VERTICES).unwrap();
-            assert!(
-                full.len() > MAX_HULL_VERTICES,
-                "{name}: {} vertices",
-                full.len()
-            );
-            assert_eq!(thin.len(), MAX_HULL_VERTICES);
-            let hull = ConvexPolyhedron::from_convex_hull(&thin).unwrap();
-            // every dropped vertex is within 4 mm of the thinned hull
-            let worst = full
-                .iter()
-                .map(|p| hull.distance_to_local_point(*p, true))
-                .fold(0.0f32, f32::max);
-            assert!(
-                worst < 0.004,
-                "{name}: a vertex {worst} m outside the thinned hull"
-            );
-        }
     }
 
     #[test]

@@ -256,9 +256,7 @@ fn robot_shape(geometry: &crate::model::Geometry) -> Result<RobotShape, SimError
                 .iter()
                 .map(|v| vector_to_rapier(&Vector3::new(v[0], v[1], v[2])))
                 .collect();
-            let hull = mesh::hull_vertices(&points, mesh::MAX_HULL_VERTICES)
-                .ok_or_else(|| SimError::Mesh(format!("{uri}: no convex hull")))?;
-            let shape = SharedShape::convex_hull(&hull)
+            let shape = SharedShape::convex_hull(&points)
                 .ok_or_else(|| SimError::Mesh(format!("{uri}: no convex hull")))?;
             (shape, Se3::identity())
         }
