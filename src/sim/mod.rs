@@ -342,6 +342,7 @@ impl World {
         let parameters = &mut physics.integration_parameters;
         parameters.dt = dt as f32;
         parameters.num_solver_iterations = config.solver_iterations.max(1);
+        parameters.num_internal_pgs_iterations = config.pgs_iterations_per_substep.max(1);
         let softness = SpringCoefficients::new(
             config.contact_natural_frequency_hz as f32,
             config.contact_damping_ratio as f32,
@@ -608,6 +609,15 @@ impl World {
             joints,
             &|i| BodyId::Object(handles[i]).tag(),
         )?;
+        // links of an articulated object that are not parent and child collide (MuJoCo's rule):
+        // the door's latch tip meets the frame's post, which holds the door shut until the
+        // handle turns. Parent-child pairs stay filtered by their joints.
+        if let Some(multibody) = chain
+            .multibody
+            .and_then(|index| self.physics.multibody_joints.get_multibody_mut(index))
+        {
+            multibody.set_self_contacts_enabled(true);
+        }
         for (k, handle) in handles.iter().enumerate() {
             let name = if k == 0 {
                 spec.name.clone()
