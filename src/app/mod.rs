@@ -17,6 +17,7 @@
 pub mod input;
 pub mod pedals;
 mod runner;
+pub mod study;
 
 use std::path::PathBuf;
 use std::sync::mpsc::{Sender, channel, sync_channel};
@@ -33,6 +34,7 @@ use crate::ui::{KeyPress, OperatorApp, OperatorView, UiCommand};
 
 pub use input::{InputKind, PedalState, SharedKeyboard};
 pub use pedals::PedalGestures;
+pub use study::{StudyOptions, StudySummary};
 
 /// Why a session could not start.
 #[derive(Debug, thiserror::Error)]
@@ -47,6 +49,8 @@ pub enum SessionError {
     Input(String),
     #[error("the session thread: {0}")]
     Thread(String),
+    #[error("study: {0}")]
+    Study(String),
 }
 
 /// How a session starts.
@@ -69,6 +73,9 @@ pub struct SessionOptions {
     pub teleop: TeleopConfig,
     /// The delta devices' sensitivities.
     pub sensitivity: Sensitivity,
+    /// Walk the operator through a study's trials (the task, input and dataset are then the
+    /// study's).
+    pub study: Option<StudyOptions>,
 }
 
 /// A built-in task by name, or a task file by path.
@@ -101,6 +108,8 @@ pub struct SessionSummary {
     pub demos_written: u64,
     pub attempts_rejected: u64,
     pub dataset: String,
+    /// The study walk-through, when one runs.
+    pub study: Option<StudySummary>,
 }
 
 /// What the session thread hands the window.

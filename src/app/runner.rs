@@ -10,6 +10,7 @@ use std::time::{Duration, Instant};
 
 use super::input::{self, InputKind, KeyLog, SharedKeyboard};
 use super::pedals::PedalGestures;
+use super::study::{self as app_study, StudyRun};
 use super::{Published, Request, SessionError, SessionOptions, SessionSummary, load_task};
 use crate::demo::{EpisodeEnd, Recorder, RecorderConfig, RecorderState, StepEvent, env_args};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
@@ -18,6 +19,7 @@ use crate::operate::{
 };
 use crate::record::dataset::WriterOptions;
 use crate::spatial::Se3;
+use crate::study::walkthrough::{Phase, TrialEnd};
 use crate::tasks::{self, BodyId};
 use crate::teleop::delta::keyboard::Key;
 use crate::ui::{OperatorView, RealTime, RecordingState, UiCommand};
@@ -73,6 +75,9 @@ pub(super) struct Runner {
     episode_start_gripper_m: [f64; 3],
     scene_version: u64,
     started: Instant,
+    /// The study being walked through, if any.
+    study: Option<StudyRun>,
+    last_loop: Instant,
 }
 
 fn position(se3: &Se3) -> [f64; 3] {
@@ -81,7 +86,22 @@ fn position(se3: &Se3) -> [f64; 3] {
 
 impl Runner {
     pub(super) fn new(options: SessionOptions) -> Result<Runner, SessionError> {
-        let spec = load_task(&options.task)?;
+        let study = match options.study.clone() {
+            Some(study) => Some(StudyRun::new(study).map_err(SessionError::Study)?),
+            None => None,
+        };
+        let spec = match &study {
+            Some(study) => {
+                let first = study
+                    .walk
+                    .trials()
+                    .first()
+                    .ok_or_else(|| SessionError::Study("the operator has no trials".into()))?;
+                crate::study::simulate::load_task(&first.task, &study.options.study_dir)
+                    .map_err(SessionError::Task)?
+            }
+            None => load_task(&options.task)?,
+        };
         let env_config = EnvConfig::default();
         let env = Env::new(spec, env_config.clone(), options.seed)?;
         let (input, keyboard) =
@@ -96,7 +116,7 @@ impl Runner {
         let session = OperateSession::new(env, input, &operate_config)
             .map_err(|e| SessionError::Input(e.to_string()))?;
         let episode_start_gripper_m = position(&session.env().world_from_gripper());
-        Ok(Runner {
+        let mut runner = Runner {
             options,
             env_config,
             operate_config,
@@ -119,7 +139,13 @@ impl Runner {
             episode_start_gripper_m,
             scene_version: 0,
             started: Instant::now(),
-        })
+            study,
+            last_loop: Instant::now(),
+        };
+        if runner.study.is_some() {
+            runner.study_setup();
+        }
+        Ok(runner)
     }
 
     fn session(&self) -> &OperateSession {
@@ -152,6 +178,12 @@ impl Runner {
                     }
                     Err(TryRecvError::Empty) => break,
                 }
+            }
+            let now = Instant::now();
+            let dt_s = now.saturating_duration_since(self.last_loop).as_secs_f64();
+            self.last_loop = now;
+            if let Some(study) = self.study.as_mut() {
+                study.walk.tick(dt_s);
             }
             if let Err(error) = self.advance(Instant::now()) {
                 self.status = error;
@@ -228,8 +260,9 @@ impl Runner {
         let wall_time_s = now.saturating_duration_since(self.started).as_secs_f64();
         let session = self.session.as_ref().expect("session");
         let mut ended = None;
+        let mut event = StepEvent::NotRecording;
         if observed && let Some(recorder) = self.recorder.as_mut() {
-            match recorder
+            event = recorder
                 .record_step(
                     session.env(),
                     report.action_delta,
@@ -237,11 +270,13 @@ impl Runner {
                     &report.info,
                     wall_time_s,
                 )
-                .map_err(|e| format!("recorder: {e}"))?
-            {
-                StepEvent::Ended { end, steps, .. } => ended = Some((end, steps)),
-                StepEvent::Recorded { .. } | StepEvent::NotRecording => {}
+                .map_err(|e| format!("recorder: {e}"))?;
+            if let StepEvent::Ended { end, steps, .. } = &event {
+                ended = Some((end.clone(), *steps));
             }
+        }
+        if self.study.is_some() {
+            return self.study_report(report, event);
         }
         if let Some((end, steps)) = ended {
             match end {
@@ -277,6 +312,12 @@ impl Runner {
 
     fn key(&mut self, name: &str) {
         self.key_count += 1;
+        if let Some(study) = &self.study
+            && !matches!(study.walk.phase(), Phase::Ready | Phase::Running { .. })
+        {
+            // resting or done: the robot stays where it is
+            return;
+        }
         if let Some(keyboard) = &self.keyboard
             && let Some(key) = Key::from_name(name)
         {
@@ -415,7 +456,14 @@ impl Runner {
     }
 
     fn apply(&mut self, command: UiCommand) {
+        if self.study.is_some() {
+            self.study_command(command);
+            return;
+        }
         let result = match command {
+            UiCommand::StudyContinue | UiCommand::StudyGiveUp => {
+                Err("no study is running (ds4d gui --study FILE --operator ID)".into())
+            }
             UiCommand::StartRecording => self.start_recording(),
             UiCommand::StopRecording => {
                 self.discard("stopped by the operator before success");
@@ -465,6 +513,10 @@ impl Runner {
 
     fn select_task(&mut self, task: &str) -> Result<(), String> {
         let spec = load_task(task).map_err(|e| e.to_string())?;
+        self.select_spec(spec, task)
+    }
+
+    fn select_spec(&mut self, spec: crate::tasks::TaskSpec, task: &str) -> Result<(), String> {
         self.discard("the task changed");
         self.close_recorder();
         let seed = self.options.seed;
@@ -489,8 +541,13 @@ impl Runner {
     }
 
     fn select_input(&mut self, name: &str) -> Result<(), String> {
+        self.open_input_kind(name, false)
+    }
+
+    /// Opens input `name`; again when it is already open and `force` (new sensitivities).
+    fn open_input_kind(&mut self, name: &str, force: bool) -> Result<(), String> {
         let kind = InputKind::from_name(name).ok_or_else(|| format!("unknown input `{name}`"))?;
-        if kind == self.options.input {
+        if kind == self.options.input && !force {
             return Ok(());
         }
         self.discard("the input changed");
@@ -580,6 +637,7 @@ impl Runner {
                     .div_ceil(SUBSTEPS_PER_CONTROL_STEP as u64),
             },
             status: self.status.clone(),
+            study: self.study.as_ref().map(StudyRun::view),
             ..OperatorView::new(&spec.name)
         }
     }
@@ -600,6 +658,7 @@ impl Runner {
             demos_written: self.demos_written,
             attempts_rejected: self.attempts_rejected,
             dataset: PathBuf::from(&self.options.dataset).display().to_string(),
+            study: self.study.as_ref().map(StudyRun::summary),
         }
     }
 
@@ -646,4 +705,242 @@ impl Runner {
             stopped: None,
         }
     }
+}
+
+/// The study walk-through (`ds4d gui --study`): each trial set up, recorded from the first
+/// motion, its series gathered, its row written when it ends.
+impl Runner {
+    fn study_command(&mut self, command: UiCommand) {
+        let Some(study) = self.study.as_mut() else {
+            return;
+        };
+        match command {
+            UiCommand::StudyContinue => {
+                if study.walk.continue_key() {
+                    self.study_setup();
+                }
+            }
+            UiCommand::StudyGiveUp => {
+                if let Some(end) = study.walk.give_up_key() {
+                    self.study_end_trial(end);
+                }
+            }
+            UiCommand::SelectCamera(_)
+            | UiCommand::SetPointingCue(_)
+            | UiCommand::ChooseDataset
+            | UiCommand::Quit => {}
+            _ => {
+                self.status =
+                    "a study is running: its trials choose the task, input and dataset".into()
+            }
+        }
+    }
+
+    /// Sets up the trial the walk-through is ready for: its interface's input (with its
+    /// sensitivities), its task, its layout seed, a recorder armed for the first motion.
+    fn study_setup(&mut self) {
+        let Some(planned) = self
+            .study
+            .as_ref()
+            .and_then(|s| s.walk.needs_setup())
+            .cloned()
+        else {
+            return;
+        };
+        if let Err(error) = self.study_try_setup(&planned) {
+            self.status = format!("cannot set the trial up: {error} (G gives it up)");
+        }
+    }
+
+    fn study_try_setup(
+        &mut self,
+        planned: &crate::study::config::PlannedTrial,
+    ) -> Result<(), String> {
+        let study = self.study.as_ref().expect("study");
+        let config = &study.options.config;
+        let interface = config
+            .interface(&planned.interface)
+            .ok_or("unknown interface")?
+            .clone();
+        let task_entry = config.task(&planned.task).ok_or("unknown task")?.clone();
+        let spec = crate::study::simulate::load_task(&planned.task, &study.options.study_dir)?;
+        self.close_recorder();
+        // the trial's device, opened afresh (its sensitivities may differ from the last)
+        let kind = app_study::input_kind(interface.kind)?;
+        self.options.sensitivity = crate::teleop::delta::Sensitivity {
+            position: interface.position_sensitivity(),
+            rotation: interface.rotation_sensitivity(),
+        };
+        self.open_input_kind(kind.name(), true)?;
+        if self.options.input != kind {
+            return Err(format!("the {} did not open", kind.name()));
+        }
+        if self.env().spec().name != spec.name {
+            let name = spec.name.clone();
+            self.select_spec(spec, &planned.task)?;
+            if self.env().spec().name != name {
+                return Err(format!("task {name} did not load"));
+            }
+        }
+        self.session_mut()
+            .reset_episode(planned.layout_seed)
+            .map_err(|e| e.to_string())?;
+        self.began_episode();
+        let study = self.study.as_ref().expect("study");
+        self.options.dataset = study.dataset_path(&self.env().spec().name);
+        self.open_recorder()?;
+        let recorder = self.recorder.as_mut().expect("opened above");
+        recorder.set_hold_ended(true);
+        // recording (and the trial) begins with the first step whose input moves
+        recorder
+            .arm(0.0)
+            .map_err(|e| format!("cannot start: {e}"))?;
+        self.observed = false;
+        let series = crate::study::trial::SeriesRecorder::new(self.env(), task_entry.targets());
+        let study = self.study.as_mut().expect("study");
+        study.series = Some(series);
+        let (k, n) = study.walk.position();
+        self.status = app_study::trial_line(k, n, planned);
+        Ok(())
+    }
+
+    /// A control step during the walk-through.
+    fn study_report(&mut self, report: &ControlStepReport, event: StepEvent) -> Result<(), String> {
+        let session = self.session.as_ref().expect("session");
+        let env = session.env();
+        let Some(study) = self.study.as_mut() else {
+            return Ok(());
+        };
+        let end = match (&event, study.walk.phase()) {
+            (StepEvent::NotRecording, Phase::Ready) => {
+                // the series starts from the step in which the input first moves
+                if let Some(series) = study.series.as_mut() {
+                    let targets = series_targets(&study.options.config, study.walk.current());
+                    *series = crate::study::trial::SeriesRecorder::new(env, targets);
+                }
+                None
+            }
+            (
+                StepEvent::Recorded { .. } | StepEvent::Ended { .. },
+                Phase::Ready | Phase::Running { .. },
+            ) => {
+                study.walk.first_motion();
+                if let Some(series) = study.series.as_mut() {
+                    series.push(report, env);
+                }
+                match &event {
+                    StepEvent::Ended {
+                        end: crate::demo::EpisodeEnd::Success,
+                        ..
+                    } => study.walk.step(true),
+                    StepEvent::Ended {
+                        end: crate::demo::EpisodeEnd::Rejected(why),
+                        ..
+                    } => {
+                        study.walk.step(false);
+                        Some(TrialEnd::GiveUp(why.reason().to_string()))
+                    }
+                    _ => study.walk.step(false),
+                }
+            }
+            _ => None,
+        };
+        if let Some(end) = end {
+            self.study_end_trial(end);
+        }
+        Ok(())
+    }
+
+    /// Ends the current trial: its metrics from the series, its row into trials.csv and onto
+    /// the demonstration, then the next trial (or a rest, or done).
+    fn study_end_trial(&mut self, end: TrialEnd) {
+        if let TrialEnd::GiveUp(reason) = &end {
+            // a recording in progress (or an armed recorder) becomes the rejected attempt
+            self.discard(reason);
+        }
+        let task_name = self.env().spec().name.clone();
+        let Some(study) = self.study.as_mut() else {
+            return;
+        };
+        let Some(planned) = study.walk.current().cloned() else {
+            return;
+        };
+        let series = study
+            .series
+            .take()
+            .map(|s| s.finish(None))
+            .unwrap_or_default();
+        let metrics = series.metrics();
+        let mut row = crate::study::trial::trial_row(
+            &study.options.config,
+            &planned,
+            app_study::OPERATOR_KIND,
+            &task_name,
+            metrics,
+            series.steps(),
+        );
+        let file = app_study::dataset_file(&task_name);
+        let mut result = Ok(());
+        if let Some(recorder) = self.recorder.as_mut()
+            && let Some((demo, _)) = recorder.held()
+        {
+            row.demonstration = if demo {
+                format!("{file}:/data/{}", recorder.next_demo_name())
+            } else {
+                match next_rejected_name(recorder.path()) {
+                    Ok(name) => format!("{file}:/rejected/{name}"),
+                    Err(e) => {
+                        result = Err(e);
+                        String::new()
+                    }
+                }
+            };
+            let value = serde_json::to_value(&row).unwrap_or_default();
+            if let Err(e) = recorder.release_held(|episode| episode.meta.study_trial = Some(value))
+            {
+                result = Err(e.to_string());
+            }
+        }
+        let (k, n) = study.walk.position();
+        let outcome = row.outcome.clone();
+        let time = row
+            .metrics
+            .completion_time_s
+            .map(|t| format!(" in {t:.2} s"))
+            .unwrap_or_default();
+        if let Err(e) = study.add_row(row) {
+            result = Err(e);
+        }
+        study.walk.trial_finished();
+        let done = *study.walk.phase() == Phase::Done;
+        self.status = match (&end, result) {
+            (_, Err(e)) => format!("trial {k} of {n}: {e}"),
+            (TrialEnd::Success, Ok(())) => format!("trial {k} of {n}: {outcome}{time}"),
+            (TrialEnd::GiveUp(reason), Ok(())) => format!("trial {k} of {n}: {outcome} ({reason})"),
+        };
+        if done {
+            // every write durable before the operator goes
+            self.close_recorder();
+        } else {
+            self.study_setup();
+        }
+    }
+}
+
+fn series_targets(
+    config: &crate::study::StudyConfig,
+    planned: Option<&crate::study::PlannedTrial>,
+) -> Vec<String> {
+    planned
+        .and_then(|p| config.task(&p.task))
+        .map(|t| t.targets())
+        .unwrap_or_default()
+}
+
+/// The name the dataset's next rejected attempt gets (the file is closed between writes, and
+/// the recorder's earlier writes are durable: the one before this was waited for at `arm`).
+fn next_rejected_name(path: &std::path::Path) -> Result<String, String> {
+    let writer = crate::record::DatasetWriter::open_or_create(path, &serde_json::json!({}))
+        .map_err(|e| format!("{}: {e}", path.display()))?;
+    Ok(writer.next_rejected_name())
 }

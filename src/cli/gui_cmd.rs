@@ -28,12 +28,19 @@ pub struct GuiArgs {
     /// udp, ros1, ros2 (settings from --config / --set).
     #[arg(long, default_value = "keyboard", value_parser = parse_input)]
     input: InputKind,
-    /// The operator's name, stored with each demonstration (default: $USER).
+    /// The operator's name, stored with each demonstration (default: $USER); with --study, the
+    /// operator's id in the study file.
     #[arg(long)]
     operator: Option<String>,
-    /// The robomimic dataset demonstrations go to (created at the first demonstration).
-    #[arg(long, default_value = "demos.hdf5")]
-    out: PathBuf,
+    /// The robomimic dataset demonstrations go to (created at the first demonstration; default
+    /// demos.hdf5); with --study, the folder for trials.csv and demos_<task>.hdf5 (default
+    /// runs/<study name>).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Walk --operator through their trials of this study file (seeded order, rest breaks);
+    /// each trial's metrics go to OUT/trials.csv (operator_kind human).
+    #[arg(long)]
+    study: Option<PathBuf>,
     /// lambda, the MTM motion scale (overrides mapping.scale).
     #[arg(long)]
     scale: Option<f64>,
@@ -99,11 +106,42 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         .or_else(|| std::env::var("USER").ok())
         .filter(|name| !name.trim().is_empty())
         .unwrap_or_else(|| "operator".into());
+    let study = match &args.study {
+        Some(file) => {
+            let config = crate::study::StudyConfig::from_file(file)?;
+            let Some(operator) = &args.operator else {
+                bail!("--study needs --operator (one of the study file's operator ids)");
+            };
+            let out = args
+                .out
+                .clone()
+                .unwrap_or_else(|| PathBuf::from("runs").join(&config.study.name));
+            Some(crate::app::StudyOptions {
+                study_dir: file
+                    .parent()
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .unwrap_or(std::path::Path::new("."))
+                    .to_path_buf(),
+                config,
+                operator: operator.clone(),
+                out,
+            })
+        }
+        None => None,
+    };
+    let title = match &study {
+        Some(s) => format!("ds4d: study {} ({})", s.config.study.name, s.operator),
+        None => String::new(),
+    };
     let mut session = Session::new(SessionOptions {
         task: args.task.clone(),
         input: args.input,
         operator,
-        dataset: args.out.clone(),
+        dataset: args
+            .out
+            .clone()
+            .unwrap_or_else(|| PathBuf::from("demos.hdf5")),
+        study,
         images: !args.no_images,
         seed: args.seed,
         mapping_camera: args.camera.clone(),
@@ -121,7 +159,11 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         geometry.camera_view(&state, &args.camera)?;
     }
     let options = WindowOptions {
-        title: format!("ds4d: {}", session.task_name()),
+        title: if title.is_empty() {
+            format!("ds4d: {}", session.task_name())
+        } else {
+            title
+        },
         width,
         height,
         camera: args.camera.clone(),
@@ -157,6 +199,17 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
             s.attempts_rejected,
             s.dataset
         );
+        if let Some(study) = &s.study {
+            println!(
+                "study {} ({}): {} of {} trials done, {} successes; rows in {}",
+                study.study,
+                study.operator,
+                study.trials_done,
+                study.trials,
+                study.successes,
+                study.trials_csv
+            );
+        }
     }
     Ok(ExitCode::SUCCESS)
 }

@@ -215,6 +215,9 @@ pub struct Recorder {
     finished: Vec<WriteReport>,
     next_demo_hint: String,
     stats: RecorderStats,
+    /// Hold ended episodes until `release_held` (their metadata is completed by the caller).
+    hold_ended: bool,
+    held: Option<Job>,
 }
 
 impl std::fmt::Debug for Recorder {
@@ -311,6 +314,8 @@ impl Recorder {
             finished: Vec::new(),
             next_demo_hint,
             stats: RecorderStats::default(),
+            hold_ended: false,
+            held: None,
         })
     }
 
@@ -368,7 +373,37 @@ impl Recorder {
         self.begin(StartMode::FirstMotion { threshold })
     }
 
+    /// While on, an episode that ends (success, failure or discard) is held instead of being
+    /// written, until `release_held` completes its metadata (e.g. a study trial's metrics,
+    /// known only once the last step is in). A held episode is never lost: the next `start`,
+    /// `arm` or `finish` writes it as it is.
+    pub fn set_hold_ended(&mut self, hold: bool) {
+        self.hold_ended = hold;
+    }
+
+    /// The held episode, if any: whether it is a demonstration, and the episode.
+    pub fn held(&self) -> Option<(bool, &Episode)> {
+        match self.held.as_ref()? {
+            Job::Demo(e) => Some((true, e)),
+            Job::Rejected(e, _) => Some((false, e)),
+        }
+    }
+
+    /// Lets `edit` complete the held episode's metadata, then queues it for writing. Returns
+    /// whether one was held.
+    pub fn release_held(&mut self, edit: impl FnOnce(&mut Episode)) -> Result<bool, RecorderError> {
+        let Some(mut job) = self.held.take() else {
+            return Ok(false);
+        };
+        match &mut job {
+            Job::Demo(e) | Job::Rejected(e, _) => edit(e),
+        }
+        self.send(job)?;
+        Ok(true)
+    }
+
     fn begin(&mut self, mode: StartMode) -> Result<(), RecorderError> {
+        self.release_held(|_| {})?;
         if self.state != RecorderState::Idle {
             // an unfinished episode is not silently dropped: it becomes a rejected attempt
             self.discard("restarted before it ended")?;
@@ -651,6 +686,16 @@ impl Recorder {
     }
 
     fn submit(&mut self, job: Job) -> Result<(), RecorderError> {
+        if self.hold_ended {
+            // one held at a time: an earlier one is written as it is
+            self.release_held(|_| {})?;
+            self.held = Some(job);
+            return Ok(());
+        }
+        self.send(job)
+    }
+
+    fn send(&mut self, job: Job) -> Result<(), RecorderError> {
         let jobs = self.jobs.as_ref().ok_or(RecorderError::WriterGone)?;
         jobs.send(job).map_err(|_| RecorderError::WriterGone)?;
         self.in_flight += 1;
@@ -713,6 +758,8 @@ impl Recorder {
     /// ended before the episode did"), every write is waited for, the writer thread stops.
     /// Returns all write reports of the session.
     pub fn finish(mut self) -> Result<(Vec<WriteReport>, RecorderStats), RecorderError> {
+        self.hold_ended = false;
+        self.release_held(|_| {})?;
         if self.state == RecorderState::Recording && self.steps() > 0 {
             let episode = self.episode.take();
             self.state = RecorderState::Idle;
@@ -736,6 +783,7 @@ impl Recorder {
 
 impl Drop for Recorder {
     fn drop(&mut self) {
+        let _ = self.release_held(|_| {});
         // close the queue and let the writer finish what it has: a dropped recorder still
         // leaves every submitted episode on disk
         self.jobs = None;

@@ -435,13 +435,18 @@ impl DatasetWriter {
         Ok(name)
     }
 
+    /// Name the next rejected attempt will get (`attempt_N`).
+    pub fn next_rejected_name(&self) -> String {
+        format!("attempt_{}", self.next_rejected)
+    }
+
     /// Keeps a failed or discarded episode under `/rejected/attempt_N` with its reason.
     pub fn write_rejected(
         &mut self,
         episode: &Episode,
         rejection: &Rejection,
     ) -> Result<String, DatasetError> {
-        let name = format!("attempt_{}", self.next_rejected);
+        let name = self.next_rejected_name();
         self.write_episode(episode, "rejected", &name, Some(rejection))?;
         self.next_rejected += 1;
         Ok(name)

@@ -10,6 +10,10 @@
 //! - `plot`: the figures (plotters, PNG and SVG).
 //! - `operators`: the simulated operators (stand-ins for people, never human data).
 //! - `simulate`: runs a study with them on a virtual clock.
+//! - `trial`: a trial's series from the session's control-step reports, and its row (shared by
+//!   the simulated runs and the operator window's walk-through).
+//! - `walkthrough`: one person's trials in the study's order, with rest breaks (the state
+//!   machine the operator window drives).
 
 pub mod config;
 pub mod metrics;
@@ -17,6 +21,8 @@ pub mod operators;
 pub mod plot;
 pub mod simulate;
 pub mod table;
+pub mod trial;
+pub mod walkthrough;
 
 use std::path::{Path, PathBuf};
 

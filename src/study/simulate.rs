@@ -24,10 +24,10 @@ use super::config::{InterfaceEntry, InterfaceKind, PlannedTrial, Schedule, Study
 use super::metrics::{InputRecord, TrialSeries};
 use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan};
 use super::table::{OperatorKind, TrialRow};
+use super::trial::{SeriesRecorder, trial_row};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
 use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
 use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
-use crate::sim::BodyId as SimBody;
 use crate::tasks::TaskSpec;
 use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
@@ -127,22 +127,6 @@ pub fn check(config: &StudyConfig, study_dir: &Path) -> Result<(), SimulateError
         }
     }
     Ok(())
-}
-
-/// Whether a robot link (the fixed base excepted) touches any body not named in `targets`.
-fn robot_touches_non_target(env: &Env, targets: &[String]) -> bool {
-    let world = env.world();
-    let bodies = world.model().body_names.len();
-    (1..bodies).any(|i| {
-        world.touching(SimBody::Robot(i)).is_ok_and(|touching| {
-            touching.iter().any(|b| match b {
-                SimBody::Object(h) => world
-                    .object_name(*h)
-                    .is_ok_and(|name| !targets.iter().any(|t| t == name)),
-                SimBody::Robot(_) => false,
-            })
-        })
-    })
 }
 
 /// A delta device whose state the study runner feeds (the operator model's key presses or HID
@@ -251,7 +235,6 @@ pub fn run_trial(
         ..OperateConfig::default()
     };
     let task_name = env.spec().name.clone();
-    let hold_steps = env.spec().success_hold_steps as usize;
     let (mut session, mut operator) = match interface.kind {
         InterfaceKind::Mtm => {
             let teleop_config = teleop_config(interface, study_dir)?;
@@ -328,17 +311,11 @@ pub fn run_trial(
     let max_steps = (config.study.give_up_after_secs * CONTROL_RATE_HZ).ceil() as usize;
     let clock_origin = Instant::now();
     let at = |t: f64| clock_origin + Duration::from_secs_f64(t.max(0.0));
-    let mut series = TrialSeries {
-        control_period_s: period,
-        gripper_position_m: vec![session.env().world_from_gripper().translation.into()],
-        success_hold_steps: hold_steps,
-        ..TrialSeries::default()
-    };
+    let mut series = SeriesRecorder::new(session.env(), targets);
     let mut log = MasterLog {
         angle: 1.0,
         ..MasterLog::default()
     };
-    let mut deltas = Vec::new();
     let mut input_lines = Vec::new();
     // what the operator does over (t0, t0 + period], having seen the scene at t0
     let gather = |operator: &mut Operator, env: &Env, plan: &mut TaskPlan, t0: f64| match operator {
@@ -400,7 +377,6 @@ pub fn run_trial(
         }
         let delta = report.action_delta;
         if interface.kind != InterfaceKind::Mtm {
-            deltas.push(delta);
             input_lines.push(RecordLine {
                 t_secs: t_step,
                 input: RawInput::Delta {
@@ -426,13 +402,7 @@ pub fn run_trial(
             )
             .map_err(|e| e.to_string())?;
         let env = session.env();
-        series
-            .gripper_position_m
-            .push(report.world_from_gripper_after.translation.into());
-        series.success.push(report.info.success);
-        series
-            .non_target_contact
-            .push(robot_touches_non_target(env, &targets));
+        series.push(&report, env);
         if step % 5 == 0 {
             let p = report.world_from_gripper_after.translation;
             tracing::trace!(
@@ -462,15 +432,15 @@ pub fn run_trial(
             );
         }
     }
-    series.input = match interface.kind {
-        InterfaceKind::Mtm => InputRecord::Master {
+    let series = series.finish(match interface.kind {
+        InterfaceKind::Mtm => Some(InputRecord::Master {
             t_s: log.t_s,
             tip_position_m: log.tip_m,
             gripper_angle_rad: log.angle_rad,
             clutch_press_t_s: log.clutch_presses,
-        },
-        _ => InputRecord::Delta { actions: deltas },
-    };
+        }),
+        _ => None,
+    });
     let (env, _) = session.into_parts();
     Ok((
         TrialRun {
@@ -585,7 +555,6 @@ pub fn simulate_study(
         envs.insert(planned.task.clone(), env);
         let metrics = run.series.metrics();
         sim_seconds += run.series.steps() as f64 / CONTROL_RATE_HZ;
-        let interface = config.interface(&planned.interface).expect("scheduled");
         let base = format!(
             "{:04}_{}_{}_{}_{}",
             planned.index, planned.operator, planned.interface, task_name, planned.trial
@@ -597,27 +566,14 @@ pub fn simulate_study(
             text.push('\n');
         }
         std::fs::write(&input_path, text).map_err(|e| output_error(&input_path, e))?;
-        let mut row = TrialRow {
-            study: config.study.name.clone(),
-            operator_kind: OperatorKind::Simulated,
-            index: planned.index,
-            operator: planned.operator.clone(),
-            interface: planned.interface.clone(),
-            interface_kind: interface.kind.label().into(),
-            task: task_name.clone(),
-            trial: planned.trial,
-            operator_sequence: planned.operator_sequence,
-            layout_seed: planned.layout_seed,
-            outcome: if metrics.success {
-                "success"
-            } else {
-                "give-up"
-            }
-            .into(),
-            control_steps: run.series.steps(),
-            demonstration: String::new(),
+        let mut row = trial_row(
+            config,
+            planned,
+            OperatorKind::Simulated,
+            &task_name,
             metrics,
-        };
+            run.series.steps(),
+        );
         // the demonstration, with the trial's row as metadata
         let file_name = format!("demos_{task_name}.hdf5");
         let dataset_path = out.join(&file_name);

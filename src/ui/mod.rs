@@ -135,6 +135,25 @@ pub struct OperatorView {
     pub pointing_cue: bool,
     /// A line for the operator (the last command's outcome, a warning).
     pub status: String,
+    /// A study being walked through (`ds4d gui --study`), if any.
+    pub study: Option<StudyView>,
+}
+
+/// The study walk-through as the overlay shows it (built by the session, which knows the
+/// study; the overlay only draws it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct StudyView {
+    pub study: String,
+    /// "trial k of N: interface X, task T, trial n" (or the closing line when done).
+    pub trial_line: String,
+    /// "rest", "ready", "running" or "done".
+    pub phase: String,
+    /// What to do now.
+    pub instruction: String,
+    /// The rest break's countdown, s (during a rest).
+    pub rest_remaining_s: Option<f64>,
+    pub trials_done: usize,
+    pub trials: usize,
 }
 
 impl OperatorView {
@@ -165,6 +184,7 @@ impl OperatorView {
             camera: String::new(),
             pointing_cue: false,
             status: String::new(),
+            study: None,
         }
     }
 }
@@ -192,6 +212,10 @@ pub enum UiCommand {
     DiscardEpisode,
     /// Start a new episode (new layout); a demonstration being recorded is dropped.
     ResetEpisode,
+    /// Study: end the rest break (the continue key, Enter).
+    StudyContinue,
+    /// Study: give the current trial up (G).
+    StudyGiveUp,
     Quit,
 }
 

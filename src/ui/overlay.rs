@@ -22,6 +22,16 @@ pub const KEY_BINDINGS: [(&str, &str); 9] = [
     ("Esc", "quit"),
 ];
 
+/// The shortcuts while a study is walked through (the task, input, dataset and recording are
+/// the study's, so their shortcuts are off).
+pub const STUDY_KEY_BINDINGS: [(&str, &str); 5] = [
+    ("Enter", "continue after a rest"),
+    ("G", "give the trial up"),
+    ("1-9", "camera"),
+    ("C", "pointing cue on/off"),
+    ("Esc", "quit"),
+];
+
 /// robosuite's keyboard map, shown while the keyboard drives the robot.
 pub const KEYBOARD_DEVICE_HELP: &str = "arrows: x/y   ; .: up/down   e r / y h / o p: rotate   \
 space: open/close gripper   q: reset";
@@ -169,6 +179,10 @@ pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec
             }
         });
 
+    if let Some(study) = &view.study {
+        study_panel(ctx, study);
+    }
+
     if view.realtime.short() {
         let rt = view.realtime;
         egui::Area::new(egui::Id::unique("shortfall"))
@@ -197,7 +211,80 @@ pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec
         .resizable(false)
         .movable(false)
         .anchor(Align2::LEFT_BOTTOM, [8.0, -8.0])
-        .show(ctx, |ui| controls(ui, view, commands));
+        .show(ctx, |ui| {
+            if view.study.is_some() {
+                study_controls(ui, view, commands)
+            } else {
+                controls(ui, view, commands)
+            }
+        });
+}
+
+/// The study's panel: the trial, what to do, and during a rest break its countdown.
+fn study_panel(ctx: &egui::Context, study: &super::StudyView) {
+    egui::Window::new("study")
+        .title_bar(false)
+        .resizable(false)
+        .movable(false)
+        .anchor(Align2::RIGHT_TOP, [-8.0, 8.0])
+        .show(ctx, |ui| {
+            ui.label(RichText::new(format!("study {}", study.study)).strong());
+            ui.label(RichText::new(&study.trial_line).strong().size(18.0));
+            if let Some(remaining) = study.rest_remaining_s {
+                ui.colored_label(
+                    CLUTCH,
+                    RichText::new(format!("REST {}", format_time(remaining.ceil())))
+                        .strong()
+                        .size(28.0),
+                );
+            }
+            let colour = match study.phase.as_str() {
+                "running" => OK,
+                "ready" => WARN,
+                _ => MUTED,
+            };
+            ui.colored_label(colour, &study.instruction);
+            ui.small(format!(
+                "{} of {} trials done",
+                study.trials_done, study.trials
+            ));
+        });
+}
+
+fn study_controls(ui: &mut egui::Ui, view: &OperatorView, commands: &mut Vec<UiCommand>) {
+    ui.horizontal(|ui| {
+        ui.label("camera:");
+        for camera in &view.cameras {
+            if ui
+                .selectable_label(*camera == view.camera, camera)
+                .clicked()
+                && *camera != view.camera
+            {
+                commands.push(UiCommand::SelectCamera(camera.clone()));
+            }
+        }
+        let mut cue = view.pointing_cue;
+        if ui.checkbox(&mut cue, "pointing cue").changed() {
+            commands.push(UiCommand::SetPointingCue(cue));
+        }
+        if ui.button("continue").clicked() {
+            commands.push(UiCommand::StudyContinue);
+        }
+        if ui.button("give up").clicked() {
+            commands.push(UiCommand::StudyGiveUp);
+        }
+        if ui.button("quit").clicked() {
+            commands.push(UiCommand::Quit);
+        }
+    });
+    if view.input_kind == "keyboard" {
+        ui.small(KEYBOARD_DEVICE_HELP);
+    }
+    let keys: Vec<String> = STUDY_KEY_BINDINGS
+        .iter()
+        .map(|(key, what)| format!("{key}: {what}"))
+        .collect();
+    ui.small(keys.join("   "));
 }
 
 fn shortcuts(input: &egui::InputState, view: &OperatorView, commands: &mut Vec<UiCommand>) {
@@ -219,6 +306,19 @@ fn shortcuts(input: &egui::InputState, view: &OperatorView, commands: &mut Vec<U
         if input.key_pressed(*key) && *camera != view.camera {
             commands.push(UiCommand::SelectCamera(camera.clone()));
         }
+    }
+    if input.key_pressed(Key::Escape) && view.study.is_some() {
+        commands.push(UiCommand::Quit);
+    }
+    if view.study.is_some() {
+        // the study owns the task, input, dataset and recording
+        if input.key_pressed(Key::Enter) {
+            commands.push(UiCommand::StudyContinue);
+        }
+        if input.key_pressed(Key::G) {
+            commands.push(UiCommand::StudyGiveUp);
+        }
+        return;
     }
     if input.key_pressed(Key::Enter) {
         commands.push(recording_command(&view.recording));
