@@ -398,3 +398,105 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
     assert!(stderr.contains("--scale"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+const XK_G: u32 = 0x0067;
+
+#[test]
+fn gui_walks_a_person_through_a_study_with_rests_and_writes_human_rows() {
+    let x = VirtualDisplay::start(2);
+    let dir = scratch_dir("study");
+    // 1 operator, the keyboard, lift, 2 trials; a 1 s give-up and a rest before trial 2
+    std::fs::write(
+        dir.join("tiny.toml"),
+        r#"
+[study]
+name = "tiny"
+seed = 1
+trials_per_cell = 2
+give_up_after_secs = 1.0
+[rest]
+every_trials = 1
+duration_secs = 30
+[[operators]]
+id = "P1"
+[[interfaces]]
+id = "keys"
+kind = "keyboard"
+[[tasks]]
+name = "lift"
+"#,
+    )
+    .unwrap();
+    let child = ds4d_command(
+        &[
+            "gui",
+            "--study",
+            "tiny.toml",
+            "--operator",
+            "P1",
+            "--out",
+            "out",
+            "--size",
+            "640x360",
+            "--no-images",
+            "--json",
+        ],
+        Some(&x.display),
+        &dir,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("ds4d runs");
+    let client = XClient::connect(&x.display);
+    let (window, _, _) = client.wait_for_window("ds4d: study tiny (P1)", Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(800));
+    // trial 1: the first key press is the first motion; 1 s later the study gives it up
+    client.type_keys(window, &[XK_UP], Duration::from_millis(1800));
+    let csv = dir.join("out/trials.csv");
+    let text = std::fs::read_to_string(&csv).expect("trials.csv after the first give-up");
+    assert_eq!(text.lines().count(), 2, "{text}");
+    // the rest break (30 s): Enter continues; trial 2 given up with G before any motion
+    client.type_keys(window, &[XK_RETURN], Duration::from_millis(500));
+    client.type_keys(window, &[XK_G], Duration::from_millis(800));
+    client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let report = json(&stdout);
+    let study = &report["session"]["study"];
+    assert_eq!(study["phase"], "done", "{report}");
+    assert_eq!(study["trials_done"], 2, "{report}");
+    assert_eq!(study["trials"], 2, "{report}");
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 3, "{text}");
+    let header: Vec<&str> = lines[0].split(',').collect();
+    let col = |line: &str, name: &str| -> String {
+        let i = header.iter().position(|h| *h == name).unwrap();
+        line.split(',').nth(i).unwrap().to_string()
+    };
+    for (k, line) in lines[1..].iter().enumerate() {
+        assert_eq!(col(line, "operator_kind"), "human", "{text}");
+        assert_eq!(col(line, "operator"), "P1");
+        assert_eq!(col(line, "interface"), "keys");
+        assert_eq!(col(line, "task"), "lift");
+        assert_eq!(col(line, "outcome"), "give-up");
+        assert_eq!(col(line, "trial"), (k + 1).to_string());
+    }
+    // trial 1 ran its 20 control steps (1 s at 20 Hz) from the first motion and is kept
+    // under /rejected with its row; trial 2 never moved
+    assert_eq!(col(lines[1], "control_steps"), "20", "{text}");
+    assert_eq!(
+        col(lines[1], "demonstration"),
+        "demos_lift.hdf5:/rejected/attempt_0"
+    );
+    assert_eq!(col(lines[2], "control_steps"), "0", "{text}");
+    // and the report works on the output
+    let (code, stdout, stderr) = ds4d(&["study", "report", "out"], None, &dir);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    assert!(stdout.contains("2 trials"), "{stdout}");
+    assert!(dir.join("out/report.md").is_file());
+    let _ = std::fs::remove_dir_all(&dir);
+}
