@@ -650,6 +650,60 @@ mod tests {
     }
 
     #[test]
+    fn a_study_shows_the_trial_and_the_rest_countdown_and_takes_its_keys() {
+        let ctx = egui::Context::default();
+        let view = OperatorView {
+            study: Some(crate::ui::StudyView {
+                study: "tiny".into(),
+                trial_line: "trial 2 of 6: interface keys, task lift, trial 2".into(),
+                phase: "rest".into(),
+                instruction: "rest break: press Enter to continue".into(),
+                rest_remaining_s: Some(41.3),
+                trials_done: 1,
+                trials: 6,
+            }),
+            recording: RecordingState::Off,
+            ..view()
+        };
+        frame(&ctx, &view, Vec::new());
+        let (commands, texts) = frame(&ctx, &view, Vec::new());
+        assert!(commands.is_empty(), "{commands:?}");
+        for expected in [
+            "study tiny",
+            "trial 2 of 6: interface keys, task lift, trial 2",
+            "REST 00:42.0",
+            "rest break: press Enter to continue",
+            "1 of 6 trials done",
+            "give up",
+        ] {
+            shows(&texts, expected);
+        }
+        // the study owns task, input, dataset and recording: Enter continues, G gives up
+        let (commands, _) = frame(
+            &ctx,
+            &view,
+            vec![
+                key(Key::Enter),
+                key(Key::G),
+                key(Key::T),
+                key(Key::I),
+                key(Key::N),
+                key(Key::Backspace),
+                key(Key::D),
+                key(Key::Escape),
+            ],
+        );
+        assert_eq!(
+            commands,
+            [
+                UiCommand::Quit,
+                UiCommand::StudyContinue,
+                UiCommand::StudyGiveUp
+            ]
+        );
+    }
+
+    #[test]
     fn times_read_as_minutes_and_seconds() {
         assert_eq!(format_time(0.0), "00:00.0");
         assert_eq!(format_time(83.3), "01:23.3");
