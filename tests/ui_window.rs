@@ -493,6 +493,26 @@ name = "lift"
         "demos_lift.hdf5:/rejected/attempt_0"
     );
     assert_eq!(col(lines[2], "control_steps"), "0", "{text}");
+    // h5py: the attempt carries its trial's row, as `study simulate` stores it
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let script = r#"
+import h5py, json, sys
+g = h5py.File(sys.argv[1], "r")["rejected/attempt_0"]
+row = json.loads(g.attrs["study_trial_json"])
+print(json.dumps({"kind": row["operator_kind"], "trial": row["trial"],
+    "steps": int(g.attrs["num_samples"]), "active": float(g.attrs["study_active_time_s"])}))
+"#;
+    let result = Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .arg(dir.join("out/demos_lift.hdf5"))
+        .output()
+        .expect("the .venv python with h5py (scripts/install-deps.sh)");
+    let stored = json(&String::from_utf8_lossy(&result.stdout));
+    assert_eq!(stored["kind"], "human", "{stored}");
+    assert_eq!(stored["trial"], 1, "{stored}");
+    assert_eq!(stored["steps"], 20, "{stored}");
+    assert_eq!(stored["active"], 1.0, "{stored}");
     // and the report works on the output
     let (code, stdout, stderr) = ds4d(&["study", "report", "out"], None, &dir);
     assert_eq!(code, 0, "{stdout}{stderr}");
