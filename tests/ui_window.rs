@@ -396,6 +396,32 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
     let (code, _, stderr) = ds4d(&["gui", "--scale", "0"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("--scale"), "{stderr}");
+    // a study needs its operator id, and the window runs keyboard and spacemouse interfaces
+    std::fs::write(
+        dir.join("m.toml"),
+        "[study]\nname = \"m\"\ntrials_per_cell = 1\n[[operators]]\nid = \"P1\"\n\
+         [[interfaces]]\nid = \"m\"\nkind = \"mtm\"\n[[tasks]]\nname = \"lift\"\n",
+    )
+    .unwrap();
+    for (args, expected) in [
+        (
+            &["gui", "--study", "m.toml"][..],
+            "--study needs --operator",
+        ),
+        (
+            &["gui", "--study", "m.toml", "--operator", "P9"][..],
+            "no operator 'P9' (it has P1)",
+        ),
+        (
+            &["gui", "--study", "m.toml", "--operator", "P1"][..],
+            "interfaces[0]: the operator window runs keyboard and spacemouse",
+        ),
+    ] {
+        let (code, _, stderr) = ds4d(args, None, &dir);
+        assert_eq!(code, 2, "{stderr}");
+        assert!(stderr.contains(expected), "{stderr}");
+    }
+    assert!(!dir.join("runs").exists(), "a refused study writes nothing");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
