@@ -38,7 +38,8 @@ pub struct GuiArgs {
     #[arg(long)]
     out: Option<PathBuf>,
     /// Walk --operator through their trials of this study file (seeded order, rest breaks);
-    /// each trial's metrics go to OUT/trials.csv (operator_kind human).
+    /// each trial's metrics go to OUT/trials.csv (operator_kind human). The trials then choose
+    /// the task, input, layout seed and sensitivities (--task, --input, --seed are not used).
     #[arg(long)]
     study: Option<PathBuf>,
     /// lambda, the MTM motion scale (overrides mapping.scale).
