@@ -360,7 +360,7 @@ pub fn headless(
             let state = report.teleop.map(|o| o.state.reason()).unwrap_or("-");
             println!(
                 "{:5.1}s | {} | {:.0} Hz | latency newest p99 {:.2} ms | received {}, applied {}, \
-                 rejected {}, lost {} | tracking median {:.1} mm | {}",
+                 rejected {}, lost {} | tracking median {} | {}",
                 started.elapsed().as_secs_f64(),
                 state,
                 s.link.as_ref().map_or(0.0, |l| l.message_rate_hz),
@@ -369,7 +369,11 @@ pub fn headless(
                 s.samples.applied,
                 s.samples.rejected,
                 s.samples.lost_in_queue,
-                s.tracking.position_error_m.median * 1e3,
+                if s.tracking.following_steps == 0 {
+                    "- (not following)".to_string()
+                } else {
+                    format!("{:.1} mm", s.tracking.position_error_m.median * 1e3)
+                },
                 report.realtime.describe(),
             );
         }
@@ -412,15 +416,22 @@ pub fn headless(
         c.rejected_jump,
         s.samples.lost_in_queue
     );
-    println!(
-        "  tracking          {} control steps following: position error median {:.2} mm, max \
-         {:.2} mm; orientation median {:.2} deg, max {:.2} deg",
-        s.tracking.following_steps,
-        s.tracking.position_error_m.median * 1e3,
-        s.tracking.position_error_m.max * 1e3,
-        s.tracking.rotation_error_rad.median.to_degrees(),
-        s.tracking.rotation_error_rad.max.to_degrees(),
-    );
+    if s.tracking.following_steps == 0 {
+        println!(
+            "  tracking          never following (the robot was still aligning its gripper to \
+             the master, or the master was clutched, absent or stale)"
+        );
+    } else {
+        println!(
+            "  tracking          {} control steps following: position error median {:.2} mm, \
+             max {:.2} mm; orientation median {:.2} deg, max {:.2} deg",
+            s.tracking.following_steps,
+            s.tracking.position_error_m.median * 1e3,
+            s.tracking.position_error_m.max * 1e3,
+            s.tracking.rotation_error_rad.median.to_degrees(),
+            s.tracking.rotation_error_rad.max.to_degrees(),
+        );
+    }
     println!(
         "  real time         sim {:.3} s of {:.3} s clock; {}; {} substeps late, {} given up",
         s.realtime.sim_time_secs,

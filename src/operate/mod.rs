@@ -38,6 +38,9 @@ pub use stats::{LatencyHistogram, Percentiles};
 /// One physics substep (robosuite's timestep).
 pub const SUBSTEP: Duration = Duration::from_millis(2);
 
+/// A one-second window keeps up while at most 1 in this many of its substeps ran late.
+const MAX_LATE_FRACTION_INVERSE: u64 = 20;
+
 #[derive(Debug, thiserror::Error)]
 pub enum OperateError {
     #[error("{0}")]
@@ -134,7 +137,9 @@ pub struct RealTime {
     pub max_lateness_secs: f64,
     /// Sim time / clock time over the last full second (1.0: real time).
     pub realtime_factor: f64,
-    /// No substep given up and none late in the last full second.
+    /// In the last full second no substep was given up and at most 5 % of the substeps ran
+    /// late (an occasional scheduler hiccup of a few ms is counted in `late_substeps` and
+    /// `max_lateness_secs`, not called falling behind).
     pub keeping_up: bool,
 }
 
@@ -280,6 +285,8 @@ pub struct Session {
     realtime: RealTime,
     window_start: Option<(Instant, u64)>,
     window_bad: bool,
+    /// Substeps that ran late in the current one-second window.
+    window_late_substeps: u64,
     samples_applied: u64,
     samples_superseded: u64,
     newest_latency: LatencyHistogram,
@@ -368,6 +375,7 @@ impl Session {
             },
             window_start: None,
             window_bad: false,
+            window_late_substeps: 0,
             samples_applied: 0,
             samples_superseded: 0,
             newest_latency: LatencyHistogram::new(),
@@ -513,8 +521,10 @@ impl Session {
         if window >= 1.0 {
             let ran = self.substeps_total - window_substeps;
             self.realtime.realtime_factor = ran as f64 * SUBSTEP.as_secs_f64() / window;
-            self.realtime.keeping_up = !self.window_bad;
+            self.realtime.keeping_up =
+                !self.window_bad && self.window_late_substeps * MAX_LATE_FRACTION_INVERSE <= ran;
             self.window_bad = false;
+            self.window_late_substeps = 0;
             self.window_start = Some((now, self.substeps_total));
         }
         if let OperatorInput::Master(teleop) = &self.input
@@ -581,7 +591,7 @@ impl Session {
                 let late_secs = late.as_secs_f64();
                 if late > SUBSTEP {
                     self.realtime.late_substeps += 1;
-                    self.window_bad = true;
+                    self.window_late_substeps += 1;
                 }
                 if late_secs > self.realtime.max_lateness_secs {
                     self.realtime.max_lateness_secs = late_secs;
@@ -607,7 +617,7 @@ impl Session {
             let late = Instant::now().saturating_duration_since(due);
             if late > SUBSTEP {
                 self.realtime.late_substeps += 1;
-                self.window_bad = true;
+                self.window_late_substeps += 1;
             }
             self.realtime.max_lateness_secs =
                 self.realtime.max_lateness_secs.max(late.as_secs_f64());
