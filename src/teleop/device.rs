@@ -23,6 +23,23 @@ pub enum DeviceError {
     NoForceFeedback,
 }
 
+/// Refuses a force-feedback wrench with a NaN or infinite component, before any backend sends
+/// it to a master.
+pub(crate) fn check_wrench_finite(
+    force_n: &Vector3<f64>,
+    torque_nm: &Vector3<f64>,
+) -> Result<(), DeviceError> {
+    if force_n
+        .iter()
+        .chain(torque_nm.iter())
+        .all(|v| v.is_finite())
+    {
+        Ok(())
+    } else {
+        Err(DeviceError::Backend("non-finite wrench".into()))
+    }
+}
+
 /// A master input. Its thread (named `teleop-<backend>`) validates each raw sample into the
 /// shared `InputLink`; dropping the device stops the thread.
 pub trait MasterDevice: Send {

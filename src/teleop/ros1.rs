@@ -150,13 +150,7 @@ impl MasterDevice for Ros1Master {
         force_n: Vector3<f64>,
         torque_nm: Vector3<f64>,
     ) -> Result<(), DeviceError> {
-        if !(force_n
-            .iter()
-            .chain(torque_nm.iter())
-            .all(|v| v.is_finite()))
-        {
-            return Err(DeviceError::Backend("non-finite wrench".into()));
-        }
+        super::device::check_wrench_finite(&force_n, &torque_nm)?;
         self.wrench
             .try_send((force_n, torque_nm))
             .map_err(|e| DeviceError::Backend(format!("wrench not sent: {e}")))

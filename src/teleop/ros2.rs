@@ -448,13 +448,7 @@ impl MasterDevice for Ros2Master {
         force_n: Vector3<f64>,
         torque_nm: Vector3<f64>,
     ) -> Result<(), DeviceError> {
-        if !(force_n
-            .iter()
-            .chain(torque_nm.iter())
-            .all(|v| v.is_finite()))
-        {
-            return Err(DeviceError::Backend("non-finite wrench".into()));
-        }
+        super::device::check_wrench_finite(&force_n, &torque_nm)?;
         let v = |v: Vector3<f64>| msgs::Point {
             x: v.x,
             y: v.y,

@@ -254,6 +254,7 @@ impl MasterDevice for UdpMaster {
             .ok()
             .and_then(|p| *p)
             .ok_or_else(|| DeviceError::Backend("no streamer has sent to us yet".into()))?;
+        super::device::check_wrench_finite(&force_n, &torque_nm)?;
         let values = [
             force_n.x,
             force_n.y,
@@ -262,9 +263,6 @@ impl MasterDevice for UdpMaster {
             torque_nm.y,
             torque_nm.z,
         ];
-        if !values.iter().all(|v| v.is_finite()) {
-            return Err(DeviceError::Backend("non-finite wrench".into()));
-        }
         let message = serde_json::json!({ "body/servo_cf": { "Force": values } });
         self.socket.send_to(message.to_string().as_bytes(), peer)?;
         Ok(())
