@@ -21,27 +21,46 @@ struct VirtualDisplay {
 }
 
 impl VirtualDisplay {
-    fn start(offset: u32) -> VirtualDisplay {
-        let number = 90 + (std::process::id() % 400) * 2 + offset;
-        let server = Command::new("Xvfb")
+    /// Starts Xvfb on a display number it picks itself (`-displayfd`): Xvfb writes the number
+    /// to the pipe only once it accepts connections, so parallel tests and other X servers on
+    /// the machine never collide and nothing connects before the server is ready.
+    fn start() -> VirtualDisplay {
+        use std::io::BufRead;
+        let mut server = Command::new("Xvfb")
             .args([
-                format!(":{number}").as_str(),
+                "-displayfd",
+                "1",
                 "-screen",
                 "0",
                 "1280x800x24",
                 "-nolisten",
                 "tcp",
             ])
-            .stdout(Stdio::null())
+            .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
             .expect("Xvfb runs (scripts/install-deps.sh installs the xvfb package)");
-        let socket = format!("/tmp/.X11-unix/X{number}");
-        let deadline = Instant::now() + Duration::from_secs(10);
-        while !Path::new(&socket).exists() {
-            assert!(Instant::now() < deadline, "Xvfb :{number} did not start");
-            std::thread::sleep(Duration::from_millis(50));
-        }
+        let stdout = server.stdout.take().expect("Xvfb stdout is piped");
+        let (sender, receiver) = std::sync::mpsc::channel();
+        std::thread::spawn(move || {
+            let mut reader = std::io::BufReader::new(stdout);
+            let mut line = String::new();
+            let _ = reader.read_line(&mut line);
+            let _ = sender.send(line);
+            // Keep the pipe open (and drained) for as long as the server lives.
+            let _ = std::io::copy(&mut reader, &mut std::io::sink());
+        });
+        let line = match receiver.recv_timeout(Duration::from_secs(20)) {
+            Ok(line) => line,
+            Err(_) => {
+                let _ = server.kill();
+                panic!("Xvfb did not report a display within 20 s");
+            }
+        };
+        let number: u32 = line
+            .trim()
+            .parse()
+            .unwrap_or_else(|_| panic!("Xvfb -displayfd wrote {line:?}, not a display number"));
         VirtualDisplay {
             server,
             display: format!(":{number}"),
@@ -265,7 +284,7 @@ fn json(stdout: &str) -> serde_json::Value {
 
 #[test]
 fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits() {
-    let x = VirtualDisplay::start(0);
+    let x = VirtualDisplay::start();
     let dir = scratch_dir("alone");
     let child = ds4d_command(&[], Some(&x.display), &dir)
         .stdout(Stdio::piped())
@@ -301,7 +320,7 @@ fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits
 
 #[test]
 fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
-    let x = VirtualDisplay::start(1);
+    let x = VirtualDisplay::start();
     let dir = scratch_dir("stack");
     let child = ds4d_command(
         &[
@@ -429,7 +448,7 @@ const XK_G: u32 = 0x0067;
 
 #[test]
 fn gui_walks_a_person_through_a_study_with_rests_and_writes_human_rows() {
-    let x = VirtualDisplay::start(2);
+    let x = VirtualDisplay::start();
     let dir = scratch_dir("study");
     // 1 operator, the keyboard, lift, 2 trials; a 1 s give-up and a rest before trial 2
     std::fs::write(
