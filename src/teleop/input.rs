@@ -2,6 +2,7 @@
 //! validated (finite, orthonormal, stamped, no jump) and the newest accepted one lands in a
 //! one-sample slot with counters, so the consumer always reads the latest state and nothing queues.
 
+use std::collections::VecDeque;
 use std::io::Write;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -257,6 +258,22 @@ struct LinkState {
     recorder: Option<Recorder>,
     oldest_unapplied: Option<Instant>,
     receipt_log: Option<Vec<(u64, Instant)>>,
+    trace: Option<InputTrace>,
+}
+
+/// One accepted master input (pose, gripper or pedal) and when the device thread got it.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TracedInput {
+    pub received_at: Instant,
+    pub input: RawInput,
+}
+
+/// The accepted inputs since the consumer last took them (bounded: a consumer that stops
+/// taking them loses the oldest, counted, never the link's memory).
+struct InputTrace {
+    inputs: VecDeque<TracedInput>,
+    capacity: usize,
+    dropped: u64,
 }
 
 /// Writes raw input as JSON lines, `{"t_secs": <since the first>, "input": <RawInput>}`.
@@ -318,6 +335,8 @@ pub struct InputLink {
     state: Mutex<LinkState>,
     connected: AtomicBool,
     lost_in_queue: AtomicU64,
+    /// The mapping has read the link (`take_for_step`) at least once.
+    consumer_started: AtomicBool,
 }
 
 impl std::fmt::Debug for InputLink {
@@ -354,9 +373,11 @@ impl InputLink {
                 recorder: None,
                 oldest_unapplied: None,
                 receipt_log: None,
+                trace: None,
             }),
             connected: AtomicBool::new(false),
             lost_in_queue: AtomicU64::new(0),
+            consumer_started: AtomicBool::new(false),
         })
     }
 
@@ -412,6 +433,7 @@ impl InputLink {
         if let Some(recorder) = state.recorder.as_mut() {
             recorder.write(&input, received_at);
         }
+        let traced = state.trace.is_some().then(|| input.clone());
         let result = match input {
             RawInput::Pose {
                 rotation_rows,
@@ -451,6 +473,13 @@ impl InputLink {
                 Ok(())
             }
         };
+        if let (Ok(()), Some(input), Some(trace)) = (&result, traced, state.trace.as_mut()) {
+            if trace.inputs.len() >= trace.capacity {
+                trace.inputs.pop_front();
+                trace.dropped += 1;
+            }
+            trace.inputs.push_back(TracedInput { received_at, input });
+        }
         if let Err(why) = result {
             let c = &mut state.snapshot.counters;
             match why {
@@ -589,15 +618,45 @@ impl InputLink {
             .unwrap_or_default()
     }
 
+    /// From now on keep every accepted input (pose, gripper, pedal) with its receive time, up
+    /// to `capacity` between two `take_trace` calls, for recording the master's own stream
+    /// (a study's master path and clutch count, a demonstration's `input_stream`). None stops.
+    pub fn set_trace(&self, capacity: Option<usize>) {
+        self.lock().trace = capacity.map(|capacity| InputTrace {
+            inputs: VecDeque::with_capacity(capacity.min(4096)),
+            capacity: capacity.max(1),
+            dropped: 0,
+        });
+    }
+
+    /// The accepted inputs since the last call, oldest first, and how many older ones were
+    /// dropped because the trace was full (empty when no trace is kept).
+    pub fn take_trace(&self) -> (Vec<TracedInput>, u64) {
+        let mut state = self.lock();
+        match state.trace.as_mut() {
+            Some(trace) => (
+                trace.inputs.drain(..).collect(),
+                std::mem::take(&mut trace.dropped),
+            ),
+            None => (Vec::new(), 0),
+        }
+    }
+
     /// The newest state for one control step: like `snapshot`, plus the receive time of the
     /// oldest pose that arrived since the previous step (then forgotten).
     pub fn take_for_step(&self) -> MasterSnapshot {
+        self.consumer_started.store(true, Ordering::Release);
         let mut state = self.lock();
         let mut snapshot = state.snapshot;
         snapshot.oldest_unapplied_received_at = state.oldest_unapplied.take();
         drop(state);
         snapshot.counters.lost_in_queue = self.lost_in_queue.load(Ordering::Relaxed);
         snapshot
+    }
+
+    /// Whether the mapping has started reading the link (its first `take_for_step`).
+    pub fn consumer_started(&self) -> bool {
+        self.consumer_started.load(Ordering::Acquire)
     }
 
     pub fn counters(&self) -> InputCounters {
@@ -640,6 +699,53 @@ mod tests {
             &Se3::new(rpy_to_matrix(0.1, 0.2, 0.3), Vector3::new(x, 0.0, 0.0)),
             stamp,
         )
+    }
+
+    #[test]
+    fn the_trace_keeps_accepted_inputs_in_order_bounded_and_only_while_on() {
+        let link = InputLink::new(InputLimits::default());
+        let t0 = Instant::now();
+        let ms = |k: u64| t0 + Duration::from_millis(k);
+        link.push(pose(0.10, 1.0), ms(0)).unwrap();
+        assert_eq!(link.take_trace(), (Vec::new(), 0), "no trace until asked");
+        link.set_trace(Some(3));
+        link.push(pose(0.101, 1.0), ms(1)).unwrap();
+        let gripper = RawInput::Gripper {
+            angle_rad: 0.5,
+            stamp_secs: 1.0,
+        };
+        link.push(gripper.clone(), ms(2)).unwrap();
+        // rejected inputs are not traced
+        assert!(link.push(pose(0.10, 0.0), ms(3)).is_err());
+        let clutch = RawInput::Pedal {
+            pedal: Pedal::Clutch,
+            pressed: true,
+        };
+        link.push(clutch.clone(), ms(4)).unwrap();
+        let (trace, dropped) = link.take_trace();
+        assert_eq!(dropped, 0);
+        let got: Vec<(Instant, &RawInput)> =
+            trace.iter().map(|t| (t.received_at, &t.input)).collect();
+        assert_eq!(
+            got,
+            vec![
+                (ms(1), &pose(0.101, 1.0)),
+                (ms(2), &gripper),
+                (ms(4), &clutch)
+            ]
+        );
+        assert_eq!(link.take_trace(), (Vec::new(), 0), "taken once");
+        // full: the oldest go, counted
+        for k in 0..5 {
+            link.push(pose(0.10 + 0.001 * k as f64, 1.0), ms(10 + k))
+                .unwrap();
+        }
+        let (trace, dropped) = link.take_trace();
+        assert_eq!((trace.len(), dropped), (3, 2));
+        assert_eq!(trace[0].received_at, ms(12));
+        link.set_trace(None);
+        link.push(pose(0.10, 1.0), ms(20)).unwrap();
+        assert_eq!(link.take_trace(), (Vec::new(), 0));
     }
 
     #[test]

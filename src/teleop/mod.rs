@@ -29,6 +29,7 @@ pub use config::{
 pub use device::{DeviceError, MasterDevice, open_device};
 pub use input::{
     InputCounters, InputLink, LinkStatus, MasterSnapshot, Pedal, RawInput, Recorder, Rejection,
+    TracedInput,
 };
 pub use mapping::{MappingCounters, TeleopMapping, TeleopOutput, TeleopState};
 pub use session::Teleop;

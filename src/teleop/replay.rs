@@ -45,7 +45,8 @@ pub fn read_recording(path: &Path) -> Result<Vec<RecordLine>, DeviceError> {
     Ok(lines)
 }
 
-/// Plays a recording once, from when it is opened.
+/// Plays a recording once, from the session's first read of the link (a session that takes a
+/// while to start, like the operator window opening its renderer, misses nothing).
 pub struct ReplayMaster {
     link: Arc<InputLink>,
     stop: Arc<AtomicBool>,
@@ -72,8 +73,9 @@ impl ReplayMaster {
         Self::play(records, link)
     }
 
-    /// Plays `records` (sorted by time) on a thread named `teleop-replay`; each event is pushed
-    /// with the receive time it is actually delivered at.
+    /// Plays `records` (sorted by time) on a thread named `teleop-replay`, from the link's
+    /// first `take_for_step`; each event is pushed with the receive time it is actually
+    /// delivered at.
     pub fn play(records: Vec<RecordLine>, link: Arc<InputLink>) -> Result<Self, DeviceError> {
         let stop = Arc::new(AtomicBool::new(false));
         let finished = Arc::new(AtomicBool::new(false));
@@ -83,6 +85,12 @@ impl ReplayMaster {
                 let (link, stop, finished) = (link.clone(), stop.clone(), finished.clone());
                 move || {
                     link.set_connected(true);
+                    while !link.consumer_started() {
+                        if stop.load(Ordering::Relaxed) {
+                            return;
+                        }
+                        std::thread::sleep(Duration::from_micros(200));
+                    }
                     let start = Instant::now();
                     for record in records {
                         let offset =
