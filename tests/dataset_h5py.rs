@@ -390,6 +390,63 @@ fn record_with_images_and_render_from_states_give_the_same_pixels() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A master's recording starts when the caller says its samples moved, not when the robot's
+/// action does (the goal turns while the gripper aligns to the master): moving actions alone
+/// leave it armed; the step reported with `input_moved` is step 0.
+#[test]
+fn recorder_armed_on_input_motion_starts_at_the_step_the_caller_reports() {
+    let _serial = one_at_a_time();
+    use ds4d::demo::{Recorder, RecorderConfig, StepEvent};
+    use ds4d::env::{Action, Env, EnvConfig};
+    use ds4d::record::WriterOptions;
+
+    let dir = scratch_dir("recorder-input-motion");
+    let path = dir.join("master.hdf5");
+    let spec = ds4d::tasks::load_builtin("lift").unwrap();
+    let config = EnvConfig::default();
+    let mut env = Env::new(spec.clone(), config.clone(), 0).unwrap();
+    let args = ds4d::demo::env_args(&spec, &config, &[], (84, 84));
+    let recorder_config = RecorderConfig::for_env(&env, "bob", "mtm-replay");
+    let mut recorder = Recorder::new(
+        &path,
+        &args,
+        WriterOptions::default(),
+        recorder_config,
+        None,
+    )
+    .unwrap();
+    recorder.arm_on_input_motion().unwrap();
+    let turning = [0.0, 0.0, 0.0, 0.0, 0.0, 0.3, -1.0];
+    let mut events = Vec::new();
+    for k in 0..6 {
+        recorder.observe_before(&env).unwrap();
+        let info = env.step(&Action::Delta(turning)).unwrap();
+        if k >= 3 {
+            recorder.input_moved();
+        }
+        events.push(
+            recorder
+                .record_step(&env, turning, env.last_action_abs(), &info, 0.05 * k as f64)
+                .unwrap(),
+        );
+    }
+    assert!(
+        events[..3].iter().all(|e| *e == StepEvent::NotRecording),
+        "{events:?}"
+    );
+    for (k, event) in events[3..].iter().enumerate() {
+        match event {
+            StepEvent::Recorded { step, .. } => assert_eq!(*step, k),
+            other => panic!("step {k}: {other:?}"),
+        }
+    }
+    recorder.discard("done").unwrap();
+    let (reports, _) = recorder.finish().unwrap();
+    assert_eq!(reports.len(), 1);
+    assert_eq!(reports[0].steps, 3);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// The operator lifecycle through `demo::Recorder`, driven one control step at a time as the
 /// GUI and teleop session drive it: armed recording starts at the first motion, a late step
 /// (the loop fell behind 20 Hz) is counted and flagged, discard and redo keep the attempts under

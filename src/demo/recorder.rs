@@ -40,6 +40,10 @@ pub enum StartMode {
     /// Recording begins with the first step whose action moves: a position or rotation
     /// component of the normalised delta above `threshold`, or the gripper commanded closed.
     FirstMotion { threshold: f64 },
+    /// Recording begins with the first step the caller says the input moved in
+    /// (`input_moved`): an absolute master, whose own samples show motion before the robot's
+    /// goal does (the goal also turns while the gripper aligns).
+    FirstInputMotion,
 }
 
 /// What a `Recorder` stamps on its episodes and how it decides they end.
@@ -208,6 +212,8 @@ pub struct Recorder {
     after: Option<After>,
     /// Input rows (absolute times) since the last step while armed or before the first step.
     pending_rows: Vec<f64>,
+    /// `StartMode::FirstInputMotion`: the caller saw the input move in the step now ending.
+    input_moved: bool,
     jobs: Option<SyncSender<Job>>,
     reports: Receiver<WriteReport>,
     thread: Option<JoinHandle<()>>,
@@ -307,6 +313,7 @@ impl Recorder {
             before: None,
             after: None,
             pending_rows: Vec::new(),
+            input_moved: false,
             jobs: Some(jobs),
             reports,
             thread: Some(thread),
@@ -373,6 +380,18 @@ impl Recorder {
         self.begin(StartMode::FirstMotion { threshold })
     }
 
+    /// Like `arm`, but recording begins at the first step the caller reports with
+    /// `input_moved` (before that step's `record_step`).
+    pub fn arm_on_input_motion(&mut self) -> Result<(), RecorderError> {
+        self.begin(StartMode::FirstInputMotion)
+    }
+
+    /// The input moved during the step now ending (for `StartMode::FirstInputMotion`; the
+    /// next `record_step` reads and clears it).
+    pub fn input_moved(&mut self) {
+        self.input_moved = true;
+    }
+
     /// While on, an episode that ends (success, failure or discard) is held instead of being
     /// written, until `release_held` completes its metadata (e.g. a study trial's metrics,
     /// known only once the last step is in). A held episode is never lost: the next `start`,
@@ -420,8 +439,9 @@ impl Recorder {
         self.mode = mode;
         self.state = match mode {
             StartMode::Immediate => RecorderState::Recording,
-            StartMode::FirstMotion { .. } => RecorderState::Armed,
+            StartMode::FirstMotion { .. } | StartMode::FirstInputMotion => RecorderState::Armed,
         };
+        self.input_moved = false;
         self.episode = None;
         self.start_wall_s = None;
         self.before = None;
@@ -542,12 +562,14 @@ impl Recorder {
         match self.state {
             RecorderState::Idle => return Ok(StepEvent::NotRecording),
             RecorderState::Armed => {
-                let threshold = match self.mode {
-                    StartMode::FirstMotion { threshold } => threshold,
-                    StartMode::Immediate => 0.0,
+                let moves = match self.mode {
+                    StartMode::FirstMotion { threshold } => {
+                        action_delta[..6].iter().any(|a| a.abs() > threshold)
+                            || action_delta[6] > 0.0
+                    }
+                    StartMode::FirstInputMotion => std::mem::take(&mut self.input_moved),
+                    StartMode::Immediate => true,
                 };
-                let moves =
-                    action_delta[..6].iter().any(|a| a.abs() > threshold) || action_delta[6] > 0.0;
                 if !moves || info.diverged {
                     self.before = None;
                     self.pending_rows.clear();

@@ -21,10 +21,10 @@ use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use super::config::{InterfaceEntry, InterfaceKind, PlannedTrial, Schedule, StudyConfig};
-use super::metrics::{InputRecord, TrialSeries};
+use super::metrics::TrialSeries;
 use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan};
 use super::table::{OperatorKind, TrialRow};
-use super::trial::{SeriesRecorder, trial_row};
+use super::trial::{MASTER_STREAM_COLUMNS, MasterStream, SeriesRecorder, trial_row};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
 use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
 use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
@@ -33,7 +33,7 @@ use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
 use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
 use crate::teleop::replay::RecordLine;
-use crate::teleop::{InputLink, MasterDevice, Pedal, RawInput, Teleop, TeleopConfig};
+use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -83,7 +83,10 @@ pub fn load_task(name: &str, study_dir: &Path) -> Result<TaskSpec, String> {
     ))
 }
 
-fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopConfig, String> {
+/// An mtm interface's teleoperation settings: its `teleop_config` file (relative to the study
+/// file) or the defaults, with its `scale`; a relative `backend.replay_file` is taken relative
+/// to the study file too.
+pub fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopConfig, String> {
     let mut config = match &interface.teleop_config {
         Some(file) => {
             TeleopConfig::from_toml_file(&study_dir.join(file)).map_err(|e| e.to_string())?
@@ -92,6 +95,14 @@ fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopC
     };
     if let Some(scale) = interface.scale {
         config.mapping.scale = scale;
+    }
+    if !config.backend.replay_file.is_empty()
+        && Path::new(&config.backend.replay_file).is_relative()
+    {
+        config.backend.replay_file = study_dir
+            .join(&config.backend.replay_file)
+            .display()
+            .to_string();
     }
     config.validate().map_err(|e| e.to_string())?;
     Ok(config)
@@ -185,29 +196,7 @@ pub struct TrialRun {
     pub regrasps: usize,
 }
 
-const MASTER_COLUMNS: [&str; 7] = [
-    "t_s",
-    "x_m",
-    "y_m",
-    "z_m",
-    "gripper_rad",
-    "clutch",
-    "present",
-];
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
-
-/// What the runner records of the master stream as it delivers it.
-#[derive(Default)]
-struct MasterLog {
-    t_s: Vec<f64>,
-    tip_m: Vec<[f64; 3]>,
-    angle_rad: Vec<f64>,
-    clutch_presses: Vec<f64>,
-    clutch: bool,
-    present: bool,
-    angle: f64,
-    last_tip: [f64; 3],
-}
 
 /// Runs one trial in an operator session on a virtual clock; returns the env for the next.
 pub fn run_trial(
@@ -293,7 +282,7 @@ pub fn run_trial(
         }
     };
     let columns: &[&str] = match interface.kind {
-        InterfaceKind::Mtm => &MASTER_COLUMNS,
+        InterfaceKind::Mtm => &MASTER_STREAM_COLUMNS,
         _ => &DELTA_COLUMNS,
     };
     let mut meta = EpisodeMeta::new(
@@ -312,10 +301,8 @@ pub fn run_trial(
     let clock_origin = Instant::now();
     let at = |t: f64| clock_origin + Duration::from_secs_f64(t.max(0.0));
     let mut series = SeriesRecorder::new(session.env(), targets);
-    let mut log = MasterLog {
-        angle: 1.0,
-        ..MasterLog::default()
-    };
+    // the simulated master starts open, pedals up
+    let mut master_stream = MasterStream::new([0.0; 3], 1.0, false, false);
     let mut input_lines = Vec::new();
     // what the operator does over (t0, t0 + period], having seen the scene at t0
     let gather = |operator: &mut Operator, env: &Env, plan: &mut TaskPlan, t0: f64| match operator {
@@ -341,7 +328,9 @@ pub fn run_trial(
                 Operator::Master { link, pending, .. } => {
                     let due = pending.partition_point(|(t, _)| *t <= now + 1e-9);
                     for (t, input) in pending.drain(..due) {
-                        log.note(t, &input, &mut episode);
+                        if let Some(row) = master_stream.note(t, &input) {
+                            let _ = episode.input_stream.push(&row);
+                        }
                         input_lines.push(RecordLine {
                             t_secs: t,
                             input: input.clone(),
@@ -433,12 +422,7 @@ pub fn run_trial(
         }
     }
     let series = series.finish(match interface.kind {
-        InterfaceKind::Mtm => Some(InputRecord::Master {
-            t_s: log.t_s,
-            tip_position_m: log.tip_m,
-            gripper_angle_rad: log.angle_rad,
-            clutch_press_t_s: log.clutch_presses,
-        }),
+        InterfaceKind::Mtm => Some(master_stream.into_record()),
         _ => None,
     });
     let (env, _) = session.into_parts();
@@ -451,41 +435,6 @@ pub fn run_trial(
         },
         env,
     ))
-}
-
-impl MasterLog {
-    /// Notes one master event as delivered (and adds the row to the episode's input stream).
-    fn note(&mut self, t: f64, input: &RawInput, episode: &mut Episode) {
-        match input {
-            RawInput::Pose { translation_m, .. } => {
-                self.t_s.push(t);
-                self.tip_m.push(*translation_m);
-                self.angle_rad.push(self.angle);
-                self.last_tip = *translation_m;
-            }
-            RawInput::Gripper { angle_rad, .. } => self.angle = *angle_rad,
-            RawInput::Pedal { pedal, pressed } => match pedal {
-                Pedal::Clutch => {
-                    if *pressed && !self.clutch {
-                        self.clutch_presses.push(t);
-                    }
-                    self.clutch = *pressed;
-                }
-                Pedal::OperatorPresent => self.present = *pressed,
-            },
-            RawInput::Delta { .. } => return,
-        }
-        let row = [
-            t,
-            self.last_tip[0],
-            self.last_tip[1],
-            self.last_tip[2],
-            self.angle,
-            f64::from(u8::from(self.clutch)),
-            f64::from(u8::from(self.present)),
-        ];
-        let _ = episode.input_stream.push(&row);
-    }
 }
 
 /// The result of a whole simulated study.
