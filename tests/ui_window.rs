@@ -14,6 +14,10 @@ use x11rb::connection::{Connection, RequestConnection};
 use x11rb::protocol::xproto::{self, ConnectionExt as _};
 use x11rb::xcb_ffi::XCBConnection;
 
+/// The tests that run the simulation in a window take turns: on a 2-core machine, several
+/// wall-paced simulations and software renderers at once would starve each other.
+static WINDOW_TESTS: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// An Xvfb server on a display of its own, killed on drop.
 struct VirtualDisplay {
     server: Child,
@@ -284,6 +288,7 @@ fn json(stdout: &str) -> serde_json::Value {
 
 #[test]
 fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits() {
+    let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let x = VirtualDisplay::start();
     let dir = scratch_dir("alone");
     let child = ds4d_command(&[], Some(&x.display), &dir)
@@ -320,6 +325,7 @@ fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits
 
 #[test]
 fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
+    let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let x = VirtualDisplay::start();
     let dir = scratch_dir("stack");
     let child = ds4d_command(
@@ -415,11 +421,17 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
     let (code, _, stderr) = ds4d(&["gui", "--scale", "0"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("--scale"), "{stderr}");
-    // a study needs its operator id, and the window runs keyboard and spacemouse interfaces
+    // a study needs its operator id, and an mtm interface's backend must be usable
     std::fs::write(
         dir.join("m.toml"),
         "[study]\nname = \"m\"\ntrials_per_cell = 1\n[[operators]]\nid = \"P1\"\n\
-         [[interfaces]]\nid = \"m\"\nkind = \"mtm\"\n[[tasks]]\nname = \"lift\"\n",
+         [[interfaces]]\nid = \"m\"\nkind = \"mtm\"\nteleop_config = \"r.toml\"\n\
+         [[tasks]]\nname = \"lift\"\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("r.toml"),
+        "[backend]\nkind = \"replay\"\nreplay_file = \"gone.jsonl\"\n",
     )
     .unwrap();
     for (args, expected) in [
@@ -433,7 +445,7 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
         ),
         (
             &["gui", "--study", "m.toml", "--operator", "P1"][..],
-            "interfaces[0]: the operator window runs keyboard and spacemouse",
+            "interfaces[0]: teleop_config: backend.replay_file",
         ),
     ] {
         let (code, _, stderr) = ds4d(args, None, &dir);
@@ -448,6 +460,7 @@ const XK_G: u32 = 0x0067;
 
 #[test]
 fn gui_walks_a_person_through_a_study_with_rests_and_writes_human_rows() {
+    let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let x = VirtualDisplay::start();
     let dir = scratch_dir("study");
     // 1 operator, the keyboard, lift, 2 trials; a 1 s give-up and a rest before trial 2
@@ -564,4 +577,176 @@ print(json.dumps({"kind": row["operator_kind"], "trial": row["trial"],
     assert!(stdout.contains("2 trials"), "{stdout}");
     assert!(dir.join("out/report.md").is_file());
     let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `ds4d study simulate` writes each trial's master stream in the replay format: played back
+/// through the window's replay backend, the same trial runs again in real time, from the
+/// operator window's study walk-through.
+#[test]
+fn gui_runs_an_mtm_study_trial_from_a_master_stream_to_held_success_with_master_metrics() {
+    let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
+    let x = VirtualDisplay::start();
+    let dir = scratch_dir("mtm-study");
+    let study = |teleop_config: &str| {
+        format!(
+            "[study]\nname = \"mtm-window\"\nseed = 7\ntrials_per_cell = 1\n\
+             give_up_after_secs = 20.0\n[[operators]]\nid = \"P1\"\n[[interfaces]]\n\
+             id = \"mtm\"\nkind = \"mtm\"\nmaster_rate_hz = 200.0\n{teleop_config}\n\
+             [[tasks]]\nname = \"lift\"\n"
+        )
+    };
+    std::fs::write(dir.join("sim.toml"), study("")).unwrap();
+    let (code, stdout, stderr) = ds4d(
+        &["study", "simulate", "--config", "sim.toml", "--out", "sim"],
+        None,
+        &dir,
+    );
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let simulated = read_rows(&dir.join("sim/trials.csv"));
+    assert_eq!(simulated.len(), 1);
+    let simulated = &simulated[0];
+    assert_eq!(simulated["outcome"], "success", "{simulated:?}");
+    // the window's study: the same trial (same seed, same layout), its master from the stream
+    std::fs::write(
+        dir.join("win.toml"),
+        study("teleop_config = \"replay.toml\""),
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("replay.toml"),
+        "[backend]\nkind = \"replay\"\nreplay_file = \"sim/inputs/0000_P1_mtm_lift_1.jsonl\"\n",
+    )
+    .unwrap();
+    let child = ds4d_command(
+        &[
+            "gui",
+            "--study",
+            "win.toml",
+            "--operator",
+            "P1",
+            "--out",
+            "out",
+            "--size",
+            "640x360",
+            "--no-images",
+            "--json",
+        ],
+        Some(&x.display),
+        &dir,
+    )
+    .stdout(Stdio::piped())
+    .stderr(Stdio::piped())
+    .spawn()
+    .expect("ds4d runs");
+    let client = XClient::connect(&x.display);
+    let (window, _, _) =
+        client.wait_for_window("ds4d: study mtm-window (P1)", Duration::from_secs(60));
+    let csv = dir.join("out/trials.csv");
+    let deadline = Instant::now() + Duration::from_secs(40);
+    while !csv.exists() && Instant::now() < deadline {
+        std::thread::sleep(Duration::from_millis(200));
+    }
+    client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let report = json(&stdout);
+    assert_eq!(report["session"]["study"]["phase"], "done", "{report}");
+    assert_eq!(report["session"]["study"]["successes"], 1, "{report}");
+    let rows = read_rows(&csv);
+    assert_eq!(rows.len(), 1, "{rows:?}");
+    let row = &rows[0];
+    let number = |row: &std::collections::HashMap<String, String>, key: &str| -> f64 {
+        row[key]
+            .parse()
+            .unwrap_or_else(|_| panic!("{key}: {row:?}"))
+    };
+    eprintln!(
+        "window: completion {} s, master path {} m, clutches {}; simulated: {} s, {} m, {}",
+        row["completion_time_s"],
+        row["master_path_m"],
+        row["clutch_count"],
+        simulated["completion_time_s"],
+        simulated["master_path_m"],
+        simulated["clutch_count"]
+    );
+    assert_eq!(row["operator_kind"], "human");
+    assert_eq!(row["interface_kind"], "mtm");
+    assert_eq!(row["outcome"], "success", "{row:?}");
+    assert_eq!(row["demonstration"], "demos_lift.hdf5:/data/demo_0");
+    // recording began by the master's first motion (at it, or, when the window's start-up
+    // stalled the first step, within that step), and the metrics come from its stream
+    assert!(
+        number(row, "first_motion_s") <= number(simulated, "first_motion_s") + 0.06,
+        "{row:?}"
+    );
+    assert_eq!(row["clutch_count"], simulated["clutch_count"], "{row:?}");
+    assert!(
+        number(row, "clutch_count") >= 1.0,
+        "the simulated operator clutches"
+    );
+    let completion = number(row, "completion_time_s");
+    let simulated_completion = number(simulated, "completion_time_s");
+    assert!(
+        (completion - simulated_completion).abs() < 0.6,
+        "{completion} s in the window, {simulated_completion} s simulated"
+    );
+    let path = number(row, "master_path_m");
+    let simulated_path = number(simulated, "master_path_m");
+    assert!(
+        (path - simulated_path).abs() < 0.15 * simulated_path,
+        "master path {path} m in the window, {simulated_path} m simulated"
+    );
+    // h5py: the demonstration holds the master's stream (every accepted sample, 200 Hz)
+    let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
+    let script = r#"
+import h5py, json, sys
+g = h5py.File(sys.argv[1], "r")["data/demo_0"]
+s = g["input_stream"]
+print(json.dumps({"columns": json.loads(s.attrs["columns"]), "rows": s.shape[0],
+    "clutch_max": float(s[:, 5].max()), "t_end": float(s[-1, 0]),
+    "steps": int(g.attrs["num_samples"])}))
+"#;
+    let result = Command::new(&python)
+        .arg("-c")
+        .arg(script)
+        .arg(dir.join("out/demos_lift.hdf5"))
+        .output()
+        .expect("the .venv python with h5py (scripts/install-deps.sh)");
+    let stored = json(&String::from_utf8_lossy(&result.stdout));
+    assert_eq!(
+        stored["columns"],
+        serde_json::json!([
+            "t_s",
+            "x_m",
+            "y_m",
+            "z_m",
+            "gripper_rad",
+            "clutch",
+            "present"
+        ])
+    );
+    let steps = stored["steps"].as_f64().unwrap();
+    let rows = stored["rows"].as_f64().unwrap();
+    // poses at 200 Hz over the demonstration's steps at 20 Hz (gripper and pedal rows too)
+    assert!(rows >= 10.0 * steps * 0.9, "{stored}");
+    assert_eq!(stored["clutch_max"], 1.0, "{stored}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The rows of a trials.csv as column -> value maps.
+fn read_rows(path: &Path) -> Vec<std::collections::HashMap<String, String>> {
+    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap_or_default().split(',').collect();
+    lines
+        .map(|line| {
+            header
+                .iter()
+                .zip(line.split(','))
+                .map(|(h, v)| (h.to_string(), v.to_string()))
+                .collect()
+        })
+        .collect()
 }

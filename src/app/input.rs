@@ -23,16 +23,20 @@ pub enum InputKind {
     Udp,
     Ros1,
     Ros2,
+    /// A recorded master stream (`backend.replay_file` of the teleop settings) played back at
+    /// its own timing.
+    Replay,
 }
 
 impl InputKind {
-    pub const ALL: [InputKind; 6] = [
+    pub const ALL: [InputKind; 7] = [
         InputKind::Keyboard,
         InputKind::SpaceMouse,
         InputKind::Gamepad,
         InputKind::Udp,
         InputKind::Ros1,
         InputKind::Ros2,
+        InputKind::Replay,
     ];
 
     pub fn name(self) -> &'static str {
@@ -43,6 +47,7 @@ impl InputKind {
             InputKind::Udp => "udp",
             InputKind::Ros1 => "ros1",
             InputKind::Ros2 => "ros2",
+            InputKind::Replay => "replay",
         }
     }
 
@@ -52,7 +57,10 @@ impl InputKind {
 
     /// An MTM backend (pose following with clutch and operator-present pedals).
     pub fn is_master(self) -> bool {
-        matches!(self, InputKind::Udp | InputKind::Ros1 | InputKind::Ros2)
+        matches!(
+            self,
+            InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 | InputKind::Replay
+        )
     }
 
     /// The dataset's `interface` name.
@@ -139,13 +147,21 @@ pub fn open_input(
         }
         InputKind::SpaceMouse => (OperatorInput::Delta(open_spacemouse(sensitivity)?), None),
         InputKind::Gamepad => (OperatorInput::Delta(open_gamepad(sensitivity)?), None),
-        InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 => {
+        InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 | InputKind::Replay => {
             let mut config = teleop.clone();
             config.backend.kind = match kind {
                 InputKind::Udp => BackendKind::Udp,
                 InputKind::Ros1 => BackendKind::Ros1,
-                _ => BackendKind::Ros2,
+                InputKind::Ros2 => BackendKind::Ros2,
+                _ => BackendKind::Replay,
             };
+            if config.backend.kind == BackendKind::Replay && config.backend.replay_file.is_empty() {
+                return Err(
+                    "replay: no stream file (set backend.replay_file in the teleop settings, \
+                     e.g. --set backend.replay_file=run.jsonl)"
+                        .into(),
+                );
+            }
             let teleop = Teleop::open(&config).map_err(|e| format!("{}: {e}", kind.name()))?;
             (OperatorInput::Master(teleop), None)
         }
@@ -274,4 +290,14 @@ fn open_gamepad(sensitivity: Sensitivity) -> Result<Box<dyn DeltaDevice + Send>,
 #[cfg(not(feature = "gamepad"))]
 fn open_gamepad(_: Sensitivity) -> Result<Box<dyn DeltaDevice + Send>, String> {
     Err("gamepad: not built in (cargo feature `gamepad`)".into())
+}
+
+/// The window's input for a master backend of the teleop settings.
+pub fn master_input_kind(backend: BackendKind) -> InputKind {
+    match backend {
+        BackendKind::Udp => InputKind::Udp,
+        BackendKind::Ros1 => InputKind::Ros1,
+        BackendKind::Ros2 => InputKind::Ros2,
+        BackendKind::Replay => InputKind::Replay,
+    }
 }

@@ -19,11 +19,14 @@ use crate::operate::{
 };
 use crate::record::dataset::WriterOptions;
 use crate::spatial::Se3;
+use crate::study::trial::{MASTER_STREAM_COLUMNS, MasterStream};
 use crate::study::walkthrough::{Phase, TrialEnd};
 use crate::tasks::{self, BodyId};
 use crate::teleop::delta::keyboard::Key;
 use crate::ui::{OperatorView, RealTime, RecordingState, UiCommand};
 
+/// Master samples kept between two control steps (50 ms; a 1 kHz master sends 50).
+const MASTER_TRACE_CAPACITY: usize = 8192;
 /// The window is sent a new picture of the session this often.
 const PUBLISH_PERIOD: Duration = Duration::from_millis(8);
 /// Image observations of recorded demonstrations (robomimic's two cameras).
@@ -78,10 +81,26 @@ pub(super) struct Runner {
     /// The study being walked through, if any.
     study: Option<StudyRun>,
     last_loop: Instant,
+    /// A master input's pedal and gripper state between its samples, for the rows of the
+    /// demonstration's `input_stream` (None for a delta device).
+    master_stream: Option<MasterStream>,
 }
 
 fn position(se3: &Se3) -> [f64; 3] {
     se3.translation.into()
+}
+
+/// A master stream starting from the link's newest state (the gripper open if none yet).
+fn master_stream_now(link: &crate::teleop::InputLink) -> MasterStream {
+    let snapshot = link.snapshot();
+    MasterStream::new(
+        snapshot
+            .pose
+            .map_or([0.0; 3], |p| position(&p.base_from_tip)),
+        snapshot.gripper.map_or(1.0, |g| g.angle_rad),
+        snapshot.clutch_pressed,
+        snapshot.operator_present,
+    )
 }
 
 impl Runner {
@@ -141,7 +160,9 @@ impl Runner {
             started: Instant::now(),
             study,
             last_loop: Instant::now(),
+            master_stream: None,
         };
+        runner.start_master_trace();
         if runner.study.is_some() {
             runner.study_setup();
         }
@@ -243,7 +264,64 @@ impl Runner {
         }
     }
 
+    /// A master input keeps a trace of its accepted samples, taken every control step.
+    fn start_master_trace(&mut self) {
+        self.master_stream = self.session().teleop().map(|teleop| {
+            let link = teleop.device().link();
+            link.set_trace(Some(MASTER_TRACE_CAPACITY));
+            master_stream_now(link)
+        });
+    }
+
+    /// Takes the master's samples of the step now ending: rows of the demonstration's
+    /// `input_stream` (receive times on the recorder's clock) and the study trial's stream;
+    /// before a master trial's first motion, tells the recorder when the master moved.
+    fn take_master_samples(&mut self) -> Result<(), String> {
+        let Some(stream) = self.master_stream.as_mut() else {
+            return Ok(());
+        };
+        let Some(teleop) = self.session.as_ref().and_then(|s| s.teleop()) else {
+            return Ok(());
+        };
+        let (samples, dropped) = teleop.device().link().take_trace();
+        if dropped > 0 {
+            self.status =
+                format!("{dropped} master samples were not recorded (the session stalled)");
+        }
+        let mut trial = self.study.as_mut().and_then(|s| s.master.as_mut());
+        for sample in &samples {
+            let wall_time_s = sample
+                .received_at
+                .saturating_duration_since(self.started)
+                .as_secs_f64();
+            if let Some(row) = stream.note(wall_time_s, &sample.input)
+                && let Some(recorder) = self.recorder.as_mut()
+            {
+                recorder
+                    .push_input(&row)
+                    .map_err(|e| format!("recorder: {e}"))?;
+            }
+            if let Some(trial) = trial.as_mut() {
+                let t_s = trial.trial_time_s(sample.received_at);
+                trial.stream.note(t_s, &sample.input);
+            }
+        }
+        // only the state is kept here; the rows went to the recorder
+        stream.restart();
+        if let (Some(study), Some(recorder)) = (self.study.as_ref(), self.recorder.as_mut())
+            && *study.walk.phase() == Phase::Ready
+            && study
+                .master
+                .as_ref()
+                .is_some_and(|m| m.stream.moved_since_restart())
+        {
+            recorder.input_moved();
+        }
+        Ok(())
+    }
+
     fn on_report(&mut self, report: &ControlStepReport) -> Result<(), String> {
+        self.take_master_samples()?;
         let now = Instant::now();
         self.control_steps += 1;
         self.last_control_step = Some(now);
@@ -410,6 +488,10 @@ impl Runner {
             RecorderConfig::for_env(env, &self.options.operator, &self.options.input.interface());
         if self.options.input.is_master() {
             config.motion_scale = Some(self.options.teleop.mapping.scale);
+            config.input_columns = MASTER_STREAM_COLUMNS
+                .iter()
+                .map(|c| c.to_string())
+                .collect();
         }
         let source: Option<Box<dyn crate::demo::ObservationSource>> = if self.options.images {
             let cams = crate::demo::cameras::EnvCameras::new(
@@ -452,6 +534,7 @@ impl Runner {
             Ok(session) => self.session = Some(session),
             Err(e) => return Err(format!("cannot restart the session: {e}")),
         }
+        self.start_master_trace();
         rebuilt.error.map_or(Ok(()), Err)
     }
 
@@ -551,6 +634,8 @@ impl Runner {
             return Ok(());
         }
         self.discard("the input changed");
+        // the dataset's interface and input-stream columns follow the input
+        self.close_recorder();
         let old_kind = self.options.input;
         self.rebuild(|runner, env, old| {
             // the old device goes first: a backend may hold a port the new one needs
@@ -766,11 +851,21 @@ impl Runner {
         let spec = crate::study::simulate::load_task(&planned.task, &study.options.study_dir)?;
         self.close_recorder();
         // the trial's device, opened afresh (its sensitivities may differ from the last)
-        let kind = app_study::input_kind(interface.kind)?;
+        let study_dir = self
+            .study
+            .as_ref()
+            .expect("study")
+            .options
+            .study_dir
+            .clone();
+        let (kind, teleop) = app_study::interface_input(&interface, &study_dir)?;
         self.options.sensitivity = crate::teleop::delta::Sensitivity {
             position: interface.position_sensitivity(),
             rotation: interface.rotation_sensitivity(),
         };
+        if let Some(teleop) = teleop {
+            self.options.teleop = teleop;
+        }
         self.open_input_kind(kind.name(), true)?;
         if self.options.input != kind {
             return Err(format!("the {} did not open", kind.name()));
@@ -791,14 +886,24 @@ impl Runner {
         self.open_recorder()?;
         let recorder = self.recorder.as_mut().expect("opened above");
         recorder.set_hold_ended(true);
-        // recording (and the trial) begins with the first step whose input moves
-        recorder
-            .arm(0.0)
-            .map_err(|e| format!("cannot start: {e}"))?;
+        // recording (and the trial) begins with the first step whose input moves: for a
+        // master, its own samples say so (its goal turns while the gripper aligns)
+        let armed = if kind.is_master() {
+            recorder.arm_on_input_motion()
+        } else {
+            recorder.arm(0.0)
+        };
+        armed.map_err(|e| format!("cannot start: {e}"))?;
         self.observed = false;
         let series = crate::study::trial::SeriesRecorder::new(self.env(), task_entry.targets());
+        let session = self.session();
+        let master = session.teleop().map(|teleop| app_study::TrialMasterStream {
+            origin: session.next_substep_due(),
+            stream: master_stream_now(teleop.device().link()),
+        });
         let study = self.study.as_mut().expect("study");
         study.series = Some(series);
+        study.master = master;
         let (k, n) = study.walk.position();
         self.status = app_study::trial_line(k, n, planned);
         Ok(())
@@ -817,6 +922,10 @@ impl Runner {
                 if let Some(series) = study.series.as_mut() {
                     let targets = series_targets(&study.options.config, study.walk.current());
                     *series = crate::study::trial::SeriesRecorder::new(env, targets);
+                }
+                if let Some(master) = study.master.as_mut() {
+                    master.origin = session.next_substep_due();
+                    master.stream.restart();
                 }
                 None
             }
@@ -865,10 +974,11 @@ impl Runner {
         let Some(planned) = study.walk.current().cloned() else {
             return;
         };
+        let master = study.master.take().map(|m| m.stream.into_record());
         let series = study
             .series
             .take()
-            .map(|s| s.finish(None))
+            .map(|s| s.finish(master))
             .unwrap_or_default();
         let metrics = series.metrics();
         let mut row = crate::study::trial::trial_row(

@@ -4,15 +4,19 @@
 //! `demo::Recorder`, gathers its series with `study::trial::SeriesRecorder`, and when it ends
 //! (success held, the give-up key, the study's time limit) writes its metrics (`study::metrics`)
 //! as a row of `DIR/trials.csv` (`operator_kind = human`) and stores the same row with the
-//! demonstration, as `ds4d study simulate` does.
+//! demonstration, as `ds4d study simulate` does. An mtm trial's master comes through the
+//! backend its teleop file names (udp, ros1, ros2, replay); its samples, taken from the input
+//! link's trace, start the trial and give the master's metrics.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use super::input::InputKind;
-use crate::study::config::{InterfaceKind, PlannedTrial, StudyConfig};
+use super::input::{InputKind, master_input_kind};
+use crate::study::config::{InterfaceEntry, InterfaceKind, PlannedTrial, StudyConfig};
 use crate::study::table::{OperatorKind, TrialRow, read_trials_csv, trials_csv};
-use crate::study::trial::SeriesRecorder;
+use crate::study::trial::{MasterStream, SeriesRecorder};
 use crate::study::walkthrough::{Phase, Walkthrough};
+use crate::teleop::{BackendKind, TeleopConfig};
 use crate::ui::StudyView;
 
 /// What a study session needs: the study file (parsed), where it lies (task and teleop files
@@ -38,18 +42,47 @@ pub struct StudySummary {
     pub trials_csv: String,
 }
 
-/// The input device of a study interface in the window. The absolute master (`mtm`) is not
-/// offered: its metrics need the master's own sample stream, which the window's session does
-/// not record yet.
-pub fn input_kind(kind: InterfaceKind) -> Result<InputKind, String> {
-    match kind {
-        InterfaceKind::Keyboard => Ok(InputKind::Keyboard),
-        InterfaceKind::Spacemouse => Ok(InputKind::SpaceMouse),
-        InterfaceKind::Mtm => Err(
-            "the operator window runs keyboard and spacemouse study interfaces; an mtm interface \
-             runs with `ds4d study simulate` only (its master stream is not recorded here)"
-                .into(),
-        ),
+/// The input device of a study interface in the window, and for an absolute master (`mtm`)
+/// its teleoperation settings: the interface's `teleop_config` file chooses the backend (udp,
+/// ros1, ros2, or replay of a recorded stream) and its connection, as `ds4d gui --config` would.
+pub fn interface_input(
+    interface: &InterfaceEntry,
+    study_dir: &Path,
+) -> Result<(InputKind, Option<TeleopConfig>), String> {
+    match interface.kind {
+        InterfaceKind::Keyboard => Ok((InputKind::Keyboard, None)),
+        InterfaceKind::Spacemouse => Ok((InputKind::SpaceMouse, None)),
+        InterfaceKind::Mtm => {
+            let config = crate::study::simulate::teleop_config(interface, study_dir)?;
+            if config.backend.kind == BackendKind::Replay {
+                let file = Path::new(&config.backend.replay_file);
+                if !file.is_file() {
+                    return Err(format!(
+                        "teleop_config: backend.replay_file {} is not a file",
+                        file.display()
+                    ));
+                }
+            }
+            Ok((master_input_kind(config.backend.kind), Some(config)))
+        }
+    }
+}
+
+/// The master's samples of the running trial, on the trial's clock.
+#[derive(Debug)]
+pub(super) struct TrialMasterStream {
+    /// When the trial's (or, before its first motion, the current step's) clock starts.
+    pub origin: Instant,
+    pub stream: MasterStream,
+}
+
+impl TrialMasterStream {
+    /// Seconds from the origin to `at` (negative before it).
+    pub fn trial_time_s(&self, at: Instant) -> f64 {
+        match at.checked_duration_since(self.origin) {
+            Some(after) => after.as_secs_f64(),
+            None => -self.origin.duration_since(at).as_secs_f64(),
+        }
     }
 }
 
@@ -60,6 +93,8 @@ pub(super) struct StudyRun {
     pub walk: Walkthrough,
     /// The running trial's series (from the step before its first motion).
     pub series: Option<SeriesRecorder>,
+    /// An mtm trial's master stream (None for a delta device).
+    pub master: Option<TrialMasterStream>,
     /// Every row of `trials.csv`: earlier operators' first, then this session's.
     pub rows: Vec<TrialRow>,
     pub written: usize,
@@ -74,7 +109,8 @@ impl StudyRun {
         let walk = Walkthrough::new(&options.config, &options.operator)?;
         for (k, interface) in options.config.interfaces.iter().enumerate() {
             if walk.trials().iter().any(|t| t.interface == interface.id) {
-                input_kind(interface.kind).map_err(|e| format!("interfaces[{k}]: {e}"))?;
+                interface_input(interface, &options.study_dir)
+                    .map_err(|e| format!("interfaces[{k}]: {e}"))?;
             }
         }
         for (k, task) in options.config.tasks.iter().enumerate() {
@@ -118,6 +154,7 @@ impl StudyRun {
             options,
             walk,
             series: None,
+            master: None,
             rows,
             written: 0,
             successes: 0,

@@ -25,7 +25,8 @@ pub struct GuiArgs {
     #[arg(long, default_value = "lift")]
     task: String,
     /// What drives the robot: keyboard, spacemouse, gamepad (delta devices), or an MTM backend:
-    /// udp, ros1, ros2 (settings from --config / --set).
+    /// udp, ros1, ros2, or replay, a recorded master stream (settings from --config / --set,
+    /// e.g. --set backend.replay_file=run.jsonl).
     #[arg(long, default_value = "keyboard", value_parser = parse_input)]
     input: InputKind,
     /// The operator's name, stored with each demonstration (default: $USER); with --study, the
@@ -39,7 +40,8 @@ pub struct GuiArgs {
     out: Option<PathBuf>,
     /// Walk --operator through their trials of this study file (seeded order, rest breaks);
     /// each trial's metrics go to OUT/trials.csv (operator_kind human). The trials then choose
-    /// the task, input, layout seed and sensitivities (--task, --input, --seed are not used).
+    /// the task, input, layout seed and sensitivities (--task, --input, --seed are not used);
+    /// an mtm interface reads the master through its teleop_config file's backend.
     #[arg(long)]
     study: Option<PathBuf>,
     /// lambda, the MTM motion scale (overrides mapping.scale).
