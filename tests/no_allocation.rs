@@ -31,7 +31,7 @@ impl TaskScene for FixedScene {
         a.0 + b.0 == 3
     }
     fn is_grasped(&self, body: BodyId) -> bool {
-        body.0 % 2 == 0
+        body.0.is_multiple_of(2)
     }
     fn joint_position_rad(&self, joint: JointId) -> f64 {
         0.1 * joint.0 as f64

@@ -392,7 +392,7 @@ pub fn run_trial(
             .map_err(|e| e.to_string())?;
         let env = session.env();
         series.push(&report, env);
-        if step % 5 == 0 {
+        if step.is_multiple_of(5) {
             let p = report.world_from_gripper_after.translation;
             tracing::trace!(
                 trial = planned.index,

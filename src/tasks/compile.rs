@@ -1142,13 +1142,13 @@ impl Compiler {
             });
         }
         let size = components.iter().map(|c| c.size()).sum();
-        if let Some(declared) = o.object_size {
-            if declared != size {
-                return Err(self.err(
-                    "observation.object_size",
-                    format!("declared {declared}, but the components add up to {size}"),
-                ));
-            }
+        if let Some(declared) = o.object_size
+            && declared != size
+        {
+            return Err(self.err(
+                "observation.object_size",
+                format!("declared {declared}, but the components add up to {size}"),
+            ));
         }
         Ok(ObjectObservation { components, size })
     }

@@ -112,10 +112,10 @@ impl TaskSpec {
     }
 
     fn term_value<S: TaskScene + ?Sized>(&self, scene: &S, term: &Term, earlier: &[f64]) -> f64 {
-        if let Some(gate) = &term.when {
-            if !self.holds(scene, gate) {
-                return 0.0;
-            }
+        if let Some(gate) = &term.when
+            && !self.holds(scene, gate)
+        {
+            return 0.0;
         }
         let factor = match term.factor {
             Factor::One => 1.0,
