@@ -325,6 +325,33 @@ impl Recorder {
     }
 }
 
+/// A CRTK `gripper/measured_js` JointState (ROS 1 or ROS 2) as an input: the position of the
+/// joint named `gripper`, else the first; None when there is none (the caller counts it as
+/// malformed).
+pub fn gripper_from_joint_state(
+    names: &[String],
+    positions: &[f64],
+    stamp_secs: f64,
+) -> Option<RawInput> {
+    let index = names.iter().position(|n| n == "gripper").unwrap_or(0);
+    let angle_rad = *positions.get(index)?;
+    Some(RawInput::Gripper {
+        angle_rad,
+        stamp_secs,
+    })
+}
+
+/// A dVRK foot-pedal Joy (ROS 1 or ROS 2): `buttons[0]` 1 pressed, 0 released; 2 (a quick tap)
+/// and an empty message change nothing.
+pub fn pedal_from_joy_buttons(pedal: Pedal, buttons: &[i32]) -> Option<RawInput> {
+    let pressed = match buttons.first()? {
+        1 => true,
+        0 => false,
+        _ => return None,
+    };
+    Some(RawInput::Pedal { pedal, pressed })
+}
+
 /// The one-sample slot between a device thread (`push`) and the mapping (`snapshot`).
 ///
 /// A `Mutex` guards a few hundred bytes for well under a microsecond per access; there is no

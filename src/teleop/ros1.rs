@@ -12,7 +12,7 @@ use tokio::sync::{mpsc, watch};
 
 use super::config::{RosConfig, RosTopics};
 use super::device::{DeviceError, MasterDevice};
-use super::input::{InputLink, Pedal, RawInput};
+use super::input::{InputLink, Pedal, RawInput, gripper_from_joint_state, pedal_from_joy_buttons};
 
 /// ROS 1 message types (std_msgs, geometry_msgs, sensor_msgs subsets), generated from msg/ros1.
 #[allow(clippy::all, missing_debug_implementations, dead_code)]
@@ -58,27 +58,12 @@ pub fn decode_pose(bytes: &[u8]) -> Option<RawInput> {
 
 /// The gripper angle from a JointState (the joint named `gripper`, or the only one).
 pub fn decode_gripper(m: &sensor_msgs::JointState) -> Option<RawInput> {
-    let index = m.name.iter().position(|n| n == "gripper").unwrap_or(0);
-    let angle_rad = *m.position.get(index)?;
-    Some(RawInput::Gripper {
-        angle_rad,
-        stamp_secs: stamp_secs(&m.header.stamp),
-    })
+    gripper_from_joint_state(&m.name, &m.position, stamp_secs(&m.header.stamp))
 }
 
 /// A pedal Joy: buttons[0] 1 pressed, 0 released (2, a quick tap, changes nothing).
 pub fn decode_pedal(pedal: Pedal, m: &sensor_msgs::Joy) -> Option<RawInput> {
-    match m.buttons.first()? {
-        1 => Some(RawInput::Pedal {
-            pedal,
-            pressed: true,
-        }),
-        0 => Some(RawInput::Pedal {
-            pedal,
-            pressed: false,
-        }),
-        _ => None,
-    }
+    pedal_from_joy_buttons(pedal, &m.buttons)
 }
 
 /// Counts a subscriber error: "N messages were skipped" (our queue overflowed: lost) or a message

@@ -15,7 +15,7 @@ use std::time::{Duration, Instant};
 
 use super::config::RosConfig;
 use super::device::{DeviceError, MasterDevice};
-use super::input::{InputLink, Pedal, RawInput};
+use super::input::{InputLink, Pedal, RawInput, gripper_from_joint_state, pedal_from_joy_buttons};
 use nalgebra::Vector3;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
 use ros2_client::dds::rustdds::mio1::{Events, Interest, Poll, Token};
@@ -386,16 +386,9 @@ fn read_loop(
             match readers.gripper.take() {
                 Ok(Some((m, _))) => {
                     let received_at = Instant::now();
-                    let index = m.name.iter().position(|n| n == "gripper").unwrap_or(0);
-                    match m.position.get(index) {
-                        Some(&angle_rad) => {
-                            let _ = link.push(
-                                RawInput::Gripper {
-                                    angle_rad,
-                                    stamp_secs: m.header.stamp.secs(),
-                                },
-                                received_at,
-                            );
+                    match gripper_from_joint_state(&m.name, &m.position, m.header.stamp.secs()) {
+                        Some(input) => {
+                            let _ = link.push(input, received_at);
                         }
                         None => link.reject_malformed(),
                     }
@@ -408,19 +401,8 @@ fn read_loop(
             loop {
                 match reader.take() {
                     Ok(Some((m, _))) => {
-                        let pressed = match m.buttons.first() {
-                            Some(1) => Some(true),
-                            Some(0) => Some(false),
-                            _ => None,
-                        };
-                        if let Some(pressed) = pressed {
-                            let _ = link.push(
-                                RawInput::Pedal {
-                                    pedal: *pedal,
-                                    pressed,
-                                },
-                                Instant::now(),
-                            );
+                        if let Some(input) = pedal_from_joy_buttons(*pedal, &m.buttons) {
+                            let _ = link.push(input, Instant::now());
                         }
                     }
                     Ok(None) => break,
