@@ -1,18 +1,9 @@
 //! `ds4d headless`, `ds4d bench env` and `ds4d study simulate/report/plan`, run as a user would.
 
-use std::process::Command;
+mod cli_common;
 
-fn ds4d(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ds4d"))
-        .args(args)
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use cli_common::ds4d;
+use std::process::Command;
 
 #[test]
 fn headless_runs_the_scripted_expert_and_reports_success() {

@@ -1,19 +1,9 @@
 //! The `ds4d model` and `ds4d bench` commands, run as a user would.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod cli_common;
 
-fn ds4d(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ds4d"))
-        .args(args)
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
+use cli_common::ds4d;
+use std::path::PathBuf;
 
 fn fixture() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/panda_pinocchio.json")

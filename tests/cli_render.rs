@@ -1,20 +1,12 @@
 //! `ds4d screenshot` and `ds4d bench render`, run as a user would.
 #![cfg(feature = "gui")]
 
+mod cli_common;
+
 use std::path::PathBuf;
-use std::process::Command;
 
 fn ds4d(args: &[&str], env: &[(&str, &str)]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ds4d"))
-        .args(args)
-        .envs(env.iter().copied())
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    cli_common::output(cli_common::ds4d_command(args).envs(env.iter().copied()))
 }
 
 fn scratch(name: &str) -> PathBuf {

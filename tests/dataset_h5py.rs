@@ -3,6 +3,9 @@
 //! what robomimic loads. (Crash and disk-full behaviour: tests/dataset_crash.rs, a separate binary, since
 //! its child processes would inherit this process's open HDF5 file descriptors and locks.)
 
+mod cli_common;
+
+use cli_common::ds4d;
 mod dataset_common;
 
 use dataset_common::{env_args, episode, run_checker, scratch_dir};
@@ -82,22 +85,6 @@ fn h5py_reads_every_key_robomimic_needs_and_appending_continues_numbering() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
-fn ds4d(args: &[&str]) -> (i32, String, String) {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ds4d"))
-        .args(args)
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
-}
-
-fn json_of(stdout: &str) -> serde_json::Value {
-    serde_json::from_str(stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"))
-}
-
 const ROBOMIMIC_LOW_DIM: &str = "robot0_eef_pos,robot0_eef_quat,robot0_gripper_qpos,object,robot0_joint_pos,robot0_joint_pos_cos,robot0_joint_pos_sin,robot0_joint_vel,robot0_eef_vel_lin,robot0_eef_vel_ang,robot0_gripper_qvel";
 
 fn check_with(path: &std::path::Path, low_dim: &str, images: &str) -> serde_json::Value {
@@ -116,7 +103,7 @@ fn check_with(path: &std::path::Path, low_dim: &str, images: &str) -> serde_json
         "h5py check failed: {stdout}{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    json_of(&stdout)
+    cli_common::json(&stdout)
 }
 
 /// `ds4d record` (scripted Lift) -> h5py sees robomimic's layout; a second run appends with
@@ -151,7 +138,7 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
         stderr.contains("record lift [") && stderr.contains("2/2"),
         "{stderr}"
     );
-    let report = json_of(&stdout);
+    let report = cli_common::json(&stdout);
     assert_eq!(report["report"]["demos"], 2);
     assert_eq!(report["first_demo"], "demo_0");
     assert!(report["report"]["steps_per_s"].as_f64().unwrap() > 20.0);
@@ -249,7 +236,7 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
 
     let (code, stdout, stderr) = ds4d(&["dataset", "info", p, "--json"]);
     assert_eq!(code, 0, "{stderr}");
-    let info = json_of(&stdout);
+    let info = cli_common::json(&stdout);
     assert_eq!(info["demos"], 3);
     assert_eq!(info["successes"], 3);
     assert_eq!(
@@ -269,7 +256,7 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
 
     let (code, stdout, stderr) = ds4d(&["dataset", "replay", p, "--verify", "--json"]);
     assert_eq!(code, 0, "{stdout}{stderr}");
-    let replay = json_of(&stdout);
+    let replay = cli_common::json(&stdout);
     assert_eq!(replay["state_replay_exact"], true);
     assert_eq!(replay["action_replay_successes"], 3);
     for r in replay["results"].as_array().unwrap() {

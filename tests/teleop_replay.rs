@@ -3,9 +3,11 @@
 //! `ds4d teleop` commands (config with its frame check, monitor over a replay, the headless
 //! simulation following a replay) as a user runs them.
 
+mod cli_common;
+
+use cli_common::ds4d;
 mod support;
 
-use std::process::Command;
 use std::time::{Duration, Instant};
 
 use ds4d::spatial::Se3;
@@ -97,18 +99,6 @@ fn a_recorded_stream_replays_at_its_own_timing_with_the_same_counts_and_goals() 
     assert!(stats.following_steps > 150, "{stats:?}");
     assert!(stats.max_position_error_m < 1e-12);
     assert_eq!(stats.applied_next_step, stats.logged_samples);
-}
-
-fn ds4d(args: &[&str]) -> (i32, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_ds4d"))
-        .args(args)
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
 }
 
 #[test]

@@ -5,6 +5,8 @@
 //! overlay, the robot moves, and Esc quits; refusals exit 2 with the reason.
 #![cfg(feature = "gui")]
 
+mod cli_common;
+
 use std::io::IoSlice;
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -13,6 +15,8 @@ use std::time::{Duration, Instant};
 use x11rb::connection::{Connection, RequestConnection};
 use x11rb::protocol::xproto::{self, ConnectionExt as _};
 use x11rb::xcb_ffi::XCBConnection;
+
+use cli_common::json;
 
 /// The tests that run the simulation in a window take turns: on a 2-core machine, several
 /// wall-paced simulations and software renderers at once would starve each other.
@@ -80,9 +84,8 @@ impl Drop for VirtualDisplay {
 }
 
 fn ds4d_command(args: &[&str], display: Option<&str>, dir: &Path) -> Command {
-    let mut command = Command::new(env!("CARGO_BIN_EXE_ds4d"));
+    let mut command = cli_common::ds4d_command(args);
     command
-        .args(args)
         .current_dir(dir)
         .env_remove("WAYLAND_DISPLAY")
         .env("RUST_LOG", "warn");
@@ -94,14 +97,7 @@ fn ds4d_command(args: &[&str], display: Option<&str>, dir: &Path) -> Command {
 }
 
 fn ds4d(args: &[&str], display: Option<&str>, dir: &Path) -> (i32, String, String) {
-    let out = ds4d_command(args, display, dir)
-        .output()
-        .expect("ds4d runs");
-    (
-        out.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&out.stdout).into(),
-        String::from_utf8_lossy(&out.stderr).into(),
-    )
+    cli_common::output(&mut ds4d_command(args, display, dir))
 }
 
 fn scratch_dir(name: &str) -> std::path::PathBuf {
@@ -280,10 +276,6 @@ fn image_variety(pixels: &[[u8; 3]]) -> (usize, f64) {
     let mean = luma.iter().sum::<f64>() / luma.len() as f64;
     let var = luma.iter().map(|l| (l - mean).powi(2)).sum::<f64>() / luma.len() as f64;
     (colours.len(), var.sqrt())
-}
-
-fn json(stdout: &str) -> serde_json::Value {
-    serde_json::from_str(stdout).unwrap_or_else(|e| panic!("{e}: {stdout}"))
 }
 
 #[test]
