@@ -102,6 +102,9 @@ pub struct FrameOptions {
     pub pointing_cue: bool,
     /// Background colour, linear RGB.
     pub clear_color: [f64; 3],
+    /// The format of the target view when it differs from its texture's (an sRGB view of a
+    /// window surface whose texture is UNORM); None: the texture's.
+    pub target_view_format: Option<wgpu::TextureFormat>,
 }
 
 impl Default for FrameOptions {
@@ -109,6 +112,7 @@ impl Default for FrameOptions {
         Self {
             pointing_cue: false,
             clear_color: [0.32, 0.36, 0.42],
+            target_view_format: None,
         }
     }
 }
@@ -804,7 +808,10 @@ impl Renderer {
                 bytemuck::bytes_of(&camera),
             );
         }
-        let pipeline = self.pipeline_for(gpu, target.texture().format());
+        let format = options
+            .target_view_format
+            .unwrap_or_else(|| target.texture().format());
+        let pipeline = self.pipeline_for(gpu, format);
         let depth = self.depth_for(gpu, size.width, size.height);
 
         {

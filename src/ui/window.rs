@@ -167,13 +167,19 @@ impl Handler<'_> {
         let gpu = Gpu::with_instance(instance, Some(&surface))?;
         let size = window.inner_size();
         let capabilities = surface.get_capabilities(&gpu.adapter);
+        // A UNORM surface with an sRGB view for the scene (shaded in linear light, encoded on
+        // store) and the UNORM view for egui, which blends in gamma space as it is designed to:
+        // on a software rasterizer, egui on an sRGB target decodes and encodes every blended
+        // pixel (pow per channel), which cost as much as the whole scene.
         let format = capabilities
             .formats
             .iter()
             .copied()
-            .find(wgpu::TextureFormat::is_srgb)
+            .find(|f| !f.is_srgb() && f.add_srgb_suffix().is_srgb())
+            .or_else(|| capabilities.formats.iter().copied().find(|f| f.is_srgb()))
             .or_else(|| capabilities.formats.first().copied())
             .ok_or_else(|| UiError::Window("the surface offers no format".into()))?;
+        let scene_format = format.add_srgb_suffix();
         let config = wgpu::SurfaceConfiguration {
             usage: wgpu::TextureUsages::RENDER_ATTACHMENT,
             format,
@@ -186,13 +192,23 @@ impl Handler<'_> {
                 .first()
                 .copied()
                 .unwrap_or(wgpu::CompositeAlphaMode::Auto),
-            view_formats: vec![],
+            view_formats: if scene_format == format {
+                vec![]
+            } else {
+                vec![scene_format]
+            },
             color_space: Default::default(),
         };
         surface.configure(&gpu.device, &config);
         let renderer = Renderer::new(&gpu, RendererOptions::monitor(&gpu));
         let scene = RenderScene::new(&gpu, self.app.scene().clone());
         let egui_ctx = egui::Context::default();
+        // the panels float over the scene: no drop shadows (on a software rasterizer their
+        // blurred margins were most of the overlay's pixels)
+        egui_ctx.all_styles_mut(|style| {
+            style.visuals.window_shadow = egui::Shadow::NONE;
+            style.visuals.popup_shadow = egui::Shadow::NONE;
+        });
         let egui_state = egui_winit::State::new(
             egui_ctx,
             egui::ViewportId::ROOT,
@@ -251,6 +267,11 @@ impl Handler<'_> {
             }
         };
         let target = frame.texture.create_view(&Default::default());
+        let scene_format = running.config.format.add_srgb_suffix();
+        let scene_target = frame.texture.create_view(&wgpu::TextureViewDescriptor {
+            format: Some(scene_format),
+            ..Default::default()
+        });
 
         // the scene
         let (state, mut view) = self.app.frame(dt_s);
@@ -271,6 +292,7 @@ impl Handler<'_> {
         let camera = running.scene.geometry.camera_view(state, &self.camera)?;
         let options = FrameOptions {
             pointing_cue: self.pointing_cue,
+            target_view_format: Some(scene_format),
             ..Default::default()
         };
         running.renderer.render(
@@ -278,7 +300,7 @@ impl Handler<'_> {
             &running.scene,
             state,
             &camera,
-            &target,
+            &scene_target,
             &options,
         )?;
 
