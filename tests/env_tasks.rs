@@ -52,7 +52,7 @@ fn scripted_expert_places_the_can_in_its_bin() {
 #[test]
 fn scripted_expert_fits_the_nuts_on_their_pegs() {
     expert_solves("nut_assembly_round", 4, 3);
-    expert_solves("nut_assembly_square", 4, 2);
+    expert_solves("nut_assembly_square", 4, 3);
 }
 
 #[test]

@@ -74,8 +74,19 @@ pub struct ScriptedExpert {
     wrist_center_yaw: f64,
     /// Nut: the gripper yaw to carry the nut at (handle turned toward the robot).
     carry_yaw: f64,
-    /// Nut: times the nut caught on the peg top and was lifted to try again.
+    /// Nut: times the nut caught on the peg and was lifted to try again.
     retries: usize,
+    /// Nut: times the nut was picked up again (dropped, or stuck on the peg when let go).
+    regrasps: usize,
+    /// Nut: the yaw the nut is carried at (the square nut's hole lined up with its peg).
+    nut_yaw_goal: f64,
+    /// Nut: the lowest the nut has been in this descent, and the phase step it got there.
+    best_nut_z: f64,
+    best_nut_z_step: usize,
+    /// Nut: the grasp, the nut's pose in the gripper frame (estimated while carrying it).
+    gripper_from_nut: Option<Se3>,
+    /// The gripper's orientation when it let go (kept while it rises).
+    release_rotation: Matrix3<f64>,
 }
 
 /// Step limits so a stuck phase never hangs the expert.
@@ -93,6 +104,12 @@ impl ScriptedExpert {
             wrist_center_yaw: f64::NAN,
             carry_yaw: 0.0,
             retries: 0,
+            regrasps: 0,
+            nut_yaw_goal: 0.0,
+            best_nut_z: f64::INFINITY,
+            best_nut_z_step: 0,
+            gripper_from_nut: None,
+            release_rotation: Matrix3::identity(),
         }
     }
 
@@ -106,6 +123,12 @@ impl ScriptedExpert {
 
     pub fn phase(&self) -> usize {
         self.phase
+    }
+
+    /// Starts the plan over (picking the object up again); the retry counts stay.
+    fn restart(&mut self) {
+        self.phase = 0;
+        self.phase_steps = 0;
     }
 
     fn advance(&mut self) {
@@ -329,18 +352,27 @@ impl ScriptedExpert {
         // wrist travel for the grasp and the turn together.
         if self.phase == 0 && self.phase_steps <= 1 {
             let handle_angle = object_yaw(&nut);
-            // the square nut's hole must also line up with its peg (0.55 rad of play when
-            // centred): its handle goes to +-pi/2, the round nut's a little further round
-            let side = if square {
-                std::f64::consts::FRAC_PI_2
-            } else {
-                1.85
-            };
-            let turn = if handle_angle.cos() > -0.2 {
+            let turn = if square {
+                // the square nut's hole must also line up with its peg (6.75 mm of play per
+                // side when square, 1.7 mm at 0.4 rad, none at 45 degrees): it does at every
+                // quarter turn of the handle; the nearest one that keeps the handle off the far
+                // side of the peg
+                let peg_yaw = env
+                    .spec()
+                    .fixture(peg_name)
+                    .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
+                (0..4)
+                    .map(|k| wrap_angle(peg_yaw + k as f64 * std::f64::consts::FRAC_PI_2))
+                    .filter(|yaw| yaw.cos() < 0.5)
+                    .map(|yaw| wrap_angle(yaw - handle_angle))
+                    .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+                    .unwrap_or(0.0)
+            } else if handle_angle.cos() > -0.2 {
+                // the round nut's handle goes a little past +-pi/2
                 let target = if handle_angle.sin() >= 0.0 {
-                    side
+                    1.85
                 } else {
-                    -side
+                    -1.85
                 };
                 wrap_angle(target - handle_angle)
             } else {
@@ -352,6 +384,7 @@ impl ScriptedExpert {
                 self.wrist_center_yaw - 0.5 * turn,
             );
             self.carry_yaw = grasp_yaw + turn;
+            self.nut_yaw_goal = wrap_angle(handle_angle + turn);
         }
         if let Some(step) = self.grasp_phases_with(
             env,
@@ -363,59 +396,101 @@ impl ScriptedExpert {
         ) {
             return step;
         }
-        let carry = downward(self.carry_yaw);
         let current = env.world_from_gripper();
-        let peg = env
-            .spec()
-            .fixture(peg_name)
+        let peg_fixture = env.spec().fixture(peg_name);
+        let peg = peg_fixture
             .map(|f| f.world_from_fixture.translation)
             .unwrap_or_default();
-        // the gripper's offset from the nut's centre now (the nut may have turned in the grasp)
-        let offset = current.translation - nut.translation;
-        let carry_z = 1.0;
-        let over_peg = Vector3::new(peg.x + offset.x, peg.y + offset.y, carry_z);
+        let peg_top_z = peg.z + NUT_PEG_HALF_HEIGHT_M;
+        let table_top_z = env
+            .spec()
+            .table
+            .as_ref()
+            .map_or(peg.z, |t| t.top_height_m());
+        // the peg 3 cm into the hole when the nut is let go
+        let nut_z_release = peg_top_z - 0.03;
+        let nut_carry_z = peg_top_z + 0.045;
+        let to_peg_xy = (nut.translation.xy() - peg.xy()).norm();
+        let held = (handle - current.translation).norm() < 0.03;
+        // a nut that fell out of the grasp, or was let go and did not go down the peg, is
+        // picked up again from wherever it lies
+        let dropped = (3..=5).contains(&self.phase) && !held;
+        let stuck_after_release =
+            self.phase == 7 && self.phase_steps > 30 && nut.translation.z > table_top_z + 0.05;
+        if (dropped || stuck_after_release) && self.regrasps < 3 {
+            self.regrasps += 1;
+            self.restart();
+            return (current, self.open_command);
+        }
+        // the nut's pose is what is placed: level, at its target yaw (the square nut's hole
+        // lined up with the peg), the gripper where the grasp puts it for that. The grasp (the
+        // nut may have tilted or turned in the fingers) is estimated from the poses seen and
+        // followed slowly, so that a nut swinging in the fingers is not chased.
+        let measured_gripper_from_nut = current.inverse() * nut;
+        let gripper_from_nut = match (self.phase, self.gripper_from_nut) {
+            (4 | 5, Some(estimate)) => blend(&estimate, &measured_gripper_from_nut, 0.1),
+            _ => measured_gripper_from_nut,
+        };
+        self.gripper_from_nut = Some(gripper_from_nut);
+        let nut_goal_rotation = rotation_about_axis(&Vector3::z(), self.nut_yaw_goal);
+        let nut_angle_error =
+            crate::spatial::matrix_to_axis_angle(&(nut_goal_rotation * nut.rotation.transpose()))
+                .norm();
+        let nut_from_gripper = gripper_from_nut.inverse();
+        let move_nut_to =
+            |target: Vector3<f64>| Se3::new(nut_goal_rotation, target) * nut_from_gripper;
         match self.phase {
-            3 => self.rise_to(env, downward(self.yaw), carry_z, 1.0),
-            // turn while travelling; the target follows the nut's handle offset
-            4 => self.move_to(env, Se3::new(carry, over_peg), 1.0, 0.004),
+            3 => self.rise_to(env, downward(self.yaw), 1.0, 1.0),
+            // turn while travelling
+            4 => {
+                let goal = move_nut_to(Vector3::new(peg.x, peg.y, nut_carry_z));
+                if to_peg_xy < 0.003
+                    && (nut.translation.z - nut_carry_z).abs() < 0.01
+                    && nut_angle_error < 0.05
+                {
+                    self.advance();
+                    self.best_nut_z = nut.translation.z;
+                    self.best_nut_z_step = 0;
+                }
+                (goal, 1.0)
+            }
             5 => {
-                // lower the nut, still held and centred, until the peg is 3 cm into its hole
-                // (6.8 mm clearance per side for the square nut, 11 mm for the round one); a nut
-                // that catches on the peg top is lifted, re-centred and lowered again
-                let peg_top_z = peg.z + 0.1;
-                let nut_z_release = peg_top_z - 0.03;
-                let goal_z = current.translation.z + (nut_z_release - 0.01 - nut.translation.z);
-                // the square nut may have turned in the grasp: above the peg, turn the gripper
-                // by what lines its hole up with the peg again (at most 0.3 rad); once the peg
-                // is in the hole, hold the yaw
-                let rotation = if square && nut.translation.z > peg_top_z + 0.005 {
-                    let peg_yaw = env
-                        .spec()
-                        .fixture(peg_name)
-                        .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
-                    let nut_yaw = object_yaw(&nut);
-                    let misalignment = (nearest_yaw(peg_yaw, std::f64::consts::FRAC_PI_2, nut_yaw)
-                        - nut_yaw)
-                        .clamp(-0.3, 0.3);
-                    self.carry_yaw = yaw_of(&current.rotation) + misalignment;
-                    downward(self.carry_yaw)
+                // lower the nut, still held, once it hovers centred and lined up over the peg
+                // (6.75 mm clearance per side for the square nut, 11 mm for the round one),
+                // slowly where it enters the hole; a nut that stops going down (caught on the
+                // peg top or jammed part-way) is lifted, re-centred and lowered again
+                let nut_bottom_z = nut.translation.z - NUT_HALF_THICKNESS_M;
+                let entering = nut_bottom_z < peg_top_z + 0.012;
+                let lined_up = to_peg_xy < 0.004 && nut_angle_error < 0.05;
+                let target_z = if lined_up || nut_bottom_z < peg_top_z - 0.005 {
+                    nut_z_release - 0.01
                 } else {
-                    carry
+                    // hover just above the peg top until it is lined up
+                    peg_top_z + NUT_HALF_THICKNESS_M + 0.008
                 };
-                let goal = Se3::new(rotation, Vector3::new(over_peg.x, over_peg.y, goal_z));
+                // gently: the nut hangs from the fingertips and swings when jerked
+                self.speed = if entering { 0.1 } else { 0.3 };
+                let goal = move_nut_to(Vector3::new(peg.x, peg.y, target_z));
+                if nut.translation.z < self.best_nut_z - 0.001 {
+                    self.best_nut_z = nut.translation.z;
+                    self.best_nut_z_step = self.phase_steps;
+                }
                 if nut.translation.z < nut_z_release + 0.005 {
                     self.advance();
-                } else if self.phase_steps > 40
-                    && nut.translation.z > peg_top_z - 0.005
-                    && self.retries < 3
-                {
+                } else if self.phase_steps > self.best_nut_z_step + 25 && self.retries < 4 {
                     self.retries += 1;
                     self.phase = 4;
                     self.phase_steps = 0;
                 }
                 (goal, 1.0)
             }
-            _ => self.release_and_rise(env, 6, carry, None, 1.0),
+            _ => {
+                if self.phase == 6 && self.phase_steps == 1 {
+                    self.release_rotation = current.rotation;
+                }
+                let rotation = self.release_rotation;
+                self.release_and_rise(env, 6, rotation, None, 1.0)
+            }
         }
     }
 
@@ -493,11 +568,25 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
     Se3::new(rotation, point - rotation * point)
 }
 
+/// Half the height of the nut assembly pegs, m.
+const NUT_PEG_HALF_HEIGHT_M: f64 = 0.1;
+/// Half the thickness of the nuts, m.
+const NUT_HALF_THICKNESS_M: f64 = 0.01;
+
 /// Where the door expert pinches the handle's lever, m along it from the latch axis (the lever
 /// reaches 0.15).
 const DOOR_GRIP_ON_LEVER_M: f64 = 0.11;
 /// The latch angle at which the latch tip clears the frame's post, rad.
 const DOOR_LATCH_RELEASE_RAD: f64 = 1.4;
+
+/// `from` moved by `fraction` of the way to `to` (translation and rotation).
+fn blend(from: &Se3, to: &Se3, fraction: f64) -> Se3 {
+    let turn = crate::spatial::matrix_to_axis_angle(&(from.rotation.transpose() * to.rotation));
+    Se3::new(
+        from.rotation * crate::spatial::axis_angle_to_matrix(&(turn * fraction)),
+        from.translation + (to.translation - from.translation) * fraction,
+    )
+}
 
 fn wrap_angle(angle: f64) -> f64 {
     (angle + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI) - std::f64::consts::PI
