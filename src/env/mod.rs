@@ -530,9 +530,7 @@ impl TaskScene for EnvScene<'_> {
     fn joint_position_rad(&self, joint: JointId) -> f64 {
         let (handle, index) = self.handles.joints[joint.0];
         self.world
-            .articulated_q(handle)
-            .ok()
-            .and_then(|q| q.get(index).copied())
-            .unwrap_or(0.0)
+            .articulated_joint(handle, index)
+            .map_or(0.0, |(q, _)| q)
     }
 }

@@ -280,6 +280,14 @@ impl Chain {
         }
     }
 
+    /// Position and velocity of joint `j`; `None` for no such joint.
+    pub fn joint_state(&self, physics: &PhysicsWorld, j: usize) -> Option<(f64, f64)> {
+        let multibody = physics.multibody_joints.get_multibody(self.multibody?)?;
+        let q = multibody.link(*self.link_ids.get(j + 1)?)?.joint.coords()[self.coord_axes[j]];
+        let qd = multibody.generalized_velocity()[self.dofs[j]];
+        Some((f64::from(q), f64::from(qd)))
+    }
+
     /// Sets joint positions and velocities exactly (to single precision), then runs forward
     /// kinematics and moves the rigid bodies (Rapier only takes displacements, so the coordinates
     /// are corrected until they hold the requested values bit for bit).

@@ -39,7 +39,10 @@ pub struct SimConfig {
     /// contacts; its defaults are 30 Hz / 60 Hz against fixed bodies, with ratio 10).
     pub contact_natural_frequency_hz: f64,
     pub contact_damping_ratio: f64,
-    /// Contacts are generated up to this separation, metres (Rapier's default 0.02).
+    /// Contacts are generated up to this separation, metres (Rapier's default 0.02). 1 cm is
+    /// still five times the furthest a finger or object moves in a 2 ms step at 1 m/s, and it
+    /// keeps the finger pads' speculative pairs with every part of a nut from costing more than
+    /// a fifth of the step; at 5 mm nuts and cans were flung in 2 of 150 scripted episodes.
     pub contact_prediction_distance_m: f64,
     /// Rapier's contact recycling: a pair whose relative pose moved less than 5 cm since its
     /// last full update keeps its old contact points. Faster (~20%), but the points go stale: a
@@ -114,7 +117,7 @@ impl Default for SimConfig {
             pgs_iterations_per_substep: 1,
             contact_natural_frequency_hz: 200.0,
             contact_damping_ratio: 10.0,
-            contact_prediction_distance_m: 0.02,
+            contact_prediction_distance_m: 0.01,
             contact_recycling: false,
             robot_friction: 1.0,
             touch_distance_m: 0.001,

@@ -19,9 +19,9 @@ mod state;
 
 use nalgebra::Vector3;
 use rapier3d::prelude::{
-    CCDSolver, CoefficientCombineRule, ColliderBuilder, ColliderHandle, ContactPair,
-    PhysicsPipeline, PhysicsWorld, QueryFilter, Ray, RigidBodyBuilder, RigidBodyHandle,
-    SharedShape, SpringCoefficients,
+    CCDSolver, CoefficientCombineRule, ColliderBuilder, ColliderHandle, ContactPair, Group,
+    InteractionGroups, InteractionTestMode, PhysicsPipeline, PhysicsWorld, QueryFilter, Ray,
+    RigidBodyBuilder, RigidBodyHandle, SharedShape, SpringCoefficients,
 };
 
 use crate::model::{JointKind, Model, Shape};
@@ -66,6 +66,9 @@ pub enum BodyId {
     Robot(usize),
     Object(ObjectHandle),
 }
+
+/// The collision group of the robot's colliders (see `World::build`).
+const ROBOT_COLLISION_GROUP: Group = Group::GROUP_32;
 
 const TAG_ROBOT: u128 = 1 << 64;
 const TAG_OBJECT: u128 = 2 << 64;
@@ -353,12 +356,22 @@ impl World {
         parameters.contact_recycling = config.contact_recycling;
 
         let robot_friction = config.robot_friction as f32;
+        // the robot's links do not touch each other (the multibody's self-contacts are off, as
+        // they would make overlapping neighbour links explode): a collision group of their own
+        // keeps their pairs out of the broad phase altogether, instead of the narrow phase
+        // finding and dropping about 36 of them at every step
+        let robot_groups = InteractionGroups::new(
+            ROBOT_COLLISION_GROUP,
+            Group::ALL.difference(ROBOT_COLLISION_GROUP),
+            InteractionTestMode::And,
+        );
         let collider_for = |shape: &RobotShape| {
             ColliderBuilder::new(shape.shape.clone())
                 .position(pose_to_rapier(&shape.body_from_shape))
                 .density(0.0)
                 .friction(robot_friction)
                 .friction_combine_rule(CoefficientCombineRule::Max)
+                .collision_groups(robot_groups)
         };
         let root_colliders = robot_shapes
             .iter()

@@ -135,30 +135,37 @@ impl World {
 
     /// Joint positions (rad or m) of an articulated object, one per link.
     pub fn articulated_q(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
-        let articulation = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?;
-        let nv = articulation.chain.nv();
-        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
-        articulation
-            .chain
-            .read_state(&self.physics, &mut q, &mut qd);
-        Ok(q)
+        let chain = &self.articulation(handle)?.chain;
+        (0..chain.nv())
+            .map(|j| self.articulated_joint(handle, j).map(|(q, _)| q))
+            .collect()
     }
 
     /// Joint velocities of an articulated object.
     pub fn articulated_qd(&self, handle: ArticulatedHandle) -> Result<Vec<f64>, SimError> {
-        let articulation = self
-            .articulations
-            .get(handle.0)
-            .ok_or(SimError::UnknownHandle)?;
-        let nv = articulation.chain.nv();
-        let (mut q, mut qd) = (vec![0.0; nv], vec![0.0; nv]);
-        articulation
+        let chain = &self.articulation(handle)?.chain;
+        (0..chain.nv())
+            .map(|j| self.articulated_joint(handle, j).map(|(_, qd)| qd))
+            .collect()
+    }
+
+    /// Position (rad or m) and velocity of joint `joint` of an articulated object, without
+    /// allocating (the task's success and reward read it at every step).
+    pub fn articulated_joint(
+        &self,
+        handle: ArticulatedHandle,
+        joint: usize,
+    ) -> Result<(f64, f64), SimError> {
+        self.articulation(handle)?
             .chain
-            .read_state(&self.physics, &mut q, &mut qd);
-        Ok(qd)
+            .joint_state(&self.physics, joint)
+            .ok_or(SimError::UnknownHandle)
+    }
+
+    fn articulation(&self, handle: ArticulatedHandle) -> Result<&Articulation, SimError> {
+        self.articulations
+            .get(handle.0)
+            .ok_or(SimError::UnknownHandle)
     }
 
     /// Teleports an articulated object's joints to positions `q` and velocities `qd` (one per
