@@ -42,7 +42,8 @@ pub struct SimConfig {
     /// Contacts are generated up to this separation, metres (Rapier's default 0.02). 1 cm is
     /// still five times the furthest a finger or object moves in a 2 ms step at 1 m/s, and it
     /// keeps the finger pads' speculative pairs with every part of a nut from costing more than
-    /// a fifth of the step; at 5 mm nuts and cans were flung in 2 of 150 scripted episodes.
+    /// a fifth of the step; at 5 mm nuts and cans were flung in 2 of 150 scripted episodes, at
+    /// 7.5 mm a can in 1 of 300, at 1 cm none in 300.
     pub contact_prediction_distance_m: f64,
     /// Rapier's contact recycling: a pair whose relative pose moved less than 5 cm since its
     /// last full update keeps its old contact points. Faster (~20%), but the points go stale: a
