@@ -81,8 +81,9 @@ pub(super) struct Runner {
     /// The study being walked through, if any.
     study: Option<StudyRun>,
     last_loop: Instant,
-    /// A master input's pedal and gripper state between its samples, for the rows of the
-    /// demonstration's `input_stream` (None for a delta device).
+    /// A master input's samples on the session clock (seconds since `started`): the rows of
+    /// the demonstration's `input_stream`, and during an mtm study trial its master record
+    /// (None for a delta device).
     master_stream: Option<MasterStream>,
 }
 
@@ -274,8 +275,9 @@ impl Runner {
     }
 
     /// Takes the master's samples of the step now ending: rows of the demonstration's
-    /// `input_stream` (receive times on the recorder's clock) and the study trial's stream;
-    /// before a master trial's first motion, tells the recorder when the master moved.
+    /// `input_stream` (receive times on the recorder's clock) and, during an mtm study trial,
+    /// the trial's samples; before the trial's first motion, tells the recorder when the
+    /// master moved.
     fn take_master_samples(&mut self) -> Result<(), String> {
         let Some(stream) = self.master_stream.as_mut() else {
             return Ok(());
@@ -288,7 +290,6 @@ impl Runner {
             self.status =
                 format!("{dropped} master samples were not recorded (the session stalled)");
         }
-        let mut trial = self.study.as_mut().and_then(|s| s.master.as_mut());
         for sample in &samples {
             let wall_time_s = sample
                 .received_at
@@ -301,23 +302,32 @@ impl Runner {
                     .push_input(&row)
                     .map_err(|e| format!("recorder: {e}"))?;
             }
-            if let Some(trial) = trial.as_mut() {
-                let t_s = trial.trial_time_s(sample.received_at);
-                trial.stream.note(t_s, &sample.input);
+        }
+        let trial = self
+            .study
+            .as_ref()
+            .filter(|study| study.master_origin_s.is_some());
+        match trial {
+            // outside a master trial only the state is kept; the rows went to the recorder
+            None => stream.restart(),
+            Some(study) => {
+                if *study.walk.phase() == Phase::Ready
+                    && stream.moved_since_restart()
+                    && let Some(recorder) = self.recorder.as_mut()
+                {
+                    recorder.input_moved();
+                }
             }
         }
-        // only the state is kept here; the rows went to the recorder
-        stream.restart();
-        if let (Some(study), Some(recorder)) = (self.study.as_ref(), self.recorder.as_mut())
-            && *study.walk.phase() == Phase::Ready
-            && study
-                .master
-                .as_ref()
-                .is_some_and(|m| m.stream.moved_since_restart())
-        {
-            recorder.input_moved();
-        }
         Ok(())
+    }
+
+    /// Seconds of the session clock (`started`) at which the next control step begins.
+    fn next_step_start_s(&self) -> f64 {
+        self.session()
+            .next_substep_due()
+            .saturating_duration_since(self.started)
+            .as_secs_f64()
     }
 
     fn on_report(&mut self, report: &ControlStepReport) -> Result<(), String> {
@@ -896,14 +906,15 @@ impl Runner {
         armed.map_err(|e| format!("cannot start: {e}"))?;
         self.observed = false;
         let series = crate::study::trial::SeriesRecorder::new(self.env(), task_entry.targets());
-        let session = self.session();
-        let master = session.teleop().map(|teleop| app_study::TrialMasterStream {
-            origin: session.next_substep_due(),
-            stream: master_stream_now(teleop.device().link()),
+        // a master trial's clock starts with the next step (again at each step until it moves)
+        let start_s = self.next_step_start_s();
+        let master_origin_s = self.master_stream.as_mut().map(|stream| {
+            stream.restart();
+            start_s
         });
         let study = self.study.as_mut().expect("study");
         study.series = Some(series);
-        study.master = master;
+        study.master_origin_s = master_origin_s;
         let (k, n) = study.walk.position();
         self.status = app_study::trial_line(k, n, planned);
         Ok(())
@@ -911,6 +922,7 @@ impl Runner {
 
     /// A control step during the walk-through.
     fn study_report(&mut self, report: &ControlStepReport, event: StepEvent) -> Result<(), String> {
+        let next_step_start_s = self.next_step_start_s();
         let session = self.session.as_ref().expect("session");
         let env = session.env();
         let Some(study) = self.study.as_mut() else {
@@ -923,9 +935,11 @@ impl Runner {
                     let targets = series_targets(&study.options.config, study.walk.current());
                     *series = crate::study::trial::SeriesRecorder::new(env, targets);
                 }
-                if let Some(master) = study.master.as_mut() {
-                    master.origin = session.next_substep_due();
-                    master.stream.restart();
+                if let (Some(origin_s), Some(stream)) =
+                    (study.master_origin_s.as_mut(), self.master_stream.as_mut())
+                {
+                    *origin_s = next_step_start_s;
+                    stream.restart();
                 }
                 None
             }
@@ -974,7 +988,11 @@ impl Runner {
         let Some(planned) = study.walk.current().cloned() else {
             return;
         };
-        let master = study.master.take().map(|m| m.stream.into_record());
+        let master = study
+            .master_origin_s
+            .take()
+            .zip(self.master_stream.as_mut())
+            .map(|(origin_s, stream)| stream.take_record(origin_s));
         let series = study
             .series
             .take()

@@ -9,12 +9,11 @@
 //! link's trace, start the trial and give the master's metrics.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use super::input::{InputKind, master_input_kind};
 use crate::study::config::{InterfaceEntry, InterfaceKind, PlannedTrial, StudyConfig};
 use crate::study::table::{OperatorKind, TrialRow, read_trials_csv, trials_csv};
-use crate::study::trial::{MasterStream, SeriesRecorder};
+use crate::study::trial::SeriesRecorder;
 use crate::study::walkthrough::{Phase, Walkthrough};
 use crate::teleop::{BackendKind, TeleopConfig};
 use crate::ui::StudyView;
@@ -68,24 +67,6 @@ pub fn interface_input(
     }
 }
 
-/// The master's samples of the running trial, on the trial's clock.
-#[derive(Debug)]
-pub(super) struct TrialMasterStream {
-    /// When the trial's (or, before its first motion, the current step's) clock starts.
-    pub origin: Instant,
-    pub stream: MasterStream,
-}
-
-impl TrialMasterStream {
-    /// Seconds from the origin to `at` (negative before it).
-    pub fn trial_time_s(&self, at: Instant) -> f64 {
-        match at.checked_duration_since(self.origin) {
-            Some(after) => after.as_secs_f64(),
-            None => -self.origin.duration_since(at).as_secs_f64(),
-        }
-    }
-}
-
 /// The study's state on the session thread.
 #[derive(Debug)]
 pub(super) struct StudyRun {
@@ -93,8 +74,9 @@ pub(super) struct StudyRun {
     pub walk: Walkthrough,
     /// The running trial's series (from the step before its first motion).
     pub series: Option<SeriesRecorder>,
-    /// An mtm trial's master stream (None for a delta device).
-    pub master: Option<TrialMasterStream>,
+    /// An mtm trial: when its clock starts (before its first motion, the current step's start),
+    /// in seconds of the session's master stream (None for a delta device).
+    pub master_origin_s: Option<f64>,
     /// Every row of `trials.csv`: earlier operators' first, then this session's.
     pub rows: Vec<TrialRow>,
     pub written: usize,
@@ -154,7 +136,7 @@ impl StudyRun {
             options,
             walk,
             series: None,
-            master: None,
+            master_origin_s: None,
             rows,
             written: 0,
             successes: 0,

@@ -422,7 +422,7 @@ pub fn run_trial(
         }
     }
     let series = series.finish(match interface.kind {
-        InterfaceKind::Mtm => Some(master_stream.into_record()),
+        InterfaceKind::Mtm => Some(master_stream.take_record(0.0)),
         _ => None,
     });
     let (env, _) = session.into_parts();

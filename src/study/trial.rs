@@ -241,14 +241,23 @@ impl MasterStream {
         self.t_s.len()
     }
 
-    /// The stream as the metrics read it.
-    pub fn into_record(self) -> InputRecord {
-        InputRecord::Master {
-            t_s: self.t_s,
-            tip_position_m: self.tip_position_m,
-            gripper_angle_rad: self.gripper_angle_rad,
-            clutch_press_t_s: self.clutch_press_t_s,
-        }
+    /// The samples noted since the last restart as the metrics read them, on a clock starting
+    /// at `origin_s` (of the clock the samples were noted on); then restarts.
+    pub fn take_record(&mut self, origin_s: f64) -> InputRecord {
+        let shifted = |times: &mut Vec<f64>| -> Vec<f64> {
+            std::mem::take(times)
+                .into_iter()
+                .map(|t| t - origin_s)
+                .collect()
+        };
+        let record = InputRecord::Master {
+            t_s: shifted(&mut self.t_s),
+            tip_position_m: std::mem::take(&mut self.tip_position_m),
+            gripper_angle_rad: std::mem::take(&mut self.gripper_angle_rad),
+            clutch_press_t_s: shifted(&mut self.clutch_press_t_s),
+        };
+        self.restart();
+        record
     }
 }
 
@@ -294,17 +303,21 @@ mod tests {
             reset: false,
         };
         assert_eq!(stream.note(0.06, &delta), None);
-        let record = stream.clone().into_record();
+        assert!(stream.moved_since_restart());
+        // on the clock of a trial that began at 0.01
+        let record = stream.take_record(0.01);
         assert_eq!(
             record,
             InputRecord::Master {
-                t_s: vec![0.0, 0.05],
+                t_s: vec![-0.01, 0.04],
                 tip_position_m: vec![[0.1, 0.0, 0.0], [0.2, 0.0, 0.0]],
                 gripper_angle_rad: vec![1.0, 0.25],
-                clutch_press_t_s: vec![0.02],
+                clutch_press_t_s: vec![0.01],
             }
         );
-        assert!(stream.moved_since_restart());
+        // taking the record restarts the stream
+        assert_eq!(stream.samples(), 0);
+        assert!(!stream.moved_since_restart());
         stream.note(0.07, &clutch(true));
         stream.restart();
         assert_eq!(stream.samples(), 0);
@@ -319,7 +332,7 @@ mod tests {
         stream.note(0.0, &clutch(true));
         stream.note(0.1, &clutch(false));
         stream.note(0.2, &clutch(true));
-        match stream.into_record() {
+        match stream.take_record(0.0) {
             InputRecord::Master {
                 clutch_press_t_s, ..
             } => assert_eq!(clutch_press_t_s, vec![0.2]),
