@@ -55,12 +55,21 @@ impl InputKind {
         InputKind::ALL.into_iter().find(|k| k.name() == name)
     }
 
-    /// An MTM backend (pose following with clutch and operator-present pedals).
+    /// The teleop backend of an MTM input (pose following with clutch and operator-present
+    /// pedals); None for a delta device.
+    pub fn backend(self) -> Option<BackendKind> {
+        match self {
+            InputKind::Udp => Some(BackendKind::Udp),
+            InputKind::Ros1 => Some(BackendKind::Ros1),
+            InputKind::Ros2 => Some(BackendKind::Ros2),
+            InputKind::Replay => Some(BackendKind::Replay),
+            InputKind::Keyboard | InputKind::SpaceMouse | InputKind::Gamepad => None,
+        }
+    }
+
+    /// An MTM backend.
     pub fn is_master(self) -> bool {
-        matches!(
-            self,
-            InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 | InputKind::Replay
-        )
+        self.backend().is_some()
     }
 
     /// The dataset's `interface` name.
@@ -140,6 +149,19 @@ pub fn open_input(
     teleop: &TeleopConfig,
     sensitivity: Sensitivity,
 ) -> Result<(OperatorInput, Option<SharedKeyboard>), String> {
+    if let Some(backend) = kind.backend() {
+        let mut config = teleop.clone();
+        config.backend.kind = backend;
+        if backend == BackendKind::Replay && config.backend.replay_file.is_empty() {
+            return Err(
+                "replay: no stream file (set backend.replay_file in the teleop settings, \
+                 e.g. --set backend.replay_file=run.jsonl)"
+                    .into(),
+            );
+        }
+        let teleop = Teleop::open(&config).map_err(|e| format!("{}: {e}", kind.name()))?;
+        return Ok((OperatorInput::Master(teleop), None));
+    }
     Ok(match kind {
         InputKind::Keyboard => {
             let (input, keyboard) = keyboard_input(sensitivity);
@@ -148,22 +170,7 @@ pub fn open_input(
         InputKind::SpaceMouse => (OperatorInput::Delta(open_spacemouse(sensitivity)?), None),
         InputKind::Gamepad => (OperatorInput::Delta(open_gamepad(sensitivity)?), None),
         InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 | InputKind::Replay => {
-            let mut config = teleop.clone();
-            config.backend.kind = match kind {
-                InputKind::Udp => BackendKind::Udp,
-                InputKind::Ros1 => BackendKind::Ros1,
-                InputKind::Ros2 => BackendKind::Ros2,
-                _ => BackendKind::Replay,
-            };
-            if config.backend.kind == BackendKind::Replay && config.backend.replay_file.is_empty() {
-                return Err(
-                    "replay: no stream file (set backend.replay_file in the teleop settings, \
-                     e.g. --set backend.replay_file=run.jsonl)"
-                        .into(),
-                );
-            }
-            let teleop = Teleop::open(&config).map_err(|e| format!("{}: {e}", kind.name()))?;
-            (OperatorInput::Master(teleop), None)
+            return Err(format!("{}: a master input without a backend", kind.name()));
         }
     })
 }
@@ -294,10 +301,8 @@ fn open_gamepad(_: Sensitivity) -> Result<Box<dyn DeltaDevice + Send>, String> {
 
 /// The window's input for a master backend of the teleop settings.
 pub fn master_input_kind(backend: BackendKind) -> InputKind {
-    match backend {
-        BackendKind::Udp => InputKind::Udp,
-        BackendKind::Ros1 => InputKind::Ros1,
-        BackendKind::Ros2 => InputKind::Ros2,
-        BackendKind::Replay => InputKind::Replay,
-    }
+    InputKind::ALL
+        .into_iter()
+        .find(|kind| kind.backend() == Some(backend))
+        .unwrap_or(InputKind::Udp)
 }
