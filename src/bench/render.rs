@@ -6,6 +6,7 @@
 
 use std::time::Instant;
 
+use super::timing::process_cpu_secs;
 use crate::control::PANDA_REST_POSTURE;
 use crate::model::algo::frames_forward_kinematics;
 use crate::model::{Data, Model};
@@ -32,20 +33,6 @@ pub struct Rate {
     /// CPU time of the whole process (our thread and lavapipe's) per frame, milliseconds: on a
     /// software rasteriser the frame's cost whatever else the machine is running.
     pub cpu_ms_per_frame: f64,
-}
-
-/// CPU time (user + system) of this process and all its threads so far, seconds.
-fn process_cpu_s() -> f64 {
-    let mut usage = std::mem::MaybeUninit::<libc::rusage>::zeroed();
-    // SAFETY: getrusage fills the struct it is given; RUSAGE_SELF is always valid.
-    let rc = unsafe { libc::getrusage(libc::RUSAGE_SELF, usage.as_mut_ptr()) };
-    if rc != 0 {
-        return f64::NAN;
-    }
-    // SAFETY: initialised by the successful call above.
-    let usage = unsafe { usage.assume_init() };
-    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    seconds(usage.ru_utime) + seconds(usage.ru_stime)
 }
 
 #[derive(Clone, Debug, serde::Serialize)]
@@ -137,7 +124,7 @@ fn rate(
         frame(k)?;
     }
     let mut per_second = Vec::with_capacity(batches);
-    let cpu_start_s = process_cpu_s();
+    let cpu_start_s = process_cpu_secs();
     for b in 0..batches {
         let start = Instant::now();
         for k in 0..frames {
@@ -145,7 +132,7 @@ fn rate(
         }
         per_second.push(frames as f64 / start.elapsed().as_secs_f64());
     }
-    let cpu_ms_per_frame = 1e3 * (process_cpu_s() - cpu_start_s) / (batches * frames) as f64;
+    let cpu_ms_per_frame = 1e3 * (process_cpu_secs() - cpu_start_s) / (batches * frames) as f64;
     per_second.sort_by(f64::total_cmp);
     let at = |p: f64| per_second[((per_second.len() - 1) as f64 * p).round() as usize];
     Ok(Rate {

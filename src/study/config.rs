@@ -309,16 +309,7 @@ impl StudyConfig {
 
     /// Parses and validates; `file` names the source in errors.
     pub fn from_toml_str(text: &str, file: &str) -> Result<Self, StudyConfigError> {
-        let line_of = |span: Option<std::ops::Range<usize>>| {
-            span.map(|s| {
-                let end = s.start.min(text.len());
-                text.as_bytes()[..end]
-                    .iter()
-                    .filter(|b| **b == b'\n')
-                    .count()
-                    + 1
-            })
-        };
+        let line_of = |span| crate::tasks::line_of_span(text, span);
         let deserializer =
             toml::Deserializer::parse(text).map_err(|e| StudyConfigError::Parse {
                 file: file.into(),

@@ -105,18 +105,22 @@ pub fn parse_task(text: &str, file: &str) -> Result<TaskSpec, TaskError> {
     compile::compile(file, parsed)
 }
 
+/// The 1-based line of `text` at which a parser's error `span` starts (TOML files: task files,
+/// study files).
+pub fn line_of_span(text: &str, span: Option<std::ops::Range<usize>>) -> Option<usize> {
+    span.map(|s| {
+        let end = s.start.min(text.len());
+        text.as_bytes()[..end]
+            .iter()
+            .filter(|b| **b == b'\n')
+            .count()
+            + 1
+    })
+}
+
 /// Parses task-file text without validating it.
 pub fn parse_file(text: &str, file: &str) -> Result<file::TaskFile, TaskError> {
-    let line_of = |span: Option<std::ops::Range<usize>>| {
-        span.map(|s| {
-            let end = s.start.min(text.len());
-            text.as_bytes()[..end]
-                .iter()
-                .filter(|b| **b == b'\n')
-                .count()
-                + 1
-        })
-    };
+    let line_of = |span| line_of_span(text, span);
     let deserializer = toml::Deserializer::parse(text).map_err(|e| TaskError::Parse {
         file: file.to_string(),
         field: String::new(),
