@@ -377,31 +377,44 @@ fn record_with_images_and_render_from_states_give_the_same_pixels() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// A Lift env (seed 0) and a low-dimensional recorder of it into `path`, its config as
+/// `RecorderConfig::for_env` makes it, then edited.
+fn lift_recorder(
+    path: &std::path::Path,
+    operator: &str,
+    interface: &str,
+    edit: impl FnOnce(&mut ds4d::demo::RecorderConfig),
+) -> (ds4d::env::Env, ds4d::demo::Recorder) {
+    use ds4d::env::{Env, EnvConfig};
+    let spec = ds4d::tasks::load_builtin("lift").unwrap();
+    let config = EnvConfig::default();
+    let env = Env::new(spec.clone(), config.clone(), 0).unwrap();
+    let args = ds4d::demo::env_args(&spec, &config, &[], (84, 84));
+    let mut recorder_config = ds4d::demo::RecorderConfig::for_env(&env, operator, interface);
+    edit(&mut recorder_config);
+    let recorder = ds4d::demo::Recorder::new(
+        path,
+        &args,
+        ds4d::record::WriterOptions::default(),
+        recorder_config,
+        None,
+    )
+    .unwrap();
+    (env, recorder)
+}
+
 /// A master's recording starts when the caller says its samples moved, not when the robot's
 /// action does (the goal turns while the gripper aligns to the master): moving actions alone
 /// leave it armed; the step reported with `input_moved` is step 0.
 #[test]
 fn recorder_armed_on_input_motion_starts_at_the_step_the_caller_reports() {
     let _serial = one_at_a_time();
-    use ds4d::demo::{Recorder, RecorderConfig, StepEvent};
-    use ds4d::env::{Action, Env, EnvConfig};
-    use ds4d::record::WriterOptions;
+    use ds4d::demo::StepEvent;
+    use ds4d::env::Action;
 
     let dir = scratch_dir("recorder-input-motion");
-    let path = dir.join("master.hdf5");
-    let spec = ds4d::tasks::load_builtin("lift").unwrap();
-    let config = EnvConfig::default();
-    let mut env = Env::new(spec.clone(), config.clone(), 0).unwrap();
-    let args = ds4d::demo::env_args(&spec, &config, &[], (84, 84));
-    let recorder_config = RecorderConfig::for_env(&env, "bob", "mtm-replay");
-    let mut recorder = Recorder::new(
-        &path,
-        &args,
-        WriterOptions::default(),
-        recorder_config,
-        None,
-    )
-    .unwrap();
+    let (mut env, mut recorder) =
+        lift_recorder(&dir.join("master.hdf5"), "bob", "mtm-replay", |_| {});
     recorder.arm_on_input_motion().unwrap();
     let turning = [0.0, 0.0, 0.0, 0.0, 0.0, 0.3, -1.0];
     let mut events = Vec::new();
@@ -449,21 +462,10 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
 
     let dir = scratch_dir("recorder");
     let path = dir.join("session.hdf5");
-    let spec = ds4d::tasks::load_builtin("lift").unwrap();
-    let config = EnvConfig::default();
-    let mut env = Env::new(spec.clone(), config.clone(), 0).unwrap();
-    let args = ds4d::demo::env_args(&spec, &config, &[], (84, 84));
-    let mut recorder_config = RecorderConfig::for_env(&env, "alice", "mtm-udp");
-    recorder_config.motion_scale = Some(0.4);
-    recorder_config.input_columns = vec!["t_s".into(), "x_m".into()];
-    let mut recorder = Recorder::new(
-        &path,
-        &args,
-        WriterOptions::default(),
-        recorder_config,
-        None,
-    )
-    .unwrap();
+    let (mut env, mut recorder) = lift_recorder(&path, "alice", "mtm-udp", |config| {
+        config.motion_scale = Some(0.4);
+        config.input_columns = vec!["t_s".into(), "x_m".into()];
+    });
     let mut expert = ScriptedExpert::new(Plan::for_task("lift").unwrap());
     let mut wall_s = 100.0;
     // one control step as a session runs it; the input device delivers 4 rows per step
@@ -602,6 +604,7 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     assert_eq!(h5["interface"], "mtm-udp");
     assert_eq!(h5["demo_rows"], 4 * steps);
     // an unwritable place is refused before anyone starts
+    let args = ds4d::demo::env_args(env.spec(), &EnvConfig::default(), &[], (84, 84));
     let error = Recorder::new(
         std::path::Path::new("/nonexistent-ds4d/x.hdf5"),
         &args,

@@ -107,6 +107,52 @@ fn scratch_dir(name: &str) -> std::path::PathBuf {
     dir
 }
 
+/// Starts `ds4d ARGS` in `dir` on the virtual display, its output piped, and waits for its
+/// window (title starting with `title`): the process, a client of the display and the window
+/// with its size.
+fn open_window(
+    args: &[&str],
+    x: &VirtualDisplay,
+    dir: &Path,
+    title: &str,
+) -> (Child, XClient, (xproto::Window, u16, u16)) {
+    let child = ds4d_command(args, Some(&x.display), dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ds4d runs");
+    let client = XClient::connect(&x.display);
+    let window = client.wait_for_window(title, Duration::from_secs(60));
+    (child, client, window)
+}
+
+/// Waits for the window's process to end; it must exit 0. Its stdout and stderr.
+fn exit_ok(child: Child) -> (String, String) {
+    let out = child.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).to_string();
+    let stderr = String::from_utf8_lossy(&out.stderr).to_string();
+    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    (stdout, stderr)
+}
+
+/// `ds4d gui --study FILE` for operator P1 into `out`, small and without images, with a JSON
+/// report.
+fn study_gui_args(study_file: &str) -> [&str; 11] {
+    [
+        "gui",
+        "--study",
+        study_file,
+        "--operator",
+        "P1",
+        "--out",
+        "out",
+        "--size",
+        "640x360",
+        "--no-images",
+        "--json",
+    ]
+}
+
 /// A client of the virtual display: finds the ds4d window, captures it, types into it.
 struct XClient {
     conn: XCBConnection,
@@ -283,13 +329,7 @@ fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits
     let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let x = VirtualDisplay::start();
     let dir = scratch_dir("alone");
-    let child = ds4d_command(&[], Some(&x.display), &dir)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("ds4d runs");
-    let client = XClient::connect(&x.display);
-    let (window, width, height) = client.wait_for_window("ds4d: lift", Duration::from_secs(60));
+    let (child, client, (window, width, height)) = open_window(&[], &x, &dir, "ds4d: lift");
     assert_eq!((width, height), (1280, 720));
     // let it draw a few frames with the simulation running, then look at it
     std::thread::sleep(Duration::from_millis(1500));
@@ -303,10 +343,7 @@ fn ds4d_alone_opens_lift_with_the_keyboard_the_keys_move_the_robot_and_esc_quits
     client.type_keys(window, &[XK_UP; 4], Duration::from_millis(120));
     std::thread::sleep(Duration::from_millis(1500));
     client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let (stdout, stderr) = exit_ok(child);
     assert!(!stderr.contains("panicked"), "{stderr}");
     // "N frames in S s (median F fps) at 1280x720 on ..." then the session's line
     assert!(stdout.contains("at 1280x720 on"), "{stdout}");
@@ -320,20 +357,15 @@ fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
     let _serial = WINDOW_TESTS.lock().unwrap_or_else(|e| e.into_inner());
     let x = VirtualDisplay::start();
     let dir = scratch_dir("stack");
-    let child = ds4d_command(
+    let (child, client, (window, width, height)) = open_window(
         &[
             "gui", "--task", "stack", "--input", "keyboard", "--size", "640x360", "--frames",
             "100000", "--json",
         ],
-        Some(&x.display),
+        &x,
         &dir,
-    )
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .spawn()
-    .expect("ds4d runs");
-    let client = XClient::connect(&x.display);
-    let (window, width, height) = client.wait_for_window("ds4d: stack", Duration::from_secs(60));
+        "ds4d: stack",
+    );
     std::thread::sleep(Duration::from_millis(1000));
     let before = client.capture(window, width, height);
     let (colours, spread) = image_variety(&before);
@@ -350,10 +382,7 @@ fn gui_on_stack_runs_the_sim_and_keys_reach_the_keyboard_device() {
     client.type_keys(window, &[XK_UP], Duration::from_millis(600));
     client.type_keys(window, &[XK_BACKSPACE], Duration::from_millis(800));
     client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let (stdout, _) = exit_ok(child);
     let report = json(&stdout);
     let session = &report["session"];
     assert_eq!(session["task"], "stack");
@@ -477,72 +506,45 @@ name = "lift"
 "#,
     )
     .unwrap();
-    let child = ds4d_command(
-        &[
-            "gui",
-            "--study",
-            "tiny.toml",
-            "--operator",
-            "P1",
-            "--out",
-            "out",
-            "--size",
-            "640x360",
-            "--no-images",
-            "--json",
-        ],
-        Some(&x.display),
+    let (child, client, (window, _, _)) = open_window(
+        &study_gui_args("tiny.toml"),
+        &x,
         &dir,
-    )
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .spawn()
-    .expect("ds4d runs");
-    let client = XClient::connect(&x.display);
-    let (window, _, _) = client.wait_for_window("ds4d: study tiny (P1)", Duration::from_secs(60));
+        "ds4d: study tiny (P1)",
+    );
     std::thread::sleep(Duration::from_millis(800));
     // trial 1: the first key press is the first motion; 1 s later the study gives it up
     client.type_keys(window, &[XK_UP], Duration::from_millis(1800));
     let csv = dir.join("out/trials.csv");
-    let text = std::fs::read_to_string(&csv).expect("trials.csv after the first give-up");
-    assert_eq!(text.lines().count(), 2, "{text}");
+    assert_eq!(read_rows(&csv).len(), 1, "one row after the first give-up");
     // the rest break (30 s): Enter continues; trial 2 given up with G before any motion
     client.type_keys(window, &[XK_RETURN], Duration::from_millis(500));
     client.type_keys(window, &[XK_G], Duration::from_millis(800));
     client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let (stdout, _) = exit_ok(child);
     let report = json(&stdout);
     let study = &report["session"]["study"];
     assert_eq!(study["phase"], "done", "{report}");
     assert_eq!(study["trials_done"], 2, "{report}");
     assert_eq!(study["trials"], 2, "{report}");
-    let text = std::fs::read_to_string(&csv).unwrap();
-    let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines.len(), 3, "{text}");
-    let header: Vec<&str> = lines[0].split(',').collect();
-    let col = |line: &str, name: &str| -> String {
-        let i = header.iter().position(|h| *h == name).unwrap();
-        line.split(',').nth(i).unwrap().to_string()
-    };
-    for (k, line) in lines[1..].iter().enumerate() {
-        assert_eq!(col(line, "operator_kind"), "human", "{text}");
-        assert_eq!(col(line, "operator"), "P1");
-        assert_eq!(col(line, "interface"), "keys");
-        assert_eq!(col(line, "task"), "lift");
-        assert_eq!(col(line, "outcome"), "give-up");
-        assert_eq!(col(line, "trial"), (k + 1).to_string());
+    let rows = read_rows(&csv);
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    for (k, row) in rows.iter().enumerate() {
+        assert_eq!(row["operator_kind"], "human", "{rows:?}");
+        assert_eq!(row["operator"], "P1");
+        assert_eq!(row["interface"], "keys");
+        assert_eq!(row["task"], "lift");
+        assert_eq!(row["outcome"], "give-up");
+        assert_eq!(row["trial"], (k + 1).to_string());
     }
     // trial 1 ran its 20 control steps (1 s at 20 Hz) from the first motion and is kept
     // under /rejected with its row; trial 2 never moved
-    assert_eq!(col(lines[1], "control_steps"), "20", "{text}");
+    assert_eq!(rows[0]["control_steps"], "20", "{rows:?}");
     assert_eq!(
-        col(lines[1], "demonstration"),
+        rows[0]["demonstration"],
         "demos_lift.hdf5:/rejected/attempt_0"
     );
-    assert_eq!(col(lines[2], "control_steps"), "0", "{text}");
+    assert_eq!(rows[1]["control_steps"], "0", "{rows:?}");
     // h5py: the attempt carries its trial's row, as `study simulate` stores it
     let python = Path::new(env!("CARGO_MANIFEST_DIR")).join(".venv/bin/python");
     let script = r#"
@@ -609,40 +611,19 @@ fn gui_runs_an_mtm_study_trial_from_a_master_stream_to_held_success_with_master_
         "[backend]\nkind = \"replay\"\nreplay_file = \"sim/inputs/0000_P1_mtm_lift_1.jsonl\"\n",
     )
     .unwrap();
-    let child = ds4d_command(
-        &[
-            "gui",
-            "--study",
-            "win.toml",
-            "--operator",
-            "P1",
-            "--out",
-            "out",
-            "--size",
-            "640x360",
-            "--no-images",
-            "--json",
-        ],
-        Some(&x.display),
+    let (child, client, (window, _, _)) = open_window(
+        &study_gui_args("win.toml"),
+        &x,
         &dir,
-    )
-    .stdout(Stdio::piped())
-    .stderr(Stdio::piped())
-    .spawn()
-    .expect("ds4d runs");
-    let client = XClient::connect(&x.display);
-    let (window, _, _) =
-        client.wait_for_window("ds4d: study mtm-window (P1)", Duration::from_secs(60));
+        "ds4d: study mtm-window (P1)",
+    );
     let csv = dir.join("out/trials.csv");
     let deadline = Instant::now() + Duration::from_secs(40);
     while !csv.exists() && Instant::now() < deadline {
         std::thread::sleep(Duration::from_millis(200));
     }
     client.type_keys(window, &[XK_ESCAPE], Duration::from_millis(50));
-    let out = child.wait_with_output().unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stdout}{stderr}");
+    let (stdout, _) = exit_ok(child);
     let report = json(&stdout);
     assert_eq!(report["session"]["study"]["phase"], "done", "{report}");
     assert_eq!(report["session"]["study"]["successes"], 1, "{report}");
