@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Installs what ds4d needs to build and test on Debian 12, skipping what is already present:
 # Debian packages (apt-get as root, or through sudo), then the Python test peers into
-# project-local virtual environments made from Debian's python3: .venv (h5py, numpy) and
+# project-local virtual environments made from Debian's python3: .venv (h5py, numpy, and the
+# learning stack the Python package is tested against: torch, robomimic, gymnasium, ray) and
 # .venv-dds (cyclonedds for the ROS 2 peer test). rospy uses Debian's python3 directly.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -35,14 +36,16 @@ if [ ${#missing[@]} -gt 0 ]; then
     DEBIAN_FRONTEND=noninteractive "${sudo[@]}" apt-get install -y -qq --no-install-recommends "${missing[@]}"
 fi
 
-# Python peers for the tests, pinned in tests/python/requirements.txt
-requirements=tests/python/requirements.txt
+# Python peers for the tests and the learning stack, pinned in tests/python/requirements*.txt
+# (robomimic with --no-deps: its egl_probe dependency does not build); installed once, reused
+requirements=(tests/python/requirements.txt tests/python/requirements-nodeps.txt)
 stamp=.venv/.requirements-installed
-if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
-    echo "installing Python test peers into .venv" >&2
+if [ ! -f "$stamp" ] || ! cat "${requirements[@]}" | cmp -s - "$stamp"; then
+    echo "installing Python packages into .venv (torch and robomimic among them: several GB, once)" >&2
     [ -x .venv/bin/python ] || /usr/bin/python3 -m venv .venv
-    .venv/bin/python -m pip install -q --disable-pip-version-check -r "$requirements"
-    cp "$requirements" "$stamp"
+    .venv/bin/python -m pip install -q --disable-pip-version-check -r "${requirements[0]}"
+    .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps -r "${requirements[1]}"
+    cat "${requirements[@]}" > "$stamp"
 fi
 
 # tests: Cyclone DDS for Python (PyPI) in a venv of Debian's python3; rospy never uses it

@@ -37,7 +37,7 @@ fn headless_refuses_unknown_tasks_and_tasks_without_an_expert() {
     let (code, _, stderr) = ds4d(&["headless", "--task", "juggle"]);
     assert_eq!(code, 2);
     assert!(
-        stderr.contains("no task 'juggle'") && stderr.contains("lift"),
+        stderr.contains("no task `juggle`") && stderr.contains("lift"),
         "{stderr}"
     );
     // a user's task file (here Lift under another name) has no scripted expert

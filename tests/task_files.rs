@@ -132,7 +132,8 @@ fn every_shipped_file_loads_from_the_binary_and_from_disk() {
     }
     let err = load_builtin("juggle").unwrap_err();
     assert!(
-        err.to_string().contains("no built-in task named `juggle`"),
+        err.to_string()
+            .contains("no task `juggle`: not a built-in task"),
         "{err}"
     );
 }

@@ -2,27 +2,16 @@
 
 use std::process::ExitCode;
 
-use anyhow::{Context, bail};
+use anyhow::Context;
 
 use crate::env::{Env, EnvConfig};
 use crate::policy::episodes::run_batch;
 use crate::policy::{Plan, ScriptedExpert};
-use crate::tasks::{TaskSpec, builtin_tasks, load_builtin, load_task};
+use crate::tasks::{TaskSpec, load_builtin_or_file};
 
 /// A builtin task by name, or a task file by path.
 pub fn task_spec(task: &str) -> anyhow::Result<TaskSpec> {
-    if builtin_tasks().iter().any(|t| t.name == task) {
-        return load_builtin(task).with_context(|| format!("builtin task {task}"));
-    }
-    let path = std::path::Path::new(task);
-    if path.exists() {
-        return Ok(load_task(path)?);
-    }
-    let names: Vec<_> = builtin_tasks().iter().map(|t| t.name).collect();
-    bail!(
-        "no task '{task}': not a file, and the builtin tasks are {}",
-        names.join(", ")
-    )
+    Ok(load_builtin_or_file(task)?)
 }
 
 pub fn run(task: &str, episodes: usize, seed: u64, json: bool) -> anyhow::Result<ExitCode> {

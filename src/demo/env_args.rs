@@ -25,6 +25,12 @@ pub fn robosuite_env_name(task: &str) -> String {
     .to_string()
 }
 
+/// The `env_version` datasets carry: `ds4d-<crate version>`. robomimic adapters recognise ds4d
+/// datasets by its prefix.
+pub fn env_version() -> String {
+    format!("ds4d-{}", env!("CARGO_PKG_VERSION"))
+}
+
 /// `env_args` for `spec` run with `config`; `cameras` (e.g. `["agentview",
 /// "robot0_eye_in_hand"]`) at `camera_size` (height, width) when images are recorded.
 pub fn env_args(
@@ -44,7 +50,7 @@ pub fn env_args(
     };
     json!({
         "env_name": robosuite_env_name(&spec.name),
-        "env_version": format!("ds4d-{}", env!("CARGO_PKG_VERSION")),
+        "env_version": env_version(),
         "type": ROBOSUITE_ENV_TYPE,
         "env_kwargs": {
             "has_renderer": false,

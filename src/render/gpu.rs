@@ -6,8 +6,9 @@ use std::sync::{Arc, Mutex};
 
 use super::RenderError;
 
-/// An open GPU device.
-#[derive(Debug)]
+/// An open GPU device. Clones share the device and its error list (wgpu's handles are
+/// reference-counted), so several renderers of one process can draw on one device.
+#[derive(Clone, Debug)]
 pub struct Gpu {
     pub instance: wgpu::Instance,
     pub adapter: wgpu::Adapter,

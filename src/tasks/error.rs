@@ -86,7 +86,7 @@ impl fmt::Display for TaskError {
             TaskError::UnknownBuiltin { name, known } => {
                 write!(
                     f,
-                    "no built-in task named `{name}` (known: {})",
+                    "no task `{name}`: not a built-in task (known: {}) and not a task file",
                     known.join(", ")
                 )
             }

@@ -88,6 +88,15 @@ pub fn load_builtin(name: &str) -> Result<TaskSpec, TaskError> {
     parse_task(task.source, task.path)
 }
 
+/// A shipped task by name, or else a task file by path (the `--task` argument of every command,
+/// and `ds4d.Env(task)` in Python). A name that is neither is `UnknownBuiltin`.
+pub fn load_builtin_or_file(task: &str) -> Result<TaskSpec, TaskError> {
+    if BUILTIN_TASKS.iter().any(|t| t.name == task) || !Path::new(task).exists() {
+        return load_builtin(task);
+    }
+    load_task(task)
+}
+
 /// Loads a user's task file.
 pub fn load_task(path: impl AsRef<Path>) -> Result<TaskSpec, TaskError> {
     let path = path.as_ref();

@@ -1,0 +1,93 @@
+"""Train with robomimic 0.3, rolling out in ds4d:
+
+    python -m ds4d.robomimic.train --config CFG.json [--dataset FILE] [--name N] [--debug]
+
+The same arguments and steps as robomimic's ``scripts/train.py`` (its config factory, the
+external JSON over the algorithm's defaults, its ``train()``), after ``ds4d.robomimic.register()``
+so that the rollouts, success rates and videos of a ds4d dataset come from ds4d. One difference:
+robomimic's ``main`` prints a failed run and exits 0; here the error propagates (exit status 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from typing import Any
+
+from ds4d.robomimic import register
+
+
+def build_config(
+    config_path: str | None = None,
+    algo: str | None = None,
+    dataset: str | None = None,
+    name: str | None = None,
+    overrides: dict[str, Any] | None = None,
+    debug: bool = False,
+):
+    """robomimic's config for a run, as its ``scripts/train.py`` makes it (``overrides``: a
+    nested dict applied last, e.g. ``{"train": {"num_epochs": 2}}``). Returns it locked."""
+    from robomimic.config import config_factory
+
+    if config_path is not None:
+        with open(config_path) as f:
+            ext_cfg = json.load(f)
+        config = config_factory(ext_cfg["algo_name"])
+        with config.values_unlocked():
+            config.update(ext_cfg)
+    elif algo is not None:
+        config = config_factory(algo)
+    else:
+        raise ValueError("give a config file (--config) or an algorithm (--algo)")
+    with config.values_unlocked():
+        if overrides:
+            config.update(overrides)
+        if dataset is not None:
+            config.train.data = dataset
+        if name is not None:
+            config.experiment.name = name
+    if debug:
+        # robomimic's --debug: 3 gradient steps per epoch, 2 epochs, 2 short rollouts per epoch
+        config.unlock()
+        config.lock_keys()
+        config.experiment.epoch_every_n_steps = 3
+        config.experiment.validation_epoch_every_n_steps = 3
+        config.train.num_epochs = 2
+        config.experiment.rollout.rate = 1
+        config.experiment.rollout.n = 2
+        config.experiment.rollout.horizon = 10
+    config.lock()
+    return config
+
+
+def run(config) -> None:
+    """robomimic's ``train(config, device)`` with ds4d registered."""
+    import robomimic.utils.torch_utils as TorchUtils
+    from robomimic.scripts.train import train
+
+    register()
+    device = TorchUtils.get_torch_device(try_to_use_cuda=config.train.cuda)
+    train(config, device=device)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m ds4d.robomimic.train", description=__doc__)
+    parser.add_argument("--config", help="robomimic config JSON (overrides the defaults)")
+    parser.add_argument("--algo", help="algorithm name, when no --config is given")
+    parser.add_argument("--name", help="experiment name (overrides the config's)")
+    parser.add_argument("--dataset", help="dataset path (overrides the config's)")
+    parser.add_argument("--debug", action="store_true", help="robomimic's short debug run")
+    args = parser.parse_args(argv)
+    try:
+        config = build_config(args.config, args.algo, args.dataset, args.name, debug=args.debug)
+    except (OSError, ValueError, KeyError) as error:
+        print(f"ds4d.robomimic.train: {error}", file=sys.stderr)
+        return 2
+    run(config)
+    print("finished run successfully!")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
