@@ -112,7 +112,9 @@ def run(task: str, samples: int, steps: int, binary: Path) -> dict[str, Any]:
     with_cameras = ds4d.Env(task, cameras=CAMERAS, camera_size=(84, 84))
     native, python, native_cam_us, python_cam_us = [], [], [], []
     for _ in range(samples):
-        report = native_json(binary, "bench", "env", "--task", task, "--steps", str(steps))
+        report = native_json(
+            binary, "bench", "env", "--task", task, "--steps", str(steps), "--samples", "3"
+        )
         native.append(report["env_steps_per_sec"])
         python.append(python_steps_per_s(low_dim, episodes, steps))
         record = native_json(

@@ -32,7 +32,7 @@ use crate::tasks::TaskSpec;
 use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
 use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
-use crate::teleop::replay::RecordLine;
+use crate::teleop::input::RecordLine;
 use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig};
 
 #[derive(Debug, thiserror::Error)]

@@ -1,11 +1,11 @@
-//! The master-device trait every MTM backend implements, and opening the configured one.
+//! The master-device trait every MTM backend implements (backends import it; opening the
+//! configured backend is `session::open_device`, above them).
 
 use std::sync::Arc;
 use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use super::config::{BackendKind, TeleopConfig};
 use super::input::{InputLink, LinkStatus};
 
 /// Errors opening or talking to a device.
@@ -65,35 +65,5 @@ pub trait MasterDevice: Send {
 impl std::fmt::Debug for dyn MasterDevice {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(f, "MasterDevice({})", self.name())
-    }
-}
-
-/// Opens the backend `config.backend.kind` names, with a fresh link.
-pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, DeviceError> {
-    config.validate()?;
-    let link = InputLink::new(config.limits.clone());
-    match config.backend.kind {
-        BackendKind::Udp => Ok(Box::new(super::udp::UdpMaster::open(
-            &config.backend.udp,
-            link,
-        )?)),
-        BackendKind::Replay => Ok(Box::new(super::replay::ReplayMaster::open(
-            std::path::Path::new(&config.backend.replay_file),
-            link,
-        )?)),
-        #[cfg(feature = "ros1")]
-        BackendKind::Ros1 => Ok(Box::new(super::ros1::Ros1Master::open(
-            &config.backend.ros,
-            link,
-        )?)),
-        #[cfg(not(feature = "ros1"))]
-        BackendKind::Ros1 => Err(DeviceError::NotBuilt("ros1")),
-        #[cfg(feature = "ros2")]
-        BackendKind::Ros2 => Ok(Box::new(super::ros2::Ros2Master::open(
-            &config.backend.ros,
-            link,
-        )?)),
-        #[cfg(not(feature = "ros2"))]
-        BackendKind::Ros2 => Err(DeviceError::NotBuilt("ros2")),
     }
 }

@@ -306,7 +306,7 @@ impl Recorder {
             return;
         }
         let started = *self.started.get_or_insert(received_at);
-        let line = super::replay::RecordLine {
+        let line = RecordLine {
             t_secs: received_at.saturating_duration_since(started).as_secs_f64(),
             input: input.clone(),
         };
@@ -323,6 +323,13 @@ impl Recorder {
             self.failed = true;
         }
     }
+}
+
+/// One line of a raw input recording (`Recorder` writes them, the `replay` backend plays them): time since the first event (s) and the raw event.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RecordLine {
+    pub t_secs: f64,
+    pub input: RawInput,
 }
 
 /// A CRTK `gripper/measured_js` JointState (ROS 1 or ROS 2) as an input: the position of the

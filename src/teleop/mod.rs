@@ -26,10 +26,10 @@ pub use config::{
     BackendKind, ConfigError, InputLimits, MappingConfig, OperatorFramePreset, OperatorPresence,
     RosTopics, TeleopConfig, TopicPreset,
 };
-pub use device::{DeviceError, MasterDevice, open_device};
+pub use device::{DeviceError, MasterDevice};
 pub use input::{
-    InputCounters, InputLink, LinkStatus, MasterSnapshot, Pedal, RawInput, Recorder, Rejection,
-    TracedInput,
+    InputCounters, InputLink, LinkStatus, MasterSnapshot, Pedal, RawInput, RecordLine, Recorder,
+    Rejection, TracedInput,
 };
 pub use mapping::{MappingCounters, TeleopMapping, TeleopOutput, TeleopState};
-pub use session::Teleop;
+pub use session::{Teleop, open_device};

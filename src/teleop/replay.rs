@@ -8,17 +8,8 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
-use serde::{Deserialize, Serialize};
-
 use super::device::{DeviceError, MasterDevice};
-use super::input::{InputLink, RawInput};
-
-/// One line of a recording: time since the first event (s) and the raw event.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct RecordLine {
-    pub t_secs: f64,
-    pub input: RawInput,
-}
+use super::input::{InputLink, RecordLine};
 
 /// Reads a recording. Lines that do not parse are returned as errors with their line number, so
 /// a damaged file is reported rather than half played.

@@ -4,9 +4,9 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
-use super::config::TeleopConfig;
-use super::device::{DeviceError, MasterDevice, open_device};
-use super::input::LinkStatus;
+use super::config::{BackendKind, TeleopConfig};
+use super::device::{DeviceError, MasterDevice};
+use super::input::{InputLink, LinkStatus};
 use super::mapping::{TeleopMapping, TeleopOutput};
 use crate::spatial::Se3;
 
@@ -100,5 +100,35 @@ impl Teleop {
         torque_nm: Vector3<f64>,
     ) -> Result<(), DeviceError> {
         self.device.send_body_wrench(force_n, torque_nm)
+    }
+}
+
+/// Opens the backend `config.backend.kind` names, with a fresh link.
+pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, DeviceError> {
+    config.validate()?;
+    let link = InputLink::new(config.limits.clone());
+    match config.backend.kind {
+        BackendKind::Udp => Ok(Box::new(super::udp::UdpMaster::open(
+            &config.backend.udp,
+            link,
+        )?)),
+        BackendKind::Replay => Ok(Box::new(super::replay::ReplayMaster::open(
+            std::path::Path::new(&config.backend.replay_file),
+            link,
+        )?)),
+        #[cfg(feature = "ros1")]
+        BackendKind::Ros1 => Ok(Box::new(super::ros1::Ros1Master::open(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros1"))]
+        BackendKind::Ros1 => Err(DeviceError::NotBuilt("ros1")),
+        #[cfg(feature = "ros2")]
+        BackendKind::Ros2 => Ok(Box::new(super::ros2::Ros2Master::open(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros2"))]
+        BackendKind::Ros2 => Err(DeviceError::NotBuilt("ros2")),
     }
 }
