@@ -119,6 +119,45 @@ fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
     (info.width, info.height, buf)
 }
 
+/// Simulated MTM operators at motion scale 1 with a small comfortable reach: every reach to
+/// the cube is longer than the hand's workspace, so they clutch and reach again (a reach
+/// right after a clutch sweeps across the workspace instead of clutching once more).
+#[test]
+fn study_simulate_master_operators_clutch_through_long_reaches() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-reach-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    let study = SMALL_STUDY
+        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
+        .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n");
+    assert!(!study.contains("keyboard") && study.contains("scale = 1.0"));
+    std::fs::write(&config, study).unwrap();
+    let out = dir.join("run");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        assert!(r.metrics.success, "{r:?}");
+        let t = r.metrics.completion_time_s.unwrap();
+        assert!(t < 20.0, "{t}");
+        // a clutch or two per reach, not one every reaction time
+        assert!(
+            r.metrics.clutch_count >= 1 && r.metrics.clutch_count < 15,
+            "{r:?}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn study_simulate_writes_the_table_figures_and_demonstrations() {
     let dir = std::env::temp_dir().join(format!("ds4d-study-cli-{}", std::process::id()));
@@ -259,6 +298,7 @@ g = f["data/demo_0"]
 out["row"] = json.loads(g.attrs["study_trial_json"])
 out["completion"] = float(g.attrs["study_completion_time_s"])
 out["steps"] = int(g.attrs["num_samples"])
+out["env_args"] = json.loads(f["data"].attrs["env_args"])
 print(json.dumps(out))
 "#;
     let result = Command::new(&python)
@@ -284,6 +324,12 @@ print(json.dumps(out))
             < 1e-9
     );
     assert_eq!(h5["steps"], first.control_steps);
+    // the recorder's env_args (robomimic recreates the env from them), with the study's name
+    let args = &h5["env_args"];
+    assert_eq!(args["env_name"], "Lift");
+    assert_eq!(args["env_version"], ds4d::env::env_version());
+    assert_eq!(args["env_kwargs"]["controller_configs"]["type"], "OSC_POSE");
+    assert_eq!(args["ds4d"]["operators"], "simulated");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -389,7 +389,7 @@ fn lift_recorder(
     let spec = ds4d::tasks::load_builtin("lift").unwrap();
     let config = EnvConfig::default();
     let env = Env::new(spec.clone(), config.clone(), 0).unwrap();
-    let args = ds4d::demo::env_args(&spec, &config, &[], (84, 84));
+    let args = ds4d::env::env_args(&spec, &config, &[], (84, 84));
     let mut recorder_config = ds4d::demo::RecorderConfig::for_env(&env, operator, interface);
     edit(&mut recorder_config);
     let recorder = ds4d::demo::Recorder::new(
@@ -604,7 +604,7 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     assert_eq!(h5["interface"], "mtm-udp");
     assert_eq!(h5["demo_rows"], 4 * steps);
     // an unwritable place is refused before anyone starts
-    let args = ds4d::demo::env_args(env.spec(), &EnvConfig::default(), &[], (84, 84));
+    let args = ds4d::env::env_args(env.spec(), &EnvConfig::default(), &[], (84, 84));
     let error = Recorder::new(
         std::path::Path::new("/nonexistent-ds4d/x.hdf5"),
         &args,

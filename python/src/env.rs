@@ -388,7 +388,7 @@ impl PyEnv {
     /// robomimic's `env_args` for this env (the JSON a dataset recorded with these settings
     /// carries), as a dict.
     fn env_args<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
-        let args = ds4d::demo::env_args::env_args(
+        let args = ds4d::env::env_args(
             self.core.env.spec(),
             &self.core.config,
             &self.core.camera_names,

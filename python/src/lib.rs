@@ -21,13 +21,13 @@ fn builtin_tasks() -> Vec<&'static str> {
 /// robosuite's class name of a task (`lift` -> `Lift`), as datasets' `env_name` carries it.
 #[pyfunction]
 fn robosuite_env_name(task: &str) -> String {
-    ds4d::demo::env_args::robosuite_env_name(task)
+    ds4d::env::robosuite_env_name(task)
 }
 
 /// The `env_version` this build writes into datasets (`ds4d-<crate version>`).
 #[pyfunction]
 fn env_version() -> String {
-    ds4d::demo::env_args::env_version()
+    ds4d::env::env_version()
 }
 
 #[pymodule]

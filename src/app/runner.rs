@@ -12,7 +12,8 @@ use super::input::{self, InputKind, KeyLog, SharedKeyboard};
 use super::pedals::PedalGestures;
 use super::study::{self as app_study, StudyRun};
 use super::{Published, Request, SessionError, SessionOptions, SessionSummary, load_task};
-use crate::demo::{EpisodeEnd, Recorder, RecorderConfig, RecorderState, StepEvent, env_args};
+use crate::demo::{EpisodeEnd, Recorder, RecorderConfig, RecorderState, StepEvent};
+use crate::env::env_args;
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
 use crate::operate::{
     ControlStepReport, OperateConfig, OperatorInput, SUBSTEP, Session as OperateSession,

@@ -6,6 +6,7 @@
 //! `set_goal_now`, `physics_substep` and `end_control_step` themselves.
 
 mod build;
+pub mod env_args;
 mod observation;
 
 use rand::SeedableRng;
@@ -23,6 +24,7 @@ use crate::tasks::{Layout, sample_layout};
 use crate::tasks::{RewardShaping, SuccessTracker, TaskScene};
 
 pub use build::SceneHandles;
+pub use env_args::{env_args, env_version, robosuite_env_name};
 pub use observation::{LOW_DIM_KEYS, Observations};
 
 /// Control rate and substeps (robosuite: control_freq 20, timestep 0.002).

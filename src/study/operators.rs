@@ -503,11 +503,14 @@ impl MasterOperator {
         let hand_target = self.hand + self.base_from_world * aimed;
         let rot_target = self.hand_rotation_for(&downward(goal.yaw_rad));
         let radius = self.config.hand_workspace_radius_m;
+        let direction = (self.base_from_world * aimed).normalize();
+        // clutch only when the hand is already out toward the reach: just after a clutch it is
+        // on the far side of home, and the next reach sweeps across the whole workspace (a
+        // reach longer than the workspace used to clutch again and again without moving)
         if (hand_target - self.home).norm() > radius
-            && (self.hand - self.home).norm() > 0.3 * radius
+            && (self.hand - self.home).dot(&direction) > 0.3 * radius
         {
             // clutch: hold the robot, bring the hand back toward home (against the reach)
-            let direction = (self.base_from_world * aimed).normalize();
             let back = self.home - direction * (0.5 * radius);
             let distance = (back - self.hand).norm();
             let duration = fitts_time_s(self.config.fitts_a_s, self.fitts_b, distance, 0.04);

@@ -25,7 +25,7 @@ use super::metrics::TrialSeries;
 use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan};
 use super::table::{OperatorKind, TrialRow};
 use super::trial::{MASTER_STREAM_COLUMNS, MasterStream, SeriesRecorder, trial_row};
-use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
+use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP, env_args};
 use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
 use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
 use crate::tasks::TaskSpec;
@@ -194,6 +194,8 @@ pub struct TrialRun {
     /// The input stream in the replay format (times from the trial start).
     pub input_lines: Vec<RecordLine>,
     pub regrasps: usize,
+    /// The simulation diverged (the env reset the episode): the trial ended there, failed.
+    pub diverged: bool,
 }
 
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
@@ -318,6 +320,7 @@ pub fn run_trial(
     };
     gather(&mut operator, session.env(), &mut plan, 0.0);
     let mut step = 0usize;
+    let mut diverged = false;
     loop {
         let t_step = step as f64 * period;
         let mut report = None;
@@ -362,7 +365,16 @@ pub fn run_trial(
         }
         let report = report.ok_or("the session closed no control step in 25 substeps")?;
         if report.info.diverged {
-            return Err("the simulation diverged".into());
+            // the env has reset the episode: the trial ends here, a failure kept with its
+            // reason, and the study goes on
+            tracing::warn!(
+                trial = planned.index,
+                step,
+                "simulated trial: the simulation diverged"
+            );
+            diverged = true;
+            episode.success = false;
+            break;
         }
         let delta = report.action_delta;
         if interface.kind != InterfaceKind::Mtm {
@@ -432,6 +444,7 @@ pub fn run_trial(
             episode,
             input_lines,
             regrasps: plan.regrasps,
+            diverged,
         },
         env,
     ))
@@ -523,16 +536,24 @@ pub fn simulate_study(
             metrics,
             run.series.steps(),
         );
+        let diverged = run.diverged;
+        if diverged {
+            row.outcome = "diverged".into();
+        }
         // the demonstration, with the trial's row as metadata
         let file_name = format!("demos_{task_name}.hdf5");
         let dataset_path = out.join(&file_name);
         if !writers.contains_key(&task_name) {
-            let env_args = serde_json::json!({
-                "env_name": task_name,
-                "type": 1,
-                "env_kwargs": { "control_freq": CONTROL_RATE_HZ, "controller": "OSC_POSE" },
-                "ds4d": { "study": config.study.name, "operators": "simulated" },
-            });
+            // the recorder's env_args (robosuite's env name and kwargs, the env_version), so
+            // robomimic and ds4d.robomimic read a study's dataset as they read `ds4d record`'s
+            let mut env_args = env_args(
+                envs[&planned.task].spec(),
+                &EnvConfig::default(),
+                &[],
+                (84, 84),
+            );
+            env_args["ds4d"] =
+                serde_json::json!({ "study": config.study.name, "operators": "simulated" });
             let writer = DatasetWriter::open_or_create(&dataset_path, &env_args)
                 .map_err(|e| output_error(&dataset_path, e))?;
             writers.insert(task_name.clone(), writer);
@@ -559,14 +580,16 @@ pub fn simulate_study(
                 .map_err(|e| output_error(&dataset_path, e))?;
         } else {
             *rejected += 1;
-            let name = writer
-                .write_rejected(
-                    &episode,
-                    &Rejection::Failed(format!(
-                        "gave up after {} s",
-                        config.study.give_up_after_secs
-                    )),
+            let reason = if diverged {
+                format!(
+                    "the simulation diverged after {} control steps",
+                    episode.len()
                 )
+            } else {
+                format!("gave up after {} s", config.study.give_up_after_secs)
+            };
+            let name = writer
+                .write_rejected(&episode, &Rejection::Failed(reason))
                 .map_err(|e| output_error(&dataset_path, e))?;
             row.demonstration = format!("{file_name}:/rejected/{name}");
         }

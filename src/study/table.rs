@@ -40,7 +40,7 @@ pub struct TrialRow {
     pub trial: usize,
     pub operator_sequence: usize,
     pub layout_seed: u64,
-    /// "success" or "give-up".
+    /// "success", "give-up", or "diverged" (the simulation diverged and the trial ended there).
     pub outcome: String,
     pub control_steps: usize,
     /// Where the demonstration went (`demos.hdf5:/data/demo_3`, `.../rejected/attempt_0`), or

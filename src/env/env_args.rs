@@ -5,7 +5,7 @@
 
 use serde_json::{Value, json};
 
-use crate::env::{CONTROL_RATE_HZ, EnvConfig};
+use super::{CONTROL_RATE_HZ, EnvConfig};
 use crate::tasks::{RewardShaping, TaskSpec};
 
 /// robomimic's env type for robosuite environments (`EnvType.ROBOSUITE_TYPE`).
