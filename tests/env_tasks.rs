@@ -161,6 +161,49 @@ fn observations_have_robomimics_keys_and_sizes() {
     }
 }
 
+/// `robot0_eef_quat` is continuous through a whole grasp, as robosuite's (MuJoCo's `xquat`):
+/// the gripper points down (a half turn about a horizontal axis, w near 0), where a quaternion
+/// canonicalised to w >= 0 flips to its negative from one step to the next. It is still the
+/// gripper's rotation.
+#[test]
+fn the_eef_quaternion_never_flips_sign_through_a_grasp() {
+    let mut env = env("lift");
+    let mut steps = 0;
+    let mut near_w_zero = 0;
+    for seed in 0..4 {
+        env.reset(seed).unwrap();
+        let mut expert = ScriptedExpert::new(Plan::Lift);
+        let mut previous: Option<[f64; 4]> = None;
+        for _ in 0..150 {
+            let action = expert.act(&env);
+            env.step(&action).unwrap();
+            let [x, y, z, w] = env.observations().eef_quat_xyzw();
+            let q = [w, x, y, z];
+            let norm = q.iter().map(|c| c * c).sum::<f64>().sqrt();
+            assert!((norm - 1.0).abs() < 1e-9);
+            // the same rotation as the gripper's frame
+            let r = ds4d::spatial::quaternion_wxyz_to_matrix(q);
+            let gripper = env.world_from_gripper().rotation;
+            assert!((r - gripper).abs().max() < 1e-9, "{r} vs {gripper}");
+            if let Some(p) = previous {
+                let jump = p
+                    .iter()
+                    .zip(&q)
+                    .map(|(a, b)| (a - b).abs())
+                    .fold(0.0, f64::max);
+                assert!(jump < 0.1, "seed {seed}: {p:?} -> {q:?}");
+            }
+            if w.abs() < 0.05 {
+                near_w_zero += 1;
+            }
+            previous = Some(q);
+            steps += 1;
+        }
+    }
+    // the grasp pose is where the w >= 0 rule would flip
+    assert!(near_w_zero > steps / 2, "{near_w_zero} of {steps}");
+}
+
 #[test]
 fn same_seed_and_actions_give_bit_identical_states() {
     let actions: Vec<Action> = (0..30)

@@ -3,12 +3,12 @@
 
 use std::collections::BTreeMap;
 
-use nalgebra::Vector3;
+use nalgebra::{Matrix3, Quaternion, Vector3};
 
 use super::build::SceneHandles;
 use super::{EnvError, EnvScene};
 use crate::model::algo::{self, ReferenceFrame};
-use crate::model::{Data, Model};
+use crate::model::{Data, JointKind, Model};
 use crate::record::ObsValue;
 use crate::sim::World;
 use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
@@ -45,6 +45,48 @@ pub struct Observations {
     pub gripper_qpos: [f64; 2],
     pub gripper_qvel: [f64; 2],
     pub object: Vec<f64>,
+    /// `robot0_eef_quat` [w, x, y, z], on the hemisphere of the kinematic chain's quaternion.
+    eef_quat_wxyz: [f64; 4],
+}
+
+/// The quaternion `[w, x, y, z]` of a constant rotation (either sign; used as a constant).
+fn quaternion_of(rotation: &Matrix3<f64>) -> Quaternion<f64> {
+    let [w, x, y, z] = matrix_to_quaternion_wxyz(rotation);
+    Quaternion::new(w, x, y, z)
+}
+
+/// `world_from_frame`'s rotation as MuJoCo composes body orientations (robosuite's
+/// `robot0_eef_quat` is MuJoCo's `xquat`): the product of the constant placements' quaternions
+/// and each revolute joint's `[cos(q/2), axis sin(q/2)]` from the root to the frame. It is a
+/// continuous function of q, so it never flips sign while the arm moves; the quaternion of the
+/// rotation matrix is defined only up to sign, and a rule like w >= 0 flips it (x, y, z, w to
+/// -x, -y, -z, -w) whenever w crosses 0, which for a gripper pointing down (a half turn about a
+/// horizontal axis, w = 0) happens all through a grasp.
+fn chain_quaternion(
+    model: &Model,
+    q: &[f64],
+    frame: usize,
+    world_from_base: &Matrix3<f64>,
+) -> Quaternion<f64> {
+    let mut chain = [0usize; 32];
+    let mut depth = 0;
+    let mut body = model.frames[frame].body;
+    while body != 0 && depth < chain.len() {
+        chain[depth] = body;
+        depth += 1;
+        body = model.parents[body];
+    }
+    let mut orientation = quaternion_of(world_from_base);
+    for &body in chain[..depth].iter().rev() {
+        let joint = &model.joints[body - 1];
+        orientation *= quaternion_of(&joint.parent_from_joint.rotation);
+        if joint.kind == JointKind::Revolute {
+            let half = 0.5 * q[body - 1];
+            let axis = joint.axis * half.sin();
+            orientation *= Quaternion::new(half.cos(), axis.x, axis.y, axis.z);
+        }
+    }
+    orientation * quaternion_of(&model.frames[frame].body_from_frame.rotation)
 }
 
 impl Observations {
@@ -67,6 +109,7 @@ impl Observations {
             gripper_qpos: [0.0; 2],
             gripper_qvel: [0.0; 2],
             object: Vec::with_capacity(spec.object_observation_size()),
+            eef_quat_wxyz: [1.0, 0.0, 0.0, 0.0],
         }
     }
 
@@ -87,6 +130,17 @@ impl Observations {
         );
         let base_from_tcp = self.data.world_from_frame[self.tcp_frame];
         self.world_from_gripper = self.world_from_base * base_from_tcp;
+        // the accurate quaternion of the rotation, on the chain quaternion's hemisphere
+        let reference = chain_quaternion(
+            &self.model,
+            q,
+            self.tcp_frame,
+            &self.world_from_base.rotation,
+        );
+        let [w, x, y, z] = matrix_to_quaternion_wxyz(&self.world_from_gripper.rotation);
+        let dot = w * reference.w + x * reference.i + y * reference.j + z * reference.k;
+        let sign = if dot < 0.0 { -1.0 } else { 1.0 };
+        self.eef_quat_wxyz = [sign * w, sign * x, sign * y, sign * z];
         let rotation = self.world_from_base.rotation;
         let mut lin = Vector3::zeros();
         let mut ang = Vector3::zeros();
@@ -111,11 +165,11 @@ impl Observations {
         Ok(())
     }
 
-    /// `robot0_eef_quat`: x, y, z, w with w >= 0.
+    /// `robot0_eef_quat`: x, y, z, w, continuous in the joint angles as robosuite's (MuJoCo's
+    /// `xquat`), not canonicalised to w >= 0 (see `chain_quaternion`).
     pub fn eef_quat_xyzw(&self) -> [f64; 4] {
-        let [w, x, y, z] = matrix_to_quaternion_wxyz(&self.world_from_gripper.rotation);
-        let s = if w < 0.0 { -1.0 } else { 1.0 };
-        [s * x, s * y, s * z, s * w]
+        let [w, x, y, z] = self.eef_quat_wxyz;
+        [x, y, z, w]
     }
 
     /// The observation as robomimic keys -> values (for recording).
