@@ -1,0 +1,155 @@
+"""``python -m ds4d.experiments``: the Table 2 experiment's commands.
+
+datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--ds4d BIN]
+    regenerates every dataset from seeds (complete ones are kept)
+table2 --out DIR [--datasets DIR] [--budget quick|paper|smoke] [--address RAY_ADDRESS]
+    [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
+    runs every cell without a result (one Ray task each) and writes the report
+report --out DIR
+    rewrites table2.md, table2.csv and the figures from the finished cells
+"""
+
+from __future__ import annotations
+
+import argparse
+import fnmatch
+import json
+import sys
+from pathlib import Path
+
+from ds4d.experiments.cells import BUDGETS
+
+
+def _datasets(args: argparse.Namespace) -> int:
+    from ds4d.experiments.datasets import all_specs, find_ds4d, generate_all
+
+    specs = all_specs(small=args.small, demos=args.demos, images=not args.no_images)
+    if args.only:
+        specs = [s for s in specs if any(fnmatch.fnmatchcase(s.name, p) for p in args.only)]
+        if not specs:
+            print(f"no dataset matches {args.only}", file=sys.stderr)
+            return 2
+    try:
+        ds4d_bin = find_ds4d(args.ds4d)
+    except FileNotFoundError as error:
+        print(error, file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    manifests, unavailable = generate_all(out, ds4d_bin, specs, force=args.force)
+    summary = {
+        "datasets": {
+            m["spec"]["name"]: {k: m[k] for k in ("path", "demos", "samples")} for m in manifests
+        },
+        "unavailable": unavailable,
+    }
+    (out / "datasets.json").write_text(json.dumps(summary, indent=2) + "\n")
+    for name, reason in unavailable.items():
+        print(f"not made: {name}: {reason}")
+    return 0
+
+
+def _table2(args: argparse.Namespace) -> int:
+    from ds4d.experiments.sweep import run_sweep
+
+    out = Path(args.out)
+    datasets = Path(args.datasets) if args.datasets else out / "datasets"
+    failures = run_sweep(
+        out,
+        datasets,
+        BUDGETS[args.budget],
+        address=args.address,
+        only=args.only or (),
+        seeds=args.seeds,
+        num_cpus=args.num_cpus,
+        gpus_per_cell=args.gpus_per_cell,
+    )
+    if failures:
+        print(f"{failures} cells failed: their tracebacks are in {out / 'failed'}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from ds4d.experiments.report import write_report
+
+    out = Path(args.out)
+    marker = out / "sweep.json"
+    if not marker.exists():
+        print(f"{out} holds no sweep (no sweep.json)", file=sys.stderr)
+        return 2
+    budget = BUDGETS[_json.loads(marker.read_text())["budget"]]
+    for path in write_report(out, budget):
+        print(path)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="python -m ds4d.experiments",
+        description=__doc__,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("datasets", help="regenerate every dataset from seeds")
+    p.add_argument("--out", required=True, help="folder of the datasets")
+    p.add_argument(
+        "--small",
+        action="store_true",
+        help="20 scripted demos, 3 trials per simulated operator (a quick try)",
+    )
+    p.add_argument("--demos", type=int, help="demonstrations per dataset (overrides the counts)")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        action="extend",
+        help="dataset names or patterns (lift-scripted, lift-*)",
+    )
+    p.add_argument("--no-images", action="store_true", help="low-dim observations only")
+    p.add_argument("--force", action="store_true", help="regenerate complete datasets too")
+    p.add_argument("--ds4d", help="the ds4d binary (default: $DS4D_BIN, target/release/ds4d)")
+    p.set_defaults(func=_datasets)
+
+    p = sub.add_parser("table2", help="run the sweep and write table2.md, table2.csv, figures")
+    p.add_argument("--out", required=True, help="folder of the results")
+    p.add_argument("--datasets", help="folder of the datasets (default OUT/datasets)")
+    p.add_argument(
+        "--budget",
+        choices=sorted(BUDGETS),
+        default="quick",
+        help="quick (this 2-core machine, the default), paper (robomimic's epochs) "
+        "or smoke (a pipeline check)",
+    )
+    p.add_argument("--address", help="an existing Ray cluster (default: a local Ray)")
+    p.add_argument(
+        "--only",
+        nargs="+",
+        action="extend",
+        help="cells to run: DATASET/ALGO patterns, e.g. lift-lowdim/bc_rnn, "
+        "'lift-scripted-lowdim-20pct/*', 'can-*-image', one seed: "
+        "'lift-lowdim/bc/seed1' (repeatable)",
+    )
+    p.add_argument("--seeds", type=int, default=3, help="seeds per cell (1..N, default 3)")
+    p.add_argument(
+        "--num-cpus", type=int, help="cells at once on a local Ray (default: the CPU count)"
+    )
+    p.add_argument(
+        "--gpus-per-cell",
+        type=float,
+        help="GPU share per cell (default: 1 for image, 0.25 for low-dim cells when "
+        "the cluster has GPUs, else 0)",
+    )
+    p.set_defaults(func=_table2)
+
+    p = sub.add_parser("report", help="rewrite the report from the finished cells")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_report)
+
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,304 @@
+"""The sweep: every cell is one Ray task that trains with robomimic's ``train()`` (rollouts in
+ds4d) and returns its learning curve; the driver writes one JSON file per finished cell
+(atomically, ``OUT/cells/<row>/<algo>/seed<N>.json``) and the report after each one. A cell
+with a result file is never run again, so an interrupted sweep resumes where it stopped.
+
+Without an address Ray starts on this machine (``num_cpus`` workers at once); with one the
+same command runs on an existing cluster (``ray start --head`` on one machine, ``ray start
+--address`` on the others), whose workers must see the same paths (datasets, ``OUT``) and
+have ds4d installed. Each task asks for one CPU, and a GPU share when the cluster has GPUs
+(robomimic then trains on CUDA).
+"""
+
+from __future__ import annotations
+
+import datetime
+import json
+import os
+import shutil
+import socket
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from ds4d.experiments.cells import BUDGETS, Budget, Cell, cell_config, plan_cells
+from ds4d.experiments.datasets import current_env_version, load_manifests
+
+#: Torch threads per cell (robomimic's train() asks for 2; the sweep runs cells side by side).
+THREADS_PER_CELL = 1
+
+
+def write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
+    """Writes ``payload`` to ``path`` through a temporary file and a rename (readers see the
+    old file or the whole new one, never a part)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    with open(tmp, "w") as f:
+        json.dump(payload, f, indent=2, sort_keys=True)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def result_path(out: Path, cell: Cell) -> Path:
+    return out / "cells" / f"{cell.key}.json"
+
+
+def _number(value: Any) -> float | None:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
+    """Trains one cell (in a Ray worker of its own) and returns its result: the per-epoch
+    rollout statistics as robomimic computed them (``TrainUtils.rollout_with_stats``, recorded
+    as ``train()`` calls it), the best and last success rate, times and where the run is."""
+    import robomimic.utils.train_utils as TrainUtils
+    import torch
+
+    import ds4d
+    from ds4d.robomimic.train import run
+
+    threads = int(payload.get("threads", THREADS_PER_CELL))
+    torch.set_num_threads(threads)
+    cell = Cell(**payload["cell"])
+    budget = (
+        BUDGETS[payload["budget"]]
+        if isinstance(payload["budget"], str)
+        else Budget(**payload["budget"])
+    )
+    runs_dir = Path(payload["out"]) / "runs"
+    # robomimic asks (input()) before replacing a run folder: a stale one is an interrupted run
+    shutil.rmtree(runs_dir / cell.run_name, ignore_errors=True)
+    config = cell_config(cell, payload["dataset_path"], str(runs_dir), budget)
+
+    curve: list[dict[str, Any]] = []
+    original_rollouts = TrainUtils.rollout_with_stats
+    original_threads = torch.set_num_threads
+
+    def recorded_rollouts(*args: Any, **kwargs: Any):
+        logs, videos = original_rollouts(*args, **kwargs)
+        for env_name, stats in logs.items():
+            entry = {
+                "epoch": kwargs.get("epoch"),
+                "env": env_name,
+                "episodes": kwargs.get("num_episodes"),
+            }
+            numbers = {k: _number(v) for k, v in stats.items()}
+            entry.update({k: v for k, v in numbers.items() if v is not None})
+            entry["wall_s"] = time.time() - start
+            curve.append(entry)
+        return logs, videos
+
+    TrainUtils.rollout_with_stats = recorded_rollouts
+    # robomimic's train() calls torch.set_num_threads(2); hold it to the cell's share
+    torch.set_num_threads = lambda n: original_threads(min(int(n), threads))
+    stdout, stderr = sys.stdout, sys.stderr
+    start = time.time()
+    try:
+        run(config)
+    finally:
+        TrainUtils.rollout_with_stats = original_rollouts
+        torch.set_num_threads = original_threads
+        sys.stdout, sys.stderr = stdout, stderr
+    wall = time.time() - start
+    successes = [e["Success_Rate"] for e in curve if "Success_Rate" in e]
+    run_dirs = sorted((runs_dir / cell.run_name).glob("*/logs"))
+    run_dir = run_dirs[-1].parent if run_dirs else runs_dir / cell.run_name
+    best = max(range(len(successes)), key=lambda i: successes[i]) if successes else None
+    return {
+        "cell": cell.to_dict(),
+        "key": cell.key,
+        "row": cell.row,
+        "budget": budget.name,
+        "budget_label": budget.label(),
+        "dataset_path": payload["dataset_path"],
+        "dataset_source": payload.get("dataset_source"),
+        "dataset_demos": payload.get("dataset_demos"),
+        "env_version": ds4d.env_version(),
+        "curve": curve,
+        "success_max": max(successes) if successes else None,
+        "success_last": successes[-1] if successes else None,
+        "best_epoch": curve[best]["epoch"] if best is not None else None,
+        "num_epochs": int(config.train.num_epochs),
+        "epoch_every_n_steps": int(config.experiment.epoch_every_n_steps),
+        "batch_size": int(config.train.batch_size),
+        "rollout_n": int(config.experiment.rollout.n),
+        "rollout_horizon": int(config.experiment.rollout.horizon),
+        "rollout_rate": int(config.experiment.rollout.rate),
+        "wall_s": wall,
+        # Time_Episode: all of an evaluation's episodes, in minutes (robomimic's unit)
+        "rollout_s": float(sum(60.0 * e.get("Time_Episode", 0.0) for e in curve)),
+        "run_dir": str(run_dir),
+        "log": str(run_dir / "logs" / "log.txt"),
+        "host": socket.gethostname(),
+        "device": "cuda" if torch.cuda.is_available() else "cpu",
+        "torch_threads": threads,
+        "finished_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+
+
+def load_results(out: Path) -> list[dict[str, Any]]:
+    """Every finished cell's result under ``OUT/cells``."""
+    results = []
+    for path in sorted((out / "cells").rglob("seed*.json")):
+        try:
+            results.append(json.loads(path.read_text()))
+        except (OSError, json.JSONDecodeError):
+            continue
+    return results
+
+
+def _check_budget(out: Path, budget: Budget) -> None:
+    """One output folder holds one budget's cells (so a table never mixes them)."""
+    marker = out / "sweep.json"
+    if marker.exists():
+        previous = json.loads(marker.read_text()).get("budget")
+        if previous != budget.name:
+            raise SystemExit(
+                f"{out} holds a sweep at budget {previous!r}; use another --out for "
+                f"budget {budget.name!r}"
+            )
+    else:
+        write_json_atomic(marker, {"budget": budget.name, "label": budget.label()})
+
+
+def run_sweep(
+    out: Path,
+    datasets_dir: Path,
+    budget: Budget,
+    address: str | None = None,
+    only: list[str] | tuple[str, ...] = (),
+    seeds: int = 3,
+    num_cpus: int | None = None,
+    gpus_per_cell: float | None = None,
+    echo=print,
+) -> int:
+    """Runs every cell that has no result yet, writes the report; returns the number of cells
+    that failed (their errors in ``OUT/failed/``)."""
+    from ds4d.experiments.report import write_report
+
+    out = Path(out).resolve()
+    out.mkdir(parents=True, exist_ok=True)
+    _check_budget(out, budget)
+    manifests = load_manifests(Path(datasets_dir))
+    if not manifests:
+        raise SystemExit(
+            f"no complete datasets in {datasets_dir}: run python -m ds4d.experiments datasets "
+            f"--out {datasets_dir}"
+        )
+    by_name = {m["spec"]["name"]: m for m in manifests}
+    cells = plan_cells(manifests, seeds=seeds, only=only)
+    pending = [c for c in cells if not result_path(out, c).exists()]
+    current = current_env_version()
+    stale = sorted({c.dataset for c in pending if by_name[c.dataset].get("env_version") != current})
+    if stale:
+        raise SystemExit(
+            f"datasets recorded by another ds4d than the installed {current} (rollouts would "
+            f"run in a different simulator): {', '.join(stale)}; regenerate them with python -m "
+            f"ds4d.experiments datasets --out {datasets_dir}"
+        )
+    echo(
+        f"table2: {len(cells)} cells, {len(cells) - len(pending)} finished before, "
+        f"{len(pending)} to run; {budget.label()}"
+    )
+    failures = 0
+    if pending:
+        failures = _run_on_ray(
+            out, pending, by_name, budget, address, num_cpus, gpus_per_cell, echo
+        )
+    paths = write_report(out, budget)
+    echo(f"report: {', '.join(str(p) for p in paths)}")
+    return failures
+
+
+def _run_on_ray(
+    out: Path,
+    pending: list[Cell],
+    manifests: dict[str, dict[str, Any]],
+    budget: Budget,
+    address: str | None,
+    num_cpus: int | None,
+    gpus_per_cell: float | None,
+    echo,
+) -> int:
+    import ray
+
+    from ds4d.experiments.report import write_report
+
+    env_vars = {"OMP_NUM_THREADS": str(THREADS_PER_CELL), "MKL_NUM_THREADS": str(THREADS_PER_CELL)}
+    if address:
+        ray.init(address=address, runtime_env={"env_vars": env_vars}, log_to_driver=False)
+    else:
+        # Ray runs task workers at nice 15; next to a build that starves the cells (measured:
+        # 15 s per Lift rollout episode). The cells are the job here: nice 0.
+        os.environ.setdefault("RAY_worker_niceness", "0")
+        # a local cluster on loopback only: no listener of Ray's is reachable from the LAN
+        ray.init(
+            num_cpus=num_cpus or os.cpu_count(),
+            _node_ip_address="127.0.0.1",
+            include_dashboard=False,
+            log_to_driver=False,
+            object_store_memory=200 * 1024**2,
+            runtime_env={"env_vars": env_vars},
+        )
+    try:
+        cluster_gpus = float(ray.cluster_resources().get("GPU", 0.0))
+        # a fresh worker process per cell (robomimic keeps global observation state)
+        remote = ray.remote(max_calls=1)(run_cell)
+        refs = {}
+        for cell in pending:
+            manifest = manifests[cell.dataset]
+            gpus = gpus_per_cell
+            if gpus is None:
+                gpus = (1.0 if cell.obs == "image" else 0.25) if cluster_gpus > 0 else 0.0
+            payload = {
+                "cell": cell.to_dict(),
+                "budget": budget.name if budget.name in BUDGETS else _budget_dict(budget),
+                "out": str(out),
+                "dataset_path": manifest["path"],
+                "dataset_source": manifest.get("source"),
+                "dataset_demos": manifest.get("demos"),
+                "threads": THREADS_PER_CELL,
+            }
+            ref = remote.options(num_cpus=1, num_gpus=gpus).remote(payload)
+            refs[ref] = cell
+        done = failures = 0
+        while refs:
+            ready, _ = ray.wait(list(refs), num_returns=1)
+            for ref in ready:
+                cell = refs.pop(ref)
+                done += 1
+                try:
+                    result = ray.get(ref)
+                except Exception as error:  # a cell's failure must not stop the others
+                    failures += 1
+                    failed = out / "failed" / f"{cell.key}.txt"
+                    failed.parent.mkdir(parents=True, exist_ok=True)
+                    failed.write_text("".join(traceback.format_exception(error)))
+                    echo(f"[{done}/{len(pending)}] {cell.key}: FAILED ({failed})")
+                    continue
+                write_json_atomic(result_path(out, cell), result)
+                (out / "failed" / f"{cell.key}.txt").unlink(missing_ok=True)
+                best, last = result["success_max"], result["success_last"]
+                echo(
+                    f"[{done}/{len(pending)}] {cell.key}: success {_pct(best)} best, "
+                    f"{_pct(last)} last ({result['num_epochs']} epochs, "
+                    f"{result['wall_s']:.0f} s)"
+                )
+                write_report(out, budget)
+        return failures
+    finally:
+        ray.shutdown()
+
+
+def _budget_dict(budget: Budget) -> dict[str, Any]:
+    return {"name": budget.name, "description": budget.description, "overrides": budget.overrides}
+
+
+def _pct(value: float | None) -> str:
+    return "-" if value is None else f"{100 * value:.0f}%"

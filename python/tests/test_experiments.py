@@ -1,0 +1,329 @@
+"""The Table 2 experiment (``ds4d.experiments``): datasets with robomimic's masks, the cells'
+robomimic configs (the paper's settings), a smoke-budget sweep through a local Ray on a tiny
+scripted Lift dataset (every cell file, table2.md/csv and the figures appear; a second run
+reuses the finished cells and reruns only a missing one), the figures read back."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+DS4D_BIN = os.environ.get("DS4D_BIN") or str(REPO / "target" / "release" / "ds4d")
+
+pytest.importorskip("robomimic")
+pytest.importorskip("ray")
+pytest.importorskip("ds4d._ds4d")
+
+from ds4d.experiments import BUDGETS, Cell, cell_config, plan_cells  # noqa: E402
+from ds4d.experiments.datasets import (  # noqa: E402
+    REQUIRED_MASKS,
+    all_specs,
+    check_dataset,
+    load_manifest,
+    operators_for,
+    study_toml,
+)
+from ds4d.experiments.report import write_report  # noqa: E402
+
+needs_binary = pytest.mark.skipif(
+    not Path(DS4D_BIN).is_file(), reason=f"no ds4d binary at {DS4D_BIN} (set DS4D_BIN)"
+)
+
+# the sweep of the test: low-dim BC, BC-RNN on the 20% subset, BCQ, and image BC (two rounds
+# of two cells on a 2-core machine)
+SWEEP_ONLY = ["lift-scripted-lowdim/bc", "lift-scripted-lowdim/bcq", "lift-lowdim-20pct/bc_rnn"]
+SWEEP_ONLY += ["lift-image/bc"]
+SWEEP_CELLS = {
+    "lift-scripted-lowdim/bc/seed1",
+    "lift-scripted-lowdim/bcq/seed1",
+    "lift-scripted-lowdim-20pct/bc_rnn/seed1",
+    "lift-scripted-image/bc/seed1",
+}
+
+
+def _cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    env = dict(os.environ, DS4D_BIN=DS4D_BIN, PYTHONUNBUFFERED="1")
+    proc = subprocess.run(
+        [sys.executable, "-m", "ds4d.experiments", *args],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+    assert proc.returncode == 0, f"{args}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+    return proc
+
+
+def _manifest(name: str, task: str, source: str, images: bool = True) -> dict:
+    return {
+        "spec": {"name": name, "task": task, "source": source, "images": images},
+        "path": f"/data/{name}.hdf5",
+    }
+
+
+def test_specs_cover_the_paper_datasets():
+    specs = {s.name: s for s in all_specs()}
+    assert set(specs) == {
+        f"{t}-{s}" for t in ("lift", "can", "square") for s in ("scripted", "operators")
+    }
+    assert specs["lift-operators"].demos == 238 and len(specs["lift-operators"].operators) == 7
+    assert specs["can-operators"].demos == 70 and len(specs["can-operators"].operators) == 7
+    assert specs["square-operators"].demos == 200 and len(specs["square-operators"].operators) == 8
+    assert all(s.demos == 200 for s in specs.values() if s.source == "scripted")
+    assert len(operators_for(11)) == 6
+    toml = study_toml(specs["lift-operators"])
+    assert toml.count("[[operators]]") == 7 and "trials_per_cell = 34" in toml
+    assert 'kind = "mtm"' in toml and 'name = "lift"' in toml
+
+
+def test_plan_covers_datasets_algorithms_seeds_and_subsets():
+    manifests = [
+        _manifest("lift-scripted", "lift", "scripted"),
+        _manifest("square-scripted", "nut_assembly_square", "scripted", images=False),
+    ]
+    cells = plan_cells(manifests, seeds=3)
+    keys = [c.key for c in cells]
+    assert len(keys) == len(set(keys))
+    # lift: 2 obs x (3 algos + 2 subsets x BC-RNN) x 3 seeds; square: low-dim 3 algos x 3 seeds
+    assert len(cells) == 2 * (3 + 2) * 3 + 3 * 3
+    assert "lift-scripted-lowdim-20pct/bc_rnn/seed2" in keys
+    assert "square-scripted-image/bc/seed1" not in keys
+    # low-dim first, Lift first; images last
+    assert cells[0].obs == "lowdim" and cells[0].task == "lift"
+    assert all(c.obs == "image" for c in cells[-15:])
+    only = plan_cells(manifests, seeds=2, only=["lift-lowdim/bc_rnn"])
+    assert {c.key for c in only} == {
+        "lift-scripted-lowdim/bc_rnn/seed1",
+        "lift-scripted-lowdim/bc_rnn/seed2",
+    }
+    assert len(plan_cells(manifests, seeds=1, only=["*-20pct"])) == 2
+
+
+def test_budgets_say_what_they_are():
+    assert BUDGETS["paper"].for_cell("lowdim", "bc") == {}
+    quick = BUDGETS["quick"].for_cell("lowdim", "bc_rnn")
+    assert quick["train"]["num_epochs"] < 2000
+    assert "NOT the paper's" in BUDGETS["quick"].label()
+    assert BUDGETS["smoke"].for_cell("image", "bcq")["experiment"]["rollout"]["n"] == 2
+
+
+def test_cell_configs_carry_the_paper_settings(tmp_path):
+    def config(algo, obs="lowdim", source="scripted", subset=None):
+        cell = Cell("lift-scripted", "lift", source, obs, algo, 2, subset)
+        return cell_config(cell, "/data/lift.hdf5", str(tmp_path), BUDGETS["paper"])
+
+    bc = config("bc")
+    assert bc.algo_name == "bc" and bc.algo.gmm.enabled and not bc.algo.rnn.enabled
+    assert tuple(bc.algo.actor_layer_dims) == (1024, 1024)
+    assert bc.train.num_epochs == 2000 and bc.experiment.epoch_every_n_steps == 100
+    assert bc.experiment.rollout.n == 50 and bc.experiment.rollout.horizon == 400
+    assert bc.train.hdf5_filter_key == "train" and bc.train.hdf5_validation_filter_key == "valid"
+    assert bc.train.seed == 2 and bc.experiment.validate
+    assert list(bc.observation.modalities.obs.low_dim) == [
+        "robot0_eef_pos",
+        "robot0_eef_quat",
+        "robot0_gripper_qpos",
+        "object",
+    ]
+    rnn = config("bc_rnn", subset="20_percent")
+    assert rnn.algo.rnn.enabled and rnn.algo.rnn.horizon == 10 and rnn.train.seq_length == 10
+    assert rnn.algo.rnn.hidden_dim == 400 and rnn.algo.gmm.enabled
+    assert rnn.train.hdf5_filter_key == "20_percent_train"
+    assert rnn.train.hdf5_validation_filter_key == "20_percent_valid"
+    rnn_image = config("bc_rnn", obs="image")
+    assert rnn_image.algo.rnn.hidden_dim == 1000
+    encoder = rnn_image.observation.encoder.rgb
+    assert encoder.core_kwargs.backbone_class == "ResNet18Conv"
+    assert encoder.obs_randomizer_class == "CropRandomizer"
+    assert list(rnn_image.observation.modalities.obs.rgb) == [
+        "agentview_image",
+        "robot0_eye_in_hand_image",
+    ]
+    assert rnn_image.train.num_epochs == 600 and rnn_image.train.batch_size == 16
+    bcq = config("bcq")
+    assert bcq.algo_name == "bcq" and bcq.algo.action_sampler.vae.enabled
+    assert bcq.algo.action_sampler.vae.kl_weight == 0.05
+    assert tuple(bcq.algo.critic.layer_dims) == (300, 400)
+    bcq_mh = config("bcq", source="operators")
+    assert tuple(bcq_mh.algo.critic.layer_dims) == (1024, 1024)
+    assert bcq_mh.algo.action_sampler.vae.prior.use_gmm
+
+
+def _fake_result(key: str, seed: int, values: list[float]) -> dict:
+    row, algo, _ = key.split("/")
+    return {
+        "cell": {
+            "dataset": "lift-scripted",
+            "task": "lift",
+            "source": "scripted",
+            "obs": "lowdim",
+            "algo": algo,
+            "seed": seed,
+            "subset": None,
+        },
+        "key": f"{row}/{algo}/seed{seed}",
+        "row": row,
+        "budget": "quick",
+        "env_version": "ds4d-test",
+        "dataset_demos": 200,
+        "curve": [{"epoch": 10 * (i + 1), "Success_Rate": v} for i, v in enumerate(values)],
+        "success_max": max(values),
+        "success_last": values[-1],
+        "best_epoch": 10,
+        "num_epochs": 10 * len(values),
+        "epoch_every_n_steps": 100,
+        "rollout_n": 50,
+        "rollout_horizon": 400,
+        "rollout_rate": 10,
+        "wall_s": 1.0,
+        "device": "cpu",
+    }
+
+
+def test_report_tables_and_reference(tmp_path):
+    for seed, values in ((1, [0.5, 1.0]), (2, [0.8, 0.9])):
+        result = _fake_result("lift-scripted-lowdim/bc/seed1", seed, values)
+        path = tmp_path / "cells" / "lift-scripted-lowdim" / "bc" / f"seed{seed}.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result))
+    paths = write_report(tmp_path, BUDGETS["quick"])
+    md = (tmp_path / "table2.md").read_text()
+    assert "QUICK" in md and "NOT the paper's epochs" in md and "ds4d-test" in md
+    assert "95.0 +- 5.0 (n=2)" in md and "100.0 +- 0.0 (seed paper Table 2)" in md
+    csv_text = (tmp_path / "table2.csv").read_text()
+    assert "success_mean" in csv_text and "scripted expert" in csv_text
+    assert any(p.suffix == ".svg" for p in paths)
+
+
+@pytest.fixture(scope="module")
+def sweep(tmp_path_factory):
+    """A tiny scripted Lift dataset (10 demos with images) and a smoke sweep over it."""
+    if not Path(DS4D_BIN).is_file():
+        pytest.skip(f"no ds4d binary at {DS4D_BIN}")
+    root = tmp_path_factory.mktemp("table2")
+    data = root / "datasets"
+    _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "10")
+    out = root / "out"
+    first = _cli(
+        "table2",
+        "--out",
+        str(out),
+        "--datasets",
+        str(data),
+        "--budget",
+        "smoke",
+        "--seeds",
+        "1",
+        "--num-cpus",
+        "2",
+        "--only",
+        *SWEEP_ONLY,
+    )
+    return data, out, first
+
+
+@needs_binary
+def test_dataset_has_robomimics_masks_and_images(sweep):
+    data, _, _ = sweep
+    summary = check_dataset(data / "lift-scripted.hdf5", images=True)
+    assert summary["demos"] == 10
+    assert set(summary["masks"]) == set(REQUIRED_MASKS)
+    assert summary["masks"]["train"] + summary["masks"]["valid"] == 10
+    assert summary["masks"]["20_percent"] == 2 and summary["masks"]["50_percent"] == 5
+    assert "agentview_image" in summary["obs_keys"]
+    assert summary["env_version"].startswith("ds4d-")
+    manifest = json.loads((data / "lift-scripted.json").read_text())
+    assert manifest["demos"] == 10
+    # complete: a second run keeps it
+    again = _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "10")
+    assert "complete, reused" in again.stdout
+    # a dataset another ds4d recorded is not reused (its observations or physics may differ)
+    spec = next(s for s in all_specs(demos=10) if s.name == "lift-scripted")
+    assert load_manifest(data, spec) is not None
+    other = data.parent / "other-version"
+    other.mkdir()
+    shutil.copy(data / "lift-scripted.hdf5", other)
+    (other / "lift-scripted.json").write_text(json.dumps(dict(manifest, env_version="ds4d-0.0.0")))
+    assert load_manifest(other, spec) is None
+
+
+@needs_binary
+def test_sweep_writes_every_cell_and_the_report(sweep):
+    _, out, first = sweep
+    assert f"{len(SWEEP_CELLS)} to run" in first.stdout, first.stdout
+    for key in SWEEP_CELLS:
+        result = json.loads((out / "cells" / f"{key}.json").read_text())
+        assert result["budget"] == "smoke" and result["key"] == key
+        assert [e["epoch"] for e in result["curve"]] == [1, 2]
+        assert all(e["episodes"] == 2 for e in result["curve"])
+        assert 0.0 <= result["success_max"] <= 1.0
+        assert result["env_version"].startswith("ds4d-")
+        assert result["torch_threads"] == 1
+        assert Path(result["log"]).is_file()
+    md = (out / "table2.md").read_text()
+    assert "SMOKE" in md and "NOT the paper's epochs" in md
+    assert "Lift (low-dim)" in md and "20_percent" in md and "Lift (image)" in md
+    csv_text = (out / "table2.csv").read_text()
+    assert csv_text.count("\n") == 1 + len(SWEEP_CELLS)  # one row per (dataset, subset, algo)
+
+
+@needs_binary
+def test_figures_read_back(sweep):
+    import matplotlib.image
+
+    _, out, _ = sweep
+    for name in ("lift-scripted-lowdim", "lift-scripted-image"):
+        image = matplotlib.image.imread(out / "figures" / f"{name}.png")
+        assert image.shape[0] >= 300 and image.shape[1] >= 500
+        rgb = image[..., :3].reshape(-1, 3)
+        assert rgb.std() > 0.05  # not blank
+        assert len({tuple(p) for p in rgb[:: max(1, len(rgb) // 20000)]}) > 20
+        svg = (out / "figures" / f"{name}.svg").read_text()
+        assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+
+
+@needs_binary
+def test_second_run_reuses_finished_cells(sweep):
+    data, out, _ = sweep
+    files = {key: out / "cells" / f"{key}.json" for key in SWEEP_CELLS}
+    before = {key: path.read_text() for key, path in files.items()}
+    missing = "lift-scripted-lowdim/bc/seed1"
+    files[missing].unlink()  # an interrupted sweep: this cell never finished
+    again = _cli(
+        "table2",
+        "--out",
+        str(out),
+        "--datasets",
+        str(data),
+        "--budget",
+        "smoke",
+        "--seeds",
+        "1",
+        "--num-cpus",
+        "2",
+        "--only",
+        *SWEEP_ONLY,
+    )
+    assert f"{len(SWEEP_CELLS) - 1} finished before, 1 to run" in again.stdout, again.stdout
+    for key, path in files.items():
+        if key != missing:
+            assert path.read_text() == before[key], f"{key} ran again"
+    rerun = json.loads(files[missing].read_text())
+    assert rerun["finished_at"] >= json.loads(before[missing])["finished_at"]
+    # and a different budget is refused in the same folder
+    proc = subprocess.run(
+        [sys.executable, "-m", "ds4d.experiments", "table2", "--out", str(out)]
+        + ["--datasets", str(data), "--budget", "quick"],
+        capture_output=True,
+        text=True,
+        env=dict(os.environ, DS4D_BIN=DS4D_BIN),
+        timeout=60,
+    )
+    assert proc.returncode != 0 and "budget 'smoke'" in (proc.stderr + proc.stdout)
