@@ -205,6 +205,54 @@ fn the_eef_quaternion_never_flips_sign_through_a_grasp() {
 }
 
 #[test]
+fn the_fingers_settle_on_their_target_and_close_as_fast_as_robosuites() {
+    // robosuite's finger joints are damped (100 N s/m): a gripper command moves the fingers to
+    // its width and they stay there (with the URDF's 0.3 N s/m they swung over the whole
+    // 0-40 mm range at 21 Hz, and robot0_gripper_qpos with them)
+    let mut env = env("lift");
+    env.reset(3).unwrap();
+    let finger = |env: &Env| env.observations().gripper_qpos[0];
+    let hold = |env: &mut Env, gripper: f64, steps: usize| -> Vec<f64> {
+        (0..steps)
+            .map(|_| {
+                env.step(&Action::Delta([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, gripper]))
+                    .unwrap();
+                finger(env)
+            })
+            .collect()
+    };
+    for (command, target_m) in [(-0.75, 0.035), (0.0, 0.02), (-1.0, 0.04)] {
+        let path = hold(&mut env, command, 30);
+        // settled within 0.5 s (10 control steps), then still: no swing, no offset
+        let (min, max) = path[10..]
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), &q| (lo.min(q), hi.max(q)));
+        println!(
+            "command {command}: finger {:.4?} .. settled {min:.5}-{max:.5} m",
+            &path[..6]
+        );
+        assert!(max - min < 2e-4, "command {command}: swings {min}..{max}");
+        assert!(
+            (0.5 * (min + max) - target_m).abs() < 1e-3,
+            "{command}: {min}..{max}"
+        );
+        // no overshoot past the target on the way
+        let overshoot = path
+            .iter()
+            .map(|q| (q - target_m).abs())
+            .skip(3)
+            .fold(0.0, f64::max);
+        assert!(overshoot < 3e-3, "command {command}: overshoot {overshoot}");
+    }
+    // closing from fully open: robosuite's fingers close at up to 0.2 m/s (20 N / 100 N s/m),
+    // so 4 cm per finger takes a few control steps, not one
+    let path = hold(&mut env, 1.0, 10);
+    println!("closing: finger {path:.4?} m");
+    assert!(path[0] > 0.005, "closed within one 50 ms step: {path:?}");
+    assert!(path[9] < 0.001, "not closed after 0.5 s: {path:?}");
+}
+
+#[test]
 fn same_seed_and_actions_give_bit_identical_states() {
     let actions: Vec<Action> = (0..30)
         .map(|k| {

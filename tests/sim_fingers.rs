@@ -6,7 +6,8 @@ mod common;
 use common::*;
 use ds4d::model::Data;
 
-/// Drives only the first finger toward `target_m` (PD, force clamped to 20 N) while the arm swings
+/// Drives only the first finger toward `target_m` (PD at the gripper controller's 2000 N/m, force
+/// clamped to 20 N, against the joints' own damping) while the arm swings
 /// joints 1 and 7; returns the largest |q_left - q_right| seen and the last finger positions.
 fn drive_one_finger(targets_m: &[(usize, f64)], steps: usize) -> (f64, f64, [f64; 2]) {
     let config = lift_config();
@@ -28,7 +29,7 @@ fn drive_one_finger(targets_m: &[(usize, f64)], steps: usize) -> (f64, f64, [f64
         let q = world.robot_q().to_vec();
         let qd = world.robot_qd().to_vec();
         let mut tau = hold_efforts(&model, &mut data, &q, &qd, &moving_q, 0.0);
-        tau[7] = (400.0 * (target - q[7]) - 20.0 * qd[7]).clamp(-20.0, 20.0);
+        tau[7] = (2000.0 * (target - q[7]) - 20.0 * qd[7]).clamp(-20.0, 20.0);
         tau[8] = 0.0;
         world.set_joint_efforts(&tau).unwrap();
         world.step().unwrap();

@@ -19,7 +19,8 @@ pub struct SimConfig {
     /// Empty: [`SimConfig::DEFAULT_ARM_ARMATURE`] on revolute joints and
     /// [`SimConfig::DEFAULT_FINGER_ARMATURE`] on prismatic ones.
     pub joint_armature: Vec<f64>,
-    /// Per-DoF viscous damping (N m s/rad or N s/m), applied implicitly. Empty: the URDF's.
+    /// Per-DoF viscous damping (N m s/rad or N s/m), applied implicitly. Empty: the URDF's on
+    /// revolute joints, [`SimConfig::DEFAULT_FINGER_DAMPING`] on prismatic ones.
     pub joint_damping: Vec<f64>,
     /// Per-DoF dry friction (N m or N). Empty: none.
     pub joint_friction_loss: Vec<f64>,
@@ -68,6 +69,13 @@ impl SimConfig {
     /// Default armature of prismatic (finger) joints, kg: with the bare 15 g fingers, Rapier's
     /// mass-scaled soft contacts let a 20 N pinch sink four times deeper.
     pub const DEFAULT_FINGER_ARMATURE: f64 = 0.1;
+    /// Default damping of prismatic (finger) joints, N s/m: robosuite's Panda gripper's (its
+    /// finger joints' `damping="100"`). The URDF's 0.3 leaves the P-controlled fingers (20 N
+    /// limit, kp 2000 N/m, 0.115 kg with armature) at a damping ratio of 0.01: a half-open
+    /// command swung them over the whole 0-40 mm range at 21 Hz without decaying. At 100 the
+    /// fingers settle without overshoot (time constant kp / damping = 50 ms) and close at
+    /// most 20 N / 100 N s/m = 0.2 m/s, robosuite's closing speed.
+    pub const DEFAULT_FINGER_DAMPING: f64 = 100.0;
 
     /// Armature per DoF of `model`, resolving the empty default.
     pub fn armature_for(&self, model: &Model) -> Vec<f64> {
@@ -84,13 +92,20 @@ impl SimConfig {
             .collect()
     }
 
-    /// Damping per DoF of `model`, resolving the empty default (the URDF's).
+    /// Damping per DoF of `model`, resolving the empty default (the URDF's on revolute joints,
+    /// robosuite's finger damping on prismatic ones).
     pub fn damping_for(&self, model: &Model) -> Vec<f64> {
-        if self.joint_damping.is_empty() {
-            model.joints.iter().map(|j| j.damping).collect()
-        } else {
-            self.joint_damping.clone()
+        if !self.joint_damping.is_empty() {
+            return self.joint_damping.clone();
         }
+        model
+            .joints
+            .iter()
+            .map(|j| match j.kind {
+                JointKind::Revolute => j.damping,
+                JointKind::Prismatic => Self::DEFAULT_FINGER_DAMPING,
+            })
+            .collect()
     }
 
     /// Dry friction per DoF of `model`, resolving the empty default (none).
