@@ -119,9 +119,15 @@ def test_cell_configs_carry_the_paper_settings(tmp_path):
         cell = Cell("lift-scripted", "lift", source, obs, algo, 2, subset)
         return cell_config(cell, "/data/lift.hdf5", str(tmp_path), BUDGETS["paper"])
 
+    # the scripted expert's data is robomimic's machine-generated type: no GMM, lr 1e-3
     bc = config("bc")
-    assert bc.algo_name == "bc" and bc.algo.gmm.enabled and not bc.algo.rnn.enabled
+    assert bc.algo_name == "bc" and not bc.algo.gmm.enabled and not bc.algo.rnn.enabled
+    assert bc.algo.optim_params.policy.learning_rate.initial == 1e-3
     assert tuple(bc.algo.actor_layer_dims) == (1024, 1024)
+    # the simulated operators' is multi-human: GMM, lr 1e-4
+    bc_mh = config("bc", source="operators")
+    assert bc_mh.algo.gmm.enabled and bc_mh.algo.gmm.num_modes == 5
+    assert bc_mh.algo.optim_params.policy.learning_rate.initial == 1e-4
     assert bc.train.num_epochs == 2000 and bc.experiment.epoch_every_n_steps == 100
     assert bc.experiment.rollout.n == 50 and bc.experiment.rollout.horizon == 400
     assert bc.train.hdf5_filter_key == "train" and bc.train.hdf5_validation_filter_key == "valid"
@@ -134,7 +140,8 @@ def test_cell_configs_carry_the_paper_settings(tmp_path):
     ]
     rnn = config("bc_rnn", subset="20_percent")
     assert rnn.algo.rnn.enabled and rnn.algo.rnn.horizon == 10 and rnn.train.seq_length == 10
-    assert rnn.algo.rnn.hidden_dim == 400 and rnn.algo.gmm.enabled
+    assert rnn.algo.rnn.hidden_dim == 400 and not rnn.algo.gmm.enabled
+    assert config("bc_rnn", source="operators").algo.gmm.enabled
     assert rnn.train.hdf5_filter_key == "20_percent_train"
     assert rnn.train.hdf5_validation_filter_key == "20_percent_valid"
     rnn_image = config("bc_rnn", obs="image")
@@ -149,7 +156,8 @@ def test_cell_configs_carry_the_paper_settings(tmp_path):
     assert rnn_image.train.num_epochs == 600 and rnn_image.train.batch_size == 16
     bcq = config("bcq")
     assert bcq.algo_name == "bcq" and bcq.algo.action_sampler.vae.enabled
-    assert bcq.algo.action_sampler.vae.kl_weight == 0.05
+    assert bcq.algo.action_sampler.vae.kl_weight == 0.5 and bcq.algo.actor.enabled
+    assert bcq.algo.optim_params.critic.learning_rate.initial == 1e-3
     assert tuple(bcq.algo.critic.layer_dims) == (300, 400)
     bcq_mh = config("bcq", source="operators")
     assert tuple(bcq_mh.algo.critic.layer_dims) == (1024, 1024)

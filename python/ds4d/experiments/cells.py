@@ -8,9 +8,13 @@ functions of robomimic's ``scripts/generate_paper_configs.py`` that set the pape
 ``modify_bcq_config_for_dataset``). Its ``modify_config_for_dataset`` needs robomimic's dataset
 registry, so the few settings it makes are made here the same way: the rollout horizon (400),
 validation on, and the filter keys ``train`` / ``valid`` (``20_percent_train`` /
-``20_percent_valid`` for a subset). ds4d's scripted datasets take robomimic's proficient-human
-(``ph``) settings and the simulated-operator datasets its multi-human (``mh``) ones, which only
-BCQ tells apart (larger networks and a learned GMM prior on multi-human low-dim data).
+``20_percent_valid`` for a subset). Each source takes the robomimic dataset type it is
+(``DATASET_TYPES``): the scripted expert's demonstrations are machine-generated (``mg``: no GMM
+for BC and BC-RNN, learning rate 1e-3 for low-dim BC and for BCQ), the simulated operators'
+stand in for several people (``mh``: GMM heads; BCQ's larger networks and learned GMM prior).
+The paper's comment on ``mg`` is "machine-generated datasets don't use GMM", and a GMM head on a
+scripted expert's noise-free actions measured so: 10% against 90% without it after 25 epochs
+of low-dim BC on scripted Lift (20 rollouts each).
 
 The budget then changes only how long a cell trains and how often it is evaluated:
 ``paper`` changes nothing (2000 epochs of 100 steps for low-dim, 600 of 500 for images, 50
@@ -42,6 +46,8 @@ ROBOMIMIC_TASK = {"lift": "lift", "pick_place_can": "can", "nut_assembly_square"
 SUBSETS = ("20_percent", "50_percent")
 SUBSET_TASKS = ("lift", "pick_place_can")
 SUBSET_ALGOS = ("bc_rnn",)
+#: robomimic's dataset type of each source (generate_paper_configs' ``dataset_type``).
+DATASET_TYPES = {"scripted": "mg", "operators": "mh"}
 #: The evaluation the issue fixes: 50 episodes of horizon 400 (robomimic's Lift/Can/Square).
 ROLLOUT_N = 50
 ROLLOUT_HORIZON = 400
@@ -255,12 +261,12 @@ def cell_config(cell: Cell, dataset_path: str, runs_dir: str, budget: Budget):
     config = modifier(
         config,
         task_name=ROBOMIMIC_TASK.get(cell.task, cell.task),
-        dataset_type="ph" if cell.source == "scripted" else "mh",
+        dataset_type=DATASET_TYPES[cell.source],
         hdf5_type=hdf5_type,
     )
     prefix = "" if cell.subset is None else f"{cell.subset}_"
     settings = {
-        # what generate_paper_configs' modify_config_for_dataset sets for lift/can/square ph/mh
+        # what generate_paper_configs' modify_config_for_dataset sets for lift/can/square
         "experiment": {
             "validate": True,
             "rollout": {"horizon": ROLLOUT_HORIZON, "n": ROLLOUT_N},
