@@ -3,7 +3,7 @@
 
 use nalgebra::Vector3;
 
-use crate::model::{JointKind, Model};
+use crate::model::{Joint, JointKind, Model};
 use crate::spatial::Se3;
 
 /// Settings for [`super::World::new`]. `Default` gives the values the tests were tuned with.
@@ -79,33 +79,19 @@ impl SimConfig {
 
     /// Armature per DoF of `model`, resolving the empty default.
     pub fn armature_for(&self, model: &Model) -> Vec<f64> {
-        if !self.joint_armature.is_empty() {
-            return self.joint_armature.clone();
-        }
-        model
-            .joints
-            .iter()
-            .map(|j| match j.kind {
-                JointKind::Revolute => Self::DEFAULT_ARM_ARMATURE,
-                JointKind::Prismatic => Self::DEFAULT_FINGER_ARMATURE,
-            })
-            .collect()
+        per_dof_or_default(&self.joint_armature, model, |j| match j.kind {
+            JointKind::Revolute => Self::DEFAULT_ARM_ARMATURE,
+            JointKind::Prismatic => Self::DEFAULT_FINGER_ARMATURE,
+        })
     }
 
     /// Damping per DoF of `model`, resolving the empty default (the URDF's on revolute joints,
     /// robosuite's finger damping on prismatic ones).
     pub fn damping_for(&self, model: &Model) -> Vec<f64> {
-        if !self.joint_damping.is_empty() {
-            return self.joint_damping.clone();
-        }
-        model
-            .joints
-            .iter()
-            .map(|j| match j.kind {
-                JointKind::Revolute => j.damping,
-                JointKind::Prismatic => Self::DEFAULT_FINGER_DAMPING,
-            })
-            .collect()
+        per_dof_or_default(&self.joint_damping, model, |j| match j.kind {
+            JointKind::Revolute => j.damping,
+            JointKind::Prismatic => Self::DEFAULT_FINGER_DAMPING,
+        })
     }
 
     /// Dry friction per DoF of `model`, resolving the empty default (none).
@@ -115,6 +101,19 @@ impl SimConfig {
         } else {
             self.joint_friction_loss.clone()
         }
+    }
+}
+
+/// A per-DoF setting: `explicit` when given, else `default` of each joint (one DoF each).
+fn per_dof_or_default(
+    explicit: &[f64],
+    model: &Model,
+    default: impl Fn(&Joint) -> f64,
+) -> Vec<f64> {
+    if explicit.is_empty() {
+        model.joints.iter().map(default).collect()
+    } else {
+        explicit.to_vec()
     }
 }
 
