@@ -283,6 +283,28 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
         stdout.contains("demo_1") && stdout.contains("MISMATCH"),
         "{stdout}"
     );
+    // a dataset of another simulator version is refused, naming both versions, not replayed
+    // into silent drift (exit 2, nothing written)
+    let old = format!(
+        "import h5py, json\nwith h5py.File('{p}', 'r+') as f:\n    a = json.loads(f['data'].attrs['env_args'])\n    a['env_version'] = 'ds4d-0.3.0'\n    f['data'].attrs['env_args'] = json.dumps(a)\n"
+    );
+    let out = std::process::Command::new(dataset_common::python())
+        .args(["-c", &old])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (code, stdout, stderr) = ds4d(&["dataset", "replay", p, "--verify"]);
+    assert_eq!(code, 2, "{stdout}{stderr}");
+    let current = ds4d::env::env_args::env_version();
+    assert!(
+        stderr.contains("recorded with ds4d-0.3.0") && stderr.contains(&current),
+        "{stderr}"
+    );
+    assert!(stdout.is_empty(), "{stdout}");
     // bad input: a missing file is a clear error, exit 2
     let (code, _, stderr) = ds4d(&["dataset", "info", dir.join("none.hdf5").to_str().unwrap()]);
     assert_eq!(code, 2);

@@ -140,12 +140,12 @@ fn observations_have_robomimics_keys_and_sizes() {
         assert_eq!(size("robot0_eef_quat"), 4);
         assert_eq!(size("robot0_joint_pos"), 7);
         assert_eq!(size("robot0_gripper_qpos"), 2);
-        // robosuite's finger convention: open is about [0.04, -0.04]
+        // robosuite's finger convention ([left, -right]) and its start opening (init_qpos)
         let ObsValue::LowDim(fingers) = &obs["robot0_gripper_qpos"] else {
             unreachable!()
         };
         assert!(
-            (fingers[0] - 0.04).abs() < 1e-6 && (fingers[1] + 0.04).abs() < 1e-6,
+            (fingers[0] - 0.020833).abs() < 1e-6 && (fingers[1] + 0.020833).abs() < 1e-6,
             "{fingers:?}"
         );
         // the gripper starts above the table, pointing down

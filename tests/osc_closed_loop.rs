@@ -190,7 +190,7 @@ fn issue_null_space_projector_posture_torque_does_not_move_the_gripper() {
     );
     // ee acceleration from that torque at v = 0: J M^-1 tau_null
     let ddq = algo::aba(&model, &mut data, &q, &[0.0; 7], &tau).clone();
-    let frame = model.frame_index("panda_hand_tcp").unwrap();
+    let frame = model.frame_index(ds4d::model::GRIP_SITE_FRAME).unwrap();
     let jacobian = algo::compute_frame_jacobian(
         &model,
         &mut data,

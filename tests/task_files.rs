@@ -256,16 +256,30 @@ fn pick_place_can_numbers_are_robosuites() {
     );
 
     let can = spec.object("can").unwrap();
-    assert_eq!(can.mass, MassSpec::DensityKgM3(100.0));
+    // robosuite 1.5.2's compiled can: 0.0160 kg, radius 0.0251, z -0.0403 .. +0.0397
+    assert_eq!(can.mass, MassSpec::MassKg(0.016));
+    assert_eq!(
+        can.geoms[0].max,
+        Shape::Cylinder {
+            radius_m: 0.0251,
+            half_height_m: 0.04
+        }
+    );
     assert_eq!(can.friction, 0.95);
+    // robosuite's free-joint damping on the can
+    assert_eq!(can.linear_damping_n_s_per_m, 0.0005);
+    assert_eq!(can.angular_damping_n_m_s_per_rad, 0.0005);
     assert_eq!(can.horizontal_radius_m, Some(0.025));
     assert!(can.placement.keep_inside);
     assert_eq!(can.placement.x_range_m, [-0.145, 0.145]);
     assert_eq!(can.placement.y_range_m, [-0.195, 0.195]);
     let layout = sample_layout(&spec, 0).unwrap();
     let placed = layout.object("can").unwrap();
-    assert!(close(placed.bottom_offset_m, -0.06, EPS));
-    assert!(close(placed.top_offset_m, 0.04, EPS));
+    assert!(close(placed.bottom_offset_m, -0.0403, EPS));
+    assert!(close(placed.top_offset_m, 0.0397, EPS));
+    // at rest on bin1's floor (top 0.82) its origin is at robosuite's 0.860
+    assert!(close(placed.world_from_object.translation.z, 0.8603, EPS));
+    assert!(close(placed.mass_kg, 0.016, EPS));
 
     // the target compartment: x in [0.1, 0.295], y in [0.28, 0.525], z in [0.8, 0.9]
     let Predicate::All(parts) = &spec.success else {

@@ -345,6 +345,27 @@ fn demo_task(name: &str, override_task: Option<&TaskSpec>) -> anyhow::Result<Tas
     })
 }
 
+/// Refuses a dataset recorded by another simulator version: its states and actions would
+/// replay into silent drift (the env_version changes with the physics, the robot, the tasks'
+/// geometry or the observations).
+fn check_env_version(path: &Path) -> anyhow::Result<()> {
+    let summary = read_summary(path)?;
+    let current = crate::env::env_args::env_version();
+    match summary.env_args["env_version"].as_str() {
+        Some(version) if version == current => Ok(()),
+        Some(version) => bail!(
+            "{} was recorded with {version}; this ds4d simulates {current} (its physics, robot or \
+             task geometry differ, so its states and actions would not replay): replay it with \
+             the ds4d that recorded it, or record it again",
+            path.display()
+        ),
+        None => bail!(
+            "{} has no env_version in its env_args: it was not recorded by ds4d",
+            path.display()
+        ),
+    }
+}
+
 pub fn replay(
     path: &Path,
     task: Option<&str>,
@@ -352,6 +373,7 @@ pub fn replay(
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     let override_task = task.map(task_spec).transpose()?;
+    check_env_version(path)?;
     let names = demo_names(path)?;
     let config = EnvConfig::default();
     let mut bar = Progress::new("replay", names.len());

@@ -87,7 +87,7 @@ impl Default for OscConfig {
             max_position_error_m: 0.05,
             max_orientation_error_rad: 0.5,
             joint_armature: Vec::new(),
-            ee_frame: "panda_hand_tcp".into(),
+            ee_frame: crate::model::GRIP_SITE_FRAME.into(),
         }
     }
 }
@@ -210,6 +210,16 @@ impl OperationalSpaceController {
 
     pub fn world_from_base(&self) -> Se3 {
         self.world_from_base
+    }
+
+    /// Sets the posture the null-space PD pulls toward (robosuite: the episode's start joints,
+    /// its `initial_joint`, noise included). Non-finite values are refused.
+    pub fn set_rest_posture(&mut self, rest_posture: [f64; ARM_DOF]) -> Result<(), ControlError> {
+        if rest_posture.iter().any(|q| !q.is_finite()) {
+            return Err(ControlError::NonFinite("rest_posture"));
+        }
+        self.config.rest_posture = rest_posture;
+        Ok(())
     }
 
     /// Forgets the goal: the next `compute_torques` holds the pose it finds.

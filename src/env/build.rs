@@ -86,7 +86,11 @@ pub fn build_world(
     }
     for (object, placed) in spec.objects.iter().zip(&layout.objects) {
         let shape = object_shape(&placed.geoms, &Se3::identity());
-        let material = Material::with_friction(object.friction);
+        let material = Material {
+            linear_damping_n_s_per_m: object.linear_damping_n_s_per_m,
+            angular_damping_n_m_s_per_rad: object.angular_damping_n_m_s_per_rad,
+            ..Material::with_friction(object.friction)
+        };
         if object.links.is_empty() {
             let handle = match object.base {
                 BaseKind::Free => world.add_dynamic(

@@ -44,6 +44,33 @@ pub enum Action {
     },
 }
 
+/// robosuite's Panda arm joints (its compiled model, 1.5.2): reflected rotor inertia 5 / k
+/// kg m^2 on joint k, kg m^2.
+pub const ROBOSUITE_ARM_ARMATURE: [f64; ARM_DOF] =
+    [5.0, 2.5, 5.0 / 3.0, 1.25, 1.0, 5.0 / 6.0, 5.0 / 7.0];
+/// robosuite's Panda arm joint damping, N m s/rad (the URDF says 0.003).
+pub const ROBOSUITE_ARM_DAMPING: [f64; ARM_DOF] = [0.1, 0.1, 0.1, 0.1, 0.1, 0.01, 0.01];
+/// robosuite's Panda arm joint dry friction (`frictionloss`), N m.
+pub const ROBOSUITE_ARM_FRICTION_LOSS_NM: f64 = 0.1;
+
+/// The simulator settings of the env's Panda: robosuite's arm joint armature, damping and dry
+/// friction; the fingers keep the simulator's defaults (armature 0.1 kg, damping 100 N s/m,
+/// no dry friction).
+fn robosuite_panda_joints(sim: SimConfig, model: &Model) -> SimConfig {
+    let mut armature = sim.armature_for(model);
+    let mut damping = sim.damping_for(model);
+    let mut friction_loss = sim.friction_loss_for(model);
+    armature[..ARM_DOF].copy_from_slice(&ROBOSUITE_ARM_ARMATURE);
+    damping[..ARM_DOF].copy_from_slice(&ROBOSUITE_ARM_DAMPING);
+    friction_loss[..ARM_DOF].fill(ROBOSUITE_ARM_FRICTION_LOSS_NM);
+    SimConfig {
+        joint_armature: armature,
+        joint_damping: damping,
+        joint_friction_loss: friction_loss,
+        ..sim
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct EnvConfig {
     pub osc: OscConfig,
@@ -61,11 +88,14 @@ impl Default for EnvConfig {
         // price of a 0.03 mm stand-off in a 20 N pinch (the sim's measured trade-off). One
         // substep (even with two Gauss-Seidel sweeps) is not enough for 200 Hz contacts at 2 ms:
         // cans and nuts were flung at 50 m/s in 3 of 30 scripted episodes
-        let sim = SimConfig {
-            solver_iterations: 2,
-            ..SimConfig::default()
-        };
         let model = Model::panda_full9();
+        let sim = robosuite_panda_joints(
+            SimConfig {
+                solver_iterations: 2,
+                ..SimConfig::default()
+            },
+            &model,
+        );
         let armature = sim.armature_for(&model);
         let osc = OscConfig {
             joint_armature: armature[..ARM_DOF].to_vec(),
@@ -149,7 +179,12 @@ impl std::fmt::Debug for Env {
 /// Keeps the start-posture noise independent of the placement draws of the same seed.
 const START_NOISE_STREAM: u64 = 0x5eed_0f9a_1d00_0001;
 
-/// The start posture for a seed: robosuite's joints plus gaussian noise, fingers open.
+/// robosuite's Panda gripper at reset: each finger 20.833 mm from the centre (its `init_qpos`),
+/// a 41.7 mm opening.
+pub const START_FINGER_Q_M: f64 = 0.020833;
+
+/// The start posture for a seed: robosuite's joints plus gaussian noise, the fingers at
+/// robosuite's start opening.
 fn start_configuration(seed: u64, noise_rad: f64) -> Vec<f64> {
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ START_NOISE_STREAM);
     let normal = Normal::new(0.0, noise_rad.max(0.0))
@@ -158,7 +193,7 @@ fn start_configuration(seed: u64, noise_rad: f64) -> Vec<f64> {
         .iter()
         .map(|q| q + normal.sample(&mut rng))
         .collect();
-    q.extend([0.04, 0.04]);
+    q.extend([START_FINGER_Q_M, START_FINGER_Q_M]);
     q
 }
 
@@ -210,13 +245,19 @@ impl Env {
         let q = start_configuration(seed, self.config.joint_noise_rad);
         self.world.set_robot_state(&q, &[0.0; 9])?;
         self.osc.clear_goal();
-        self.gripper_width_m = self.config.gripper.max_width_m;
+        // robosuite pulls the null space toward the episode's own (noisy) start joints
+        let mut start_arm = [0.0; ARM_DOF];
+        start_arm.copy_from_slice(&q[..ARM_DOF]);
+        self.osc.set_rest_posture(start_arm)?;
+        // the fingers hold their start opening until the first action
+        self.gripper_width_m = 2.0 * START_FINGER_Q_M;
         self.success.reset();
         self.steps = 0;
         self.control_substeps = 0;
         self.control_step_diverged = false;
         let world_from_ee = self.osc.ee_pose(&q)?;
-        self.last_action_abs = absolute_action(&world_from_ee, -1.0);
+        let gripper = self.gripper.action_from_width(self.gripper_width_m);
+        self.last_action_abs = absolute_action(&world_from_ee, gripper);
         self.obs.update(&self.world, &self.spec, &self.handles)?;
         Ok(())
     }
@@ -245,7 +286,12 @@ impl Env {
         &self.obs
     }
 
-    /// The gripper frame (the controlled TCP) in the world.
+    /// The sim handles of the task's bodies and joints.
+    pub fn handles(&self) -> &SceneHandles {
+        &self.handles
+    }
+
+    /// The gripper frame (the controlled point, robosuite's grip site) in the world.
     pub fn world_from_gripper(&self) -> Se3 {
         self.obs.world_from_gripper
     }

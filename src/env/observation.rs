@@ -94,8 +94,8 @@ impl Observations {
         let model = Model::panda_full9();
         let data = Data::new(&model);
         let tcp_frame = model
-            .frame_index("panda_hand_tcp")
-            .expect("the Panda has a TCP frame");
+            .frame_index(crate::model::GRIP_SITE_FRAME)
+            .expect("the Panda has a grip site frame");
         Self {
             model,
             data,

@@ -186,6 +186,18 @@ pub struct Model {
 /// The Panda URDF shipped with ds4d (mesh paths resolve against [`assets_dir`]).
 pub const PANDA_URDF: &str = include_str!("../../assets/panda_urdf/urdf/panda.urdf");
 
+/// The frame the gripper is controlled and observed at: robosuite's Panda `grip_site`, on the
+/// approach axis [`GRIP_SITE_FROM_HAND_M`] below the hand (0.2035 m from link 7), with the
+/// URDF TCP's orientation. The URDF's own `panda_hand_tcp` sits 6.9 mm further out (0.1034 m
+/// below the hand).
+pub const GRIP_SITE_FRAME: &str = "grip_site";
+
+/// robosuite's `grip_site` below the Panda hand along its approach axis, m.
+pub const GRIP_SITE_FROM_HAND_M: f64 = 0.0965;
+
+/// The URDF's TCP below the hand, m (franka_description's `panda_hand_tcp_joint`).
+const URDF_TCP_FROM_HAND_M: f64 = 0.1034;
+
 /// The Panda's finger joints, locked at 0 in the 7-DoF arm model.
 pub const PANDA_FINGER_JOINTS: [&str; 2] = ["panda_finger_joint1", "panda_finger_joint2"];
 
@@ -237,8 +249,23 @@ impl Model {
     fn panda_with(options: &ModelOptions) -> Model {
         let urdf_dir = panda_urdf_path().parent().map(Path::to_path_buf);
         // The shipped URDF is compiled in and covered by tests, so parsing cannot fail at run time.
-        urdf::model_from_urdf_str(PANDA_URDF, urdf_dir.as_deref(), options)
-            .expect("shipped Panda URDF parses")
+        let mut model = urdf::model_from_urdf_str(PANDA_URDF, urdf_dir.as_deref(), options)
+            .expect("shipped Panda URDF parses");
+        // robosuite's grip site: the URDF TCP moved back along its own z (the approach axis)
+        let tcp = model
+            .frame_index("panda_hand_tcp")
+            .map(|f| model.frames[f].clone())
+            .expect("shipped Panda URDF has panda_hand_tcp");
+        let tcp_from_grip_site = Se3::new(
+            Matrix3::identity(),
+            Vector3::new(0.0, 0.0, GRIP_SITE_FROM_HAND_M - URDF_TCP_FROM_HAND_M),
+        );
+        model.frames.push(Frame {
+            name: GRIP_SITE_FRAME.into(),
+            body: tcp.body,
+            body_from_frame: tcp.body_from_frame * tcp_from_grip_site,
+        });
+        model
     }
 
     /// Velocity index of the joint with this name.
@@ -319,6 +346,11 @@ mod tests {
         assert_eq!(tcp.body, 7);
         // link8 is 0.107 above link7, the TCP 0.1034 below the hand, rotated -45 deg about z
         assert!((tcp.body_from_frame.translation - Vector3::new(0.0, 0.0, 0.2104)).norm() < 1e-12);
+        // robosuite's grip_site: 0.2035 m from link 7 on the same axis, the same orientation
+        let grip = &arm.frames[arm.frame_index(GRIP_SITE_FRAME).unwrap()];
+        assert_eq!(grip.body, 7);
+        assert!((grip.body_from_frame.translation - Vector3::new(0.0, 0.0, 0.2035)).norm() < 1e-12);
+        assert!((grip.body_from_frame.rotation - tcp.body_from_frame.rotation).norm() < 1e-12);
         assert_eq!(
             arm.effort_limits(),
             vec![87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]

@@ -601,7 +601,7 @@ fn wrist_center_yaw(env: &Env) -> f64 {
     q[6] = 0.0;
     crate::model::algo::frames_forward_kinematics(&model, &mut data, &q);
     let tcp = model
-        .frame_index("panda_hand_tcp")
+        .frame_index(crate::model::GRIP_SITE_FRAME)
         .map_or(Se3::identity(), |f| data.world_from_frame[f]);
     yaw_of(&(env.spec().robot.world_from_base * tcp).rotation)
 }

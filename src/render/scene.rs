@@ -113,14 +113,14 @@ pub struct SceneGeometry {
     /// `world_from_base` of the robot (panda_link0).
     pub world_from_base: Se3,
     /// The gripper frame the pointing cue starts from: (robot body, body_from_gripper); its +z
-    /// is the approach axis (`panda_hand_tcp`).
+    /// is the approach axis (robosuite's grip site, `model::GRIP_SITE_FRAME`).
     pub gripper: (usize, Se3),
     /// Start poses of the task bodies (the layout's object poses; links at hinge angle 0).
     pub initial_world_from_task_body: Vec<Se3>,
 }
 
-/// The gripper frame of the Panda model: between the fingertips, +z out of the hand.
-pub const GRIPPER_FRAME: &str = "panda_hand_tcp";
+/// The gripper frame of the Panda model: between the finger pads, +z out of the hand.
+pub const GRIPPER_FRAME: &str = crate::model::GRIP_SITE_FRAME;
 
 fn rgba32(rgba: [f64; 4]) -> [f32; 4] {
     rgba.map(|c| c as f32)

@@ -52,8 +52,11 @@ pub struct SimConfig {
     /// that moment (wrong grasp geometry, reported distances ~2 cm off). Keep it off for
     /// manipulation.
     pub contact_recycling: bool,
-    /// Friction coefficient of the robot's collision shapes (finger pads included).
+    /// Friction coefficient of the robot's collision shapes (finger pads excepted).
     pub robot_friction: f64,
+    /// Friction coefficient of the finger pads (robosuite's Panda pads: 2.0; pairs take the
+    /// larger coefficient, as in MuJoCo).
+    pub finger_pad_friction: f64,
     /// Two bodies count as touching when some contact point is closer than this, metres.
     pub touch_distance_m: f64,
     /// A joint speed above this (rad/s or m/s), or an object speed above
@@ -135,6 +138,7 @@ impl Default for SimConfig {
             contact_prediction_distance_m: 0.01,
             contact_recycling: false,
             robot_friction: 1.0,
+            finger_pad_friction: 2.0,
             touch_distance_m: 0.001,
             max_joint_speed: 100.0,
             max_object_speed_mps: 50.0,

@@ -174,6 +174,33 @@ struct RobotShape {
     body: usize,
     body_from_shape: Se3,
     shape: SharedShape,
+    /// The grasping surface of a finger (`SimConfig::finger_pad_friction`).
+    finger_pad: bool,
+}
+
+/// Marks each finger's pad: on a body moved by a prismatic joint, the collision shape furthest
+/// out along the finger (the URDF's "rubber tip").
+fn mark_finger_pads(model: &Model, shapes: &mut [RobotShape]) {
+    for (j, joint) in model.joints.iter().enumerate() {
+        if joint.kind != crate::model::JointKind::Prismatic {
+            continue;
+        }
+        let body = j + 1;
+        let tip = shapes
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| s.body == body)
+            .max_by(|(_, a), (_, b)| {
+                a.body_from_shape
+                    .translation
+                    .z
+                    .total_cmp(&b.body_from_shape.translation.z)
+            })
+            .map(|(i, _)| i);
+        if let Some(i) = tip {
+            shapes[i].finger_pad = true;
+        }
+    }
 }
 
 /// The simulated world. See the module docs.
@@ -268,6 +295,7 @@ fn robot_shape(geometry: &crate::model::Geometry) -> Result<RobotShape, SimError
         body: geometry.body,
         body_from_shape: geometry.body_from_geometry * geometry_from_shape,
         shape,
+        finger_pad: false,
     })
 }
 
@@ -275,11 +303,12 @@ impl World {
     /// A world with the robot of `model` standing at `config.world_from_robot_base`, at q = 0
     /// (clamped into the joint limits) and at rest. Mimic joints are coupled to their leaders.
     pub fn new(model: &Model, config: &SimConfig) -> Result<World, SimError> {
-        let robot_shapes = model
+        let mut robot_shapes = model
             .collisions
             .iter()
             .map(robot_shape)
             .collect::<Result<Vec<_>, _>>()?;
+        mark_finger_pads(model, &mut robot_shapes);
         Self::build(model, config, robot_shapes, &[])
     }
 
@@ -327,6 +356,7 @@ impl World {
             ),
             (config.touch_distance_m, "touch_distance_m"),
             (config.robot_friction, "robot_friction"),
+            (config.finger_pad_friction, "finger_pad_friction"),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(SimError::InvalidInput(format!(
@@ -356,6 +386,7 @@ impl World {
         parameters.contact_recycling = config.contact_recycling;
 
         let robot_friction = config.robot_friction as f32;
+        let finger_pad_friction = config.finger_pad_friction as f32;
         // the robot's links do not touch each other (the multibody's self-contacts are off, as
         // they would make overlapping neighbour links explode): a collision group of their own
         // keeps their pairs out of the broad phase altogether, instead of the narrow phase
@@ -369,7 +400,11 @@ impl World {
             ColliderBuilder::new(shape.shape.clone())
                 .position(pose_to_rapier(&shape.body_from_shape))
                 .density(0.0)
-                .friction(robot_friction)
+                .friction(if shape.finger_pad {
+                    finger_pad_friction
+                } else {
+                    robot_friction
+                })
                 .friction_combine_rule(CoefficientCombineRule::Max)
                 .collision_groups(robot_groups)
         };
@@ -526,10 +561,16 @@ impl World {
                 .pose(pose_to_rapier(world_from_object))
                 .user_data(tag),
         );
-        let colliders = colliders
+        let colliders: Vec<ColliderHandle> = colliders
             .into_iter()
             .map(|c| self.physics.insert_collider(c, Some(body)))
             .collect();
+        if mass.is_some()
+            && (material.linear_damping_n_s_per_m > 0.0
+                || material.angular_damping_n_m_s_per_rad > 0.0)
+        {
+            self.set_damping_from_si(body, material);
+        }
         self.objects.push(Object {
             name: name.to_string(),
             body,
@@ -537,6 +578,24 @@ impl World {
             dynamic: mass.is_some(),
         });
         Ok(handle.0)
+    }
+
+    /// Rapier's damping rates for a body from MuJoCo-style viscous damping (see `Material`).
+    fn set_damping_from_si(&mut self, body: RigidBodyHandle, material: &Material) {
+        let Some(rb) = self.physics.bodies.get_mut(body) else {
+            return;
+        };
+        rb.recompute_mass_properties_from_colliders(&self.physics.colliders);
+        let props = rb.mass_properties().local_mprops;
+        let mass = f64::from(props.mass());
+        let inertia = props.principal_inertia();
+        let mean_inertia = f64::from(inertia.x + inertia.y + inertia.z) / 3.0;
+        if mass > 0.0 {
+            rb.set_linear_damping((material.linear_damping_n_s_per_m / mass) as f32);
+        }
+        if mean_inertia > 0.0 {
+            rb.set_angular_damping((material.angular_damping_n_m_s_per_rad / mean_inertia) as f32);
+        }
     }
 
     fn insert_articulated(
@@ -716,6 +775,22 @@ impl World {
     }
 
     /// World placement of robot body i (0 = base), as Rapier has it.
+    /// The friction coefficients of the colliders on robot body `body` (empty for an unknown
+    /// body), in the order the URDF lists its collision shapes.
+    pub fn robot_body_frictions(&self, body: usize) -> Vec<f64> {
+        self.robot
+            .colliders
+            .get(body)
+            .map(|handles| {
+                handles
+                    .iter()
+                    .filter_map(|h| self.physics.colliders.get(*h))
+                    .map(|c| f64::from(c.friction()))
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
     pub fn robot_body_pose(&self, body: usize) -> Result<Se3, SimError> {
         self.robot
             .body_pose(&self.physics, body)

@@ -95,6 +95,12 @@ pub struct Material {
     pub friction: f64,
     /// Restitution in [0, 1]; 0 = no bounce.
     pub restitution: f64,
+    /// Viscous damping of a dynamic body's translation, N s/m, and rotation, N m s/rad
+    /// (MuJoCo's free-joint `damping`). Rapier damps by rates (1/s): the linear one is divided
+    /// by the mass, the angular one by the mean principal moment of inertia (Rapier's angular
+    /// damping is isotropic).
+    pub linear_damping_n_s_per_m: f64,
+    pub angular_damping_n_m_s_per_rad: f64,
 }
 
 impl Default for Material {
@@ -102,6 +108,8 @@ impl Default for Material {
         Material {
             friction: 1.0,
             restitution: 0.0,
+            linear_damping_n_s_per_m: 0.0,
+            angular_damping_n_m_s_per_rad: 0.0,
         }
     }
 }
@@ -246,6 +254,10 @@ pub(crate) fn shape_colliders(shape: &ObjectShape) -> Result<Vec<ColliderBuilder
 pub(crate) fn material_coefficients(material: &Material) -> Result<(f32, f32), SimError> {
     let ok = material.friction.is_finite()
         && material.friction >= 0.0
+        && material.linear_damping_n_s_per_m.is_finite()
+        && material.linear_damping_n_s_per_m >= 0.0
+        && material.angular_damping_n_m_s_per_rad.is_finite()
+        && material.angular_damping_n_m_s_per_rad >= 0.0
         && material.restitution.is_finite()
         && (0.0..=1.0).contains(&material.restitution);
     if ok {

@@ -287,6 +287,20 @@ impl World {
         })
     }
 
+    /// Rapier's (linear, angular) damping rates of an object's body, 1/s.
+    pub fn object_damping_rates(&self, handle: ObjectHandle) -> Result<(f64, f64), SimError> {
+        let object = self.object(handle)?;
+        let rb = self
+            .physics
+            .bodies
+            .get(object.body)
+            .ok_or(SimError::UnknownHandle)?;
+        Ok((
+            f64::from(rb.linear_damping()),
+            f64::from(rb.angular_damping()),
+        ))
+    }
+
     /// Mass of a dynamic object, kg (0 for static ones).
     pub fn object_mass_kg(&self, handle: ObjectHandle) -> Result<f64, SimError> {
         let object = self.object(handle)?;

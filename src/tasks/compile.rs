@@ -636,12 +636,22 @@ impl Compiler {
             let radius = horizontal_radius_m
                 .unwrap_or_else(|| super::placement::horizontal_radius_m(&largest));
             let placement = self.placement(&format!("{field}.placement"), &o.placement, radius)?;
+            let linear_damping_n_s_per_m = self.non_negative(
+                &format!("{field}.linear_damping_n_s_per_m"),
+                o.linear_damping_n_s_per_m,
+            )?;
+            let angular_damping_n_m_s_per_rad = self.non_negative(
+                &format!("{field}.angular_damping_n_m_s_per_rad"),
+                o.angular_damping_n_m_s_per_rad,
+            )?;
             objects.push(ObjectSpec {
                 name: o.name.clone(),
                 body,
                 base: o.base,
                 mass,
                 friction,
+                linear_damping_n_s_per_m,
+                angular_damping_n_m_s_per_rad,
                 rgba,
                 geoms,
                 links,

@@ -158,6 +158,13 @@ pub struct ObjectDef {
     pub mass_kg: Option<f64>,
     #[serde(default = "default_friction")]
     pub friction: f64,
+    /// Viscous damping of a free body's translation (MuJoCo's free-joint `damping` on its
+    /// three linear DoF), N s/m.
+    #[serde(default)]
+    pub linear_damping_n_s_per_m: f64,
+    /// Viscous damping of its rotation (the same `damping` on the three angular DoF), N m s/rad.
+    #[serde(default)]
+    pub angular_damping_n_m_s_per_rad: f64,
     #[serde(default = "default_rgba")]
     pub rgba: [f64; 4],
     pub geoms: Vec<GeomDef>,

@@ -212,6 +212,9 @@ pub struct ObjectSpec {
     pub base: BaseKind,
     pub mass: MassSpec,
     pub friction: f64,
+    /// Viscous damping of a free body (MuJoCo's free-joint damping), N s/m and N m s/rad.
+    pub linear_damping_n_s_per_m: f64,
+    pub angular_damping_n_m_s_per_rad: f64,
     pub rgba: [f64; 4],
     pub geoms: Vec<GeomRange>,
     pub links: Vec<LinkSpec>,

@@ -1,0 +1,215 @@
+//! The env's robot against robosuite 1.5.2's compiled Panda (values read with `mujoco` from
+//! `robosuite.make("Lift", robots="Panda")`: `m.site_pos`, `m.geom_friction`, `m.dof_armature`,
+//! `m.dof_damping`, `m.dof_frictionloss`, the gripper's `init_qpos`, the OSC's
+//! `initial_joint`): one test per setting, each in closed loop where the setting acts.
+
+use ds4d::env::{
+    Action, Env, EnvConfig, ROBOSUITE_ARM_ARMATURE, ROBOSUITE_ARM_DAMPING,
+    ROBOSUITE_ARM_FRICTION_LOSS_NM, START_FINGER_Q_M,
+};
+use ds4d::model::algo::frames_forward_kinematics;
+use ds4d::model::{Data, GRIP_SITE_FRAME, Model};
+use ds4d::record::ObsValue;
+use ds4d::tasks::load_builtin;
+
+fn lift(seed: u64) -> Env {
+    Env::new(load_builtin("lift").unwrap(), EnvConfig::default(), seed).unwrap()
+}
+
+fn obs_vector(env: &Env, key: &str) -> Vec<f64> {
+    match env.observations().to_map().remove(key) {
+        Some(ObsValue::LowDim(v)) => v,
+        other => panic!("{key}: {other:?}"),
+    }
+}
+
+#[test]
+fn the_observed_and_controlled_gripper_point_is_robosuites_grip_site() {
+    // robosuite: gripper0_right_grip_site at (0, 0, 0.2035) in robot0_link7
+    let mut env = lift(3);
+    // move a little so the test does not only look at the start posture
+    for _ in 0..10 {
+        env.step(&Action::Delta([0.3, -0.2, 0.1, 0.0, 0.0, 0.2, -1.0]))
+            .unwrap();
+    }
+    let model = Model::panda_full9();
+    let mut data = Data::new(&model);
+    frames_forward_kinematics(&model, &mut data, env.world().robot_q());
+    let link7 = model.frame_index("panda_link7").unwrap();
+    let world_from_link7 = env.spec().robot.world_from_base * data.world_from_frame[link7];
+    let eef = obs_vector(&env, "robot0_eef_pos");
+    let expected = world_from_link7.transform_point(&nalgebra::Vector3::new(0.0, 0.0, 0.2035));
+    let err = (nalgebra::Vector3::new(eef[0], eef[1], eef[2]) - expected).norm();
+    assert!(err < 1e-9, "robot0_eef_pos is {err} m from the grip site");
+    // the env's gripper frame (the OSC's controlled point, the reward's, the cue's) is the same
+    assert!((env.world_from_gripper().translation - expected).norm() < 1e-9);
+    let grip = &model.frames[model.frame_index(GRIP_SITE_FRAME).unwrap()];
+    let tcp = &model.frames[model.frame_index("panda_hand_tcp").unwrap()];
+    let offset_m = (grip.body_from_frame.translation - tcp.body_from_frame.translation).norm();
+    assert!(
+        (offset_m - 0.0069).abs() < 1e-12,
+        "6.9 mm inside the URDF TCP"
+    );
+}
+
+#[test]
+fn the_finger_pads_have_robosuites_friction_and_the_rest_of_the_robot_its_own() {
+    // robosuite: finger1/2_pad_collision friction 2.0; finger1/2_collision 1.0
+    let env = lift(0);
+    let model = Model::panda_full9();
+    for finger in ["panda_leftfinger", "panda_rightfinger"] {
+        let body = model.body_names.iter().position(|n| n == finger).unwrap();
+        let frictions = env.world().robot_body_frictions(body);
+        assert_eq!(frictions.len(), 4, "{finger}: the URDF's four boxes");
+        let pads = frictions
+            .iter()
+            .filter(|&&f| (f - 2.0).abs() < 1e-6)
+            .count();
+        let rest = frictions
+            .iter()
+            .filter(|&&f| (f - 1.0).abs() < 1e-6)
+            .count();
+        assert_eq!((pads, rest), (1, 3), "{finger}: {frictions:?}");
+        // the pad is the "rubber tip", listed last in the URDF
+        assert!((frictions[3] - 2.0).abs() < 1e-6, "{finger}: {frictions:?}");
+    }
+    let hand = model
+        .body_names
+        .iter()
+        .position(|n| n == "panda_link7")
+        .unwrap();
+    assert!(
+        env.world()
+            .robot_body_frictions(hand)
+            .iter()
+            .all(|f| (f - 1.0).abs() < 1e-6)
+    );
+}
+
+#[test]
+fn the_fingers_start_at_robosuites_opening_and_hold_it_until_the_first_action() {
+    // robosuite: PandaGripper.init_qpos = [0.020833, -0.020833] (a 41.7 mm opening)
+    assert_eq!(START_FINGER_Q_M, 0.020833);
+    let mut env = lift(5);
+    let qpos = obs_vector(&env, "robot0_gripper_qpos");
+    assert!((qpos[0] - 0.020833).abs() < 1e-9 && (qpos[1] + 0.020833).abs() < 1e-9);
+    assert!((env.gripper_target_width_m() - 0.041666).abs() < 1e-9);
+    // the first action opens them fully; they get there
+    for _ in 0..10 {
+        env.step(&Action::Delta([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
+            .unwrap();
+    }
+    let qpos = obs_vector(&env, "robot0_gripper_qpos");
+    assert!(qpos[0] > 0.0395, "open after 0.5 s: {qpos:?}");
+}
+
+#[test]
+fn the_arm_joints_have_robosuites_armature_damping_and_dry_friction() {
+    let config = EnvConfig::default();
+    let model = Model::panda_full9();
+    let armature = config.sim.armature_for(&model);
+    let damping = config.sim.damping_for(&model);
+    let friction = config.sim.friction_loss_for(&model);
+    // robosuite's compiled dof_armature: 5.0, 2.5, 1.667, 1.25, 1.0, 0.833, 0.714
+    let measured = [
+        5.0,
+        2.5,
+        1.6666666666666667,
+        1.25,
+        1.0,
+        0.8333333333333334,
+        0.7142857142857143,
+    ];
+    for k in 0..7 {
+        assert!((armature[k] - measured[k]).abs() < 1e-12, "armature[{k}]");
+        assert_eq!(armature[k], ROBOSUITE_ARM_ARMATURE[k]);
+        assert_eq!(damping[k], ROBOSUITE_ARM_DAMPING[k]);
+        assert_eq!(friction[k], ROBOSUITE_ARM_FRICTION_LOSS_NM);
+    }
+    assert_eq!(&damping[..7], &[0.1, 0.1, 0.1, 0.1, 0.1, 0.01, 0.01]);
+    assert_eq!(ROBOSUITE_ARM_FRICTION_LOSS_NM, 0.1);
+    // the OSC's mass matrix carries the same armature (robosuite's OSC reads MuJoCo's qM)
+    assert_eq!(config.osc.joint_armature, armature[..7].to_vec());
+    // the Franka torque limits stay the URDF's (robosuite's 80 N m on joint 5 is its own)
+    assert_eq!(
+        Model::panda_arm7().effort_limits(),
+        vec![87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+    );
+    // and the arm still holds a pose in closed loop with them: 2 s of zero deltas
+    let mut env = lift(11);
+    let start = env.world_from_gripper().translation;
+    for _ in 0..40 {
+        env.step(&Action::Delta([0.0; 7])).unwrap();
+    }
+    let drift_m = (env.world_from_gripper().translation - start).norm();
+    assert!(drift_m < 0.002, "held pose drifted {drift_m} m");
+}
+
+#[test]
+fn the_null_space_pulls_toward_the_episodes_own_noisy_start_posture() {
+    // robosuite's OSC: the posture target is `initial_joint`, the joints it found at reset
+    // (robosuite's start noise included), not the noise-free rest posture. Holding the pose,
+    // the joints then stay where the episode started.
+    for seed in [1_u64, 2, 3] {
+        let mut env = lift(seed);
+        let q_start: Vec<f64> = env.world().robot_q()[..7].to_vec();
+        let noise = q_start
+            .iter()
+            .zip(ds4d::control::PANDA_REST_POSTURE)
+            .map(|(q, r)| (q - r).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            noise > 0.01,
+            "seed {seed}: the start posture is noisy ({noise} rad)"
+        );
+        for _ in 0..60 {
+            env.step(&Action::Delta([0.0; 7])).unwrap();
+        }
+        let moved = env.world().robot_q()[..7]
+            .iter()
+            .zip(&q_start)
+            .map(|(q, s)| (q - s).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            moved < 0.25 * noise,
+            "seed {seed}: the joints moved {moved} rad in 3 s (start noise {noise} rad)"
+        );
+    }
+}
+
+#[test]
+fn the_can_has_robosuites_size_mass_rest_height_and_damping() {
+    // robosuite 1.5.2: Can_main 0.0160 kg, mesh radius 0.0251, z -0.0403 .. +0.0397 about the
+    // origin, resting at z 0.860 after reset; free-joint damping 0.0005 on all six DoF
+    let mut env = Env::new(
+        load_builtin("pick_place_can").unwrap(),
+        EnvConfig::default(),
+        4,
+    )
+    .unwrap();
+    let body = env.spec().body_id("can").unwrap();
+    let handle = env.handles().bodies[body.0];
+    let mass_kg = env.world().object_mass_kg(handle).unwrap();
+    assert!((mass_kg - 0.016).abs() < 1e-6, "{mass_kg} kg");
+    let (linear_per_s, angular_per_s) = env.world().object_damping_rates(handle).unwrap();
+    assert!(
+        (linear_per_s - 0.0005 / 0.016).abs() < 1e-4,
+        "{linear_per_s}"
+    );
+    // a solid cylinder of that size: Ixx = Iyy = m (3 r^2 + h^2) / 12, Izz = m r^2 / 2
+    let (r, h) = (0.0251_f64, 0.08_f64);
+    let mean_inertia = (2.0 * 0.016 * (3.0 * r * r + h * h) / 12.0 + 0.016 * r * r / 2.0) / 3.0;
+    assert!(
+        (angular_per_s - 0.0005 / mean_inertia).abs() < 0.01 * angular_per_s,
+        "{angular_per_s} 1/s"
+    );
+    for _ in 0..10 {
+        env.step(&Action::Delta([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
+            .unwrap();
+    }
+    let z = env.world().object_pose(handle).unwrap().translation.z;
+    assert!(
+        (z - 0.860).abs() < 0.001,
+        "the can rests at z {z} (robosuite 0.860)"
+    );
+}
