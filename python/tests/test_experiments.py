@@ -119,10 +119,10 @@ def test_cell_configs_carry_the_paper_settings(tmp_path):
         cell = Cell("lift-scripted", "lift", source, obs, algo, 2, subset)
         return cell_config(cell, "/data/lift.hdf5", str(tmp_path), BUDGETS["paper"])
 
-    # the scripted expert's data is robomimic's machine-generated type: no GMM, lr 1e-3
+    # the scripted expert's data: robomimic's proficient-human settings (lr 1e-4) without GMM
     bc = config("bc")
     assert bc.algo_name == "bc" and not bc.algo.gmm.enabled and not bc.algo.rnn.enabled
-    assert bc.algo.optim_params.policy.learning_rate.initial == 1e-3
+    assert bc.algo.optim_params.policy.learning_rate.initial == 1e-4
     assert tuple(bc.algo.actor_layer_dims) == (1024, 1024)
     # the simulated operators' is multi-human: GMM, lr 1e-4
     bc_mh = config("bc", source="operators")
@@ -156,8 +156,9 @@ def test_cell_configs_carry_the_paper_settings(tmp_path):
     assert rnn_image.train.num_epochs == 600 and rnn_image.train.batch_size == 16
     bcq = config("bcq")
     assert bcq.algo_name == "bcq" and bcq.algo.action_sampler.vae.enabled
-    assert bcq.algo.action_sampler.vae.kl_weight == 0.5 and bcq.algo.actor.enabled
-    assert bcq.algo.optim_params.critic.learning_rate.initial == 1e-3
+    # ph: the VAE's beta 0.05, no actor, critic lr 1e-4 for low-dim
+    assert bcq.algo.action_sampler.vae.kl_weight == 0.05 and not bcq.algo.actor.enabled
+    assert bcq.algo.optim_params.critic.learning_rate.initial == 1e-4
     assert tuple(bcq.algo.critic.layer_dims) == (300, 400)
     bcq_mh = config("bcq", source="operators")
     assert tuple(bcq_mh.algo.critic.layer_dims) == (1024, 1024)

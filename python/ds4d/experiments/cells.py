@@ -9,12 +9,15 @@ functions of robomimic's ``scripts/generate_paper_configs.py`` that set the pape
 registry, so the few settings it makes are made here the same way: the rollout horizon (400),
 validation on, and the filter keys ``train`` / ``valid`` (``20_percent_train`` /
 ``20_percent_valid`` for a subset). Each source takes the robomimic dataset type it is
-(``DATASET_TYPES``): the scripted expert's demonstrations are machine-generated (``mg``: no GMM
-for BC and BC-RNN, learning rate 1e-3 for low-dim BC and for BCQ), the simulated operators'
-stand in for several people (``mh``: GMM heads; BCQ's larger networks and learned GMM prior).
-The paper's comment on ``mg`` is "machine-generated datasets don't use GMM", and a GMM head on a
-scripted expert's noise-free actions measured so: 10% against 90% without it after 25 epochs
-of low-dim BC on scripted Lift (20 rollouts each).
+(``DATASET_TYPES``): the simulated operators' demonstrations stand in for several people
+(``mh``: GMM heads; BCQ's larger networks and learned GMM prior); the scripted expert's are a
+proficient demonstrator's (``ph``: learning rate 1e-4), with the GMM heads off
+(``NO_GMM_SOURCES``), as robomimic's paper configs do for its machine-generated data ("machine-
+generated datasets don't use GMM"): a GMM fits the expert's noise-free actions with collapsed
+variances. Measured on scripted Lift (low-dim BC, 50 rollouts every 50 epochs): a GMM head 10%
+after 25 epochs against 90% without (ds4d 0.2.0, 20 rollouts); ``mg``'s learning rate 1e-3
+98 / 68 / 96 / 46 % at epochs 50 / 100 / 150 / 200 against 100 / 94 / 96 / 100 % at 1e-4
+(ds4d 0.3.0, seed 1).
 
 The budget then changes only how long a cell trains and how often it is evaluated:
 ``paper`` changes nothing (2000 epochs of 100 steps for low-dim, 600 of 500 for images, 50
@@ -47,7 +50,9 @@ SUBSETS = ("20_percent", "50_percent")
 SUBSET_TASKS = ("lift", "pick_place_can")
 SUBSET_ALGOS = ("bc_rnn",)
 #: robomimic's dataset type of each source (generate_paper_configs' ``dataset_type``).
-DATASET_TYPES = {"scripted": "mg", "operators": "mh"}
+DATASET_TYPES = {"scripted": "ph", "operators": "mh"}
+#: Sources whose BC and BC-RNN heads are deterministic (no GMM): noise-free actions.
+NO_GMM_SOURCES = frozenset({"scripted"})
 #: The evaluation the issue fixes: 50 episodes of horizon 400 (robomimic's Lift/Can/Square).
 ROLLOUT_N = 50
 ROLLOUT_HORIZON = 400
@@ -264,6 +269,9 @@ def cell_config(cell: Cell, dataset_path: str, runs_dir: str, budget: Budget):
         dataset_type=DATASET_TYPES[cell.source],
         hdf5_type=hdf5_type,
     )
+    if cell.source in NO_GMM_SOURCES and cell.algo in ("bc", "bc_rnn"):
+        with config.algo.values_unlocked():
+            config.algo.gmm.enabled = False
     prefix = "" if cell.subset is None else f"{cell.subset}_"
     settings = {
         # what generate_paper_configs' modify_config_for_dataset sets for lift/can/square
