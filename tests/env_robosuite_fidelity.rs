@@ -11,6 +11,7 @@ use ds4d::model::algo::frames_forward_kinematics;
 use ds4d::model::{Data, GRIP_SITE_FRAME, Model};
 use ds4d::record::ObsValue;
 use ds4d::tasks::load_builtin;
+use nalgebra::Vector3;
 
 fn lift(seed: u64) -> Env {
     Env::new(load_builtin("lift").unwrap(), EnvConfig::default(), seed).unwrap()
@@ -212,4 +213,39 @@ fn the_can_has_robosuites_size_mass_rest_height_and_damping() {
         (z - 0.860).abs() < 0.001,
         "the can rests at z {z} (robosuite 0.860)"
     );
+}
+
+/// Inertia about an axis through `point` (link frame) of a link's given inertia, kg m^2.
+fn about_axis(inertia: &ds4d::spatial::Inertia, point: Vector3<f64>, axis: Vector3<f64>) -> f64 {
+    let r = inertia.com - point;
+    let off_axis = r - axis * axis.dot(&r);
+    axis.dot(&(inertia.inertia_about_com * axis)) + inertia.mass * off_axis.norm_squared()
+}
+
+#[test]
+fn the_door_and_its_latch_have_robosuites_inertias_about_their_axes() {
+    // robosuite 1.5.2, Door (use_latch): the joint-space inertia (mj_fullM) is 0.23576 kg m^2
+    // on the hinge and 0.017621 on the latch
+    let spec = load_builtin("door").unwrap();
+    let door = spec.object("door").unwrap();
+    let panel = &door.links[0];
+    let latch = &door.links[1];
+    let panel_inertia = panel.inertia.unwrap();
+    let latch_inertia = latch.inertia.unwrap();
+    assert_eq!((panel_inertia.mass, latch_inertia.mass), (2.43455, 0.1));
+    let about_latch = about_axis(&latch_inertia, latch.hinge.anchor_m, latch.hinge.axis);
+    assert!(
+        (about_latch - 0.017621).abs() < 1e-5,
+        "latch: {about_latch} kg m^2"
+    );
+    // the latch moves with the panel: at q = 0 its inertia in the panel frame
+    let latch_in_panel = latch_inertia.transformed(&latch.parent_from_link);
+    let hinge = |i: &ds4d::spatial::Inertia| about_axis(i, panel.hinge.anchor_m, panel.hinge.axis);
+    let about_hinge = hinge(&panel_inertia) + hinge(&latch_in_panel);
+    assert!(
+        (about_hinge - 0.23576).abs() < 1e-4,
+        "hinge: {about_hinge} kg m^2"
+    );
+    // the simulator carries them (tests/sim_objects.rs: a given inertia sets the latch's
+    // spring period)
 }

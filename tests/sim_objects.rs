@@ -7,7 +7,7 @@ use ds4d::model::JointKind;
 use ds4d::sim::{
     ArticulatedLinkSpec, ArticulatedSpec, BodyId, Mass, Material, ObjectShape, Primitive, ShapePart,
 };
-use ds4d::spatial::{Se3, Vector3, rotation_about_axis};
+use ds4d::spatial::{Inertia, Matrix3, Se3, Vector3, rotation_about_axis};
 
 fn step_for(world: &mut ds4d::sim::World, steps: usize) {
     for _ in 0..steps {
@@ -142,6 +142,7 @@ fn door() -> ArticulatedSpec {
                     }],
                 },
                 mass: Mass::TotalKg(2.435),
+                inertia: None,
                 material: Material::default(),
             },
             ArticulatedLinkSpec {
@@ -159,6 +160,7 @@ fn door() -> ArticulatedSpec {
                 spring_rest: 0.0,
                 shape: ObjectShape::cuboid(Vector3::new(0.075, 0.015, 0.02)),
                 mass: Mass::DensityKgPerM3(1000.0),
+                inertia: None,
                 material: Material::default(),
             },
         ],
@@ -240,4 +242,47 @@ fn hinged_door_respects_limits_friction_spring_and_latch() {
         .unwrap();
     step_for(&mut world, 200);
     assert!(world.articulated_q(door).unwrap()[0].abs() < 0.01);
+}
+
+/// A link's inertia given outright replaces its geoms' uniform density: the sprung handle
+/// swings with the period 2 pi sqrt(I / k) of the given I (robosuite's latch: 0.0176 kg m^2,
+/// 66 times its box's), not of its box.
+#[test]
+fn a_given_link_inertia_sets_the_dynamics() {
+    let quarter_period = |inertia: Option<Inertia>| {
+        let mut config = lift_config();
+        config.gravity_world_mps2 = Vector3::zeros();
+        let (_model, mut world) = robot_world(&config);
+        let mut spec = door();
+        spec.links[1].damping = 0.0;
+        spec.links[1].inertia = inertia;
+        let door = world.add_articulated(&spec).unwrap();
+        world
+            .set_articulated_state(door, &[0.0, 0.5], &[0.0, 0.0])
+            .unwrap();
+        let dt = config.timestep_secs;
+        for step in 1..2000 {
+            world.step().unwrap();
+            if world.articulated_q(door).unwrap()[1] <= 0.0 {
+                return step as f64 * dt;
+            }
+        }
+        f64::INFINITY
+    };
+    let i_axis = 0.017621;
+    let given = Inertia::new(
+        0.1,
+        Vector3::zeros(),
+        Matrix3::from_diagonal(&Vector3::new(0.01, i_axis, 0.01)),
+    );
+    let with_given = quarter_period(Some(given));
+    let expected = 0.5 * std::f64::consts::PI * (i_axis / 1.0_f64).sqrt();
+    println!("latch quarter period: given inertia {with_given:.4} s (expected {expected:.4} s)");
+    assert!(
+        (with_given - expected).abs() < 0.05 * expected,
+        "{with_given} s against {expected} s"
+    );
+    let from_box = quarter_period(None);
+    println!("from the box's density: {from_box:.4} s");
+    assert!(from_box < 0.5 * with_given, "{from_box} s");
 }

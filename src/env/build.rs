@@ -136,6 +136,7 @@ pub fn build_world(
                 spring_rest: link.hinge.spring_ref_rad,
                 shape: object_shape(&link.geoms, &joint_from_link),
                 mass: Mass::TotalKg(link.mass_kg),
+                inertia: link.inertia.map(|i| i.transformed(&joint_from_link)),
                 material: Material::with_friction(link.friction),
             });
         }

@@ -653,7 +653,22 @@ impl World {
                     spec.name, link.lower, link.upper
                 )));
             }
-            let density = objects::density_for(&link.mass, Self::total_volume(&link.shape)?)?;
+            let density = match &link.inertia {
+                Some(inertia) => {
+                    if !(inertia.mass.is_finite()
+                        && inertia.mass > 0.0
+                        && inertia.com.iter().all(|c| c.is_finite())
+                        && inertia.inertia_about_com.iter().all(|c| c.is_finite()))
+                    {
+                        return Err(SimError::InvalidObject(format!(
+                            "{}: inertia of link {k} is not a finite positive mass",
+                            spec.name
+                        )));
+                    }
+                    0.0
+                }
+                None => objects::density_for(&link.mass, Self::total_volume(&link.shape)?)?,
+            };
             joints.push(ChainJoint {
                 parent,
                 parent_from_joint: link.parent_from_joint,
@@ -665,7 +680,7 @@ impl World {
                 armature: link.armature,
                 friction_loss: link.friction_loss,
                 spring: (link.spring_stiffness, link.spring_rest),
-                inertia: None,
+                inertia: link.inertia,
                 colliders: Self::colliders_with_material(
                     &link.shape,
                     &link.material,

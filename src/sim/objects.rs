@@ -163,6 +163,9 @@ pub struct ArticulatedLinkSpec {
     pub spring_rest: f64,
     pub shape: ObjectShape,
     pub mass: Mass,
+    /// The mass distribution in the joint frame, given outright (then `mass` is ignored and the
+    /// colliders carry no mass); `None`: `mass` spread uniformly over `shape`.
+    pub inertia: Option<crate::spatial::Inertia>,
     pub material: Material,
 }
 

@@ -4,11 +4,11 @@
 use std::collections::HashSet;
 use std::f64::consts::PI;
 
-use crate::spatial::{Se3, Vector3, quaternion_wxyz_to_matrix};
+use crate::spatial::{Inertia, Matrix3, Se3, Vector3, quaternion_wxyz_to_matrix};
 
 use super::TaskError;
 use super::file::{
-    self, GeomDef, GeomKind, ObsComponentDef, PointDef, PredicateDef, TaskFile, TermDef,
+    self, GeomDef, GeomKind, InertiaDef, ObsComponentDef, PointDef, PredicateDef, TaskFile, TermDef,
 };
 use super::spec::{
     BodyId, BodyInfo, BodyKind, Camera, Factor, Fixture, Geom, GeomRange, Hinge, JointId,
@@ -124,6 +124,27 @@ impl Compiler {
         let translation = self.vec3(&format!("{field}.pos_m"), pos)?;
         let q = self.quat(&format!("{field}.quat_wxyz"), quat)?;
         Ok(Se3::new(quaternion_wxyz_to_matrix(q), translation))
+    }
+
+    /// A given inertia: positive principal moments satisfying the triangle inequality.
+    fn inertia(&self, field: &str, mass_kg: f64, def: &InertiaDef) -> Result<Inertia> {
+        let com = self.vec3(&format!("{field}.com_m"), def.com_m)?;
+        let q = self.quat(&format!("{field}.quat_wxyz"), def.quat_wxyz)?;
+        let p = def.principal_kg_m2;
+        for (i, v) in p.iter().enumerate() {
+            self.positive(&format!("{field}.principal_kg_m2[{i}]"), *v)?;
+        }
+        if p[0] + p[1] < p[2] || p[1] + p[2] < p[0] || p[0] + p[2] < p[1] {
+            return Err(self.err(
+                format!("{field}.principal_kg_m2"),
+                format!("{p:?} break the triangle inequality: no rigid body has them"),
+            ));
+        }
+        let rotation = quaternion_wxyz_to_matrix(q);
+        let about_com = rotation
+            * Matrix3::from_diagonal(&Vector3::new(p[0], p[1], p[2]))
+            * rotation.transpose();
+        Ok(Inertia::new(mass_kg, com, about_com))
     }
 
     fn rgba(&self, field: &str, c: [f64; 4]) -> Result<[f64; 4]> {
@@ -550,6 +571,11 @@ impl Compiler {
                 let parent = self.body(&format!("{lf}.parent"), &ld.parent)?;
                 let parent_from_link = self.pose(&lf, ld.pos_m, ld.quat_wxyz)?;
                 let mass_kg = self.positive(&format!("{lf}.mass_kg"), ld.mass_kg)?;
+                let inertia = ld
+                    .inertia
+                    .as_ref()
+                    .map(|def| self.inertia(&format!("{lf}.inertia"), mass_kg, def))
+                    .transpose()?;
                 let lfriction = self.non_negative(&format!("{lf}.friction"), ld.friction)?;
                 let lrgba = self.rgba(&format!("{lf}.rgba"), ld.rgba)?;
                 let lgeoms = self.fixed_geoms(&format!("{lf}.geoms"), &ld.geoms)?;
@@ -607,6 +633,7 @@ impl Compiler {
                     parent,
                     parent_from_link,
                     mass_kg,
+                    inertia,
                     friction: lfriction,
                     rgba: lrgba,
                     geoms: lgeoms,

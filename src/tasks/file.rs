@@ -195,6 +195,9 @@ pub struct LinkDef {
     #[serde(default = "identity_wxyz")]
     pub quat_wxyz: [f64; 4],
     pub mass_kg: f64,
+    /// The link's mass distribution given outright; absent: the geoms at uniform density.
+    #[serde(default)]
+    pub inertia: Option<InertiaDef>,
     #[serde(default = "default_friction")]
     pub friction: f64,
     #[serde(default = "default_rgba")]
@@ -203,6 +206,17 @@ pub struct LinkDef {
     #[serde(default)]
     pub sites: Vec<SiteDef>,
     pub hinge: HingeDef,
+}
+
+/// `inertia = { com_m, quat_wxyz, principal_kg_m2 }`: MuJoCo's `<inertial pos quat
+/// diaginertia>` in the link frame (the principal axes are the columns of the rotation).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InertiaDef {
+    pub com_m: [f64; 3],
+    #[serde(default = "identity_wxyz")]
+    pub quat_wxyz: [f64; 4],
+    pub principal_kg_m2: [f64; 3],
 }
 
 /// A revolute joint between a link and its parent.

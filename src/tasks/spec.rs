@@ -234,6 +234,9 @@ pub struct LinkSpec {
     /// `parent_from_link` at hinge angle zero.
     pub parent_from_link: Se3,
     pub mass_kg: f64,
+    /// The mass distribution in the link frame when the file gives it; `None`: the geoms at
+    /// uniform density.
+    pub inertia: Option<crate::spatial::Inertia>,
     pub friction: f64,
     pub rgba: [f64; 4],
     pub geoms: Vec<Geom>,
