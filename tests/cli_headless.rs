@@ -155,6 +155,56 @@ fn study_simulate_master_operators_clutch_through_long_reaches() {
             "{r:?}"
         );
     }
+    // the demonstrations leave out the steps spent clutched from start to end (the robot held
+    // its pose: a policy would learn to wait there), and keep them when asked to
+    let demo_steps =
+        |out: &std::path::Path, rows: &[ds4d::study::TrialRow]| -> Vec<(usize, usize)> {
+            rows.iter()
+                .map(|r| {
+                    let (file, group) = r.demonstration.split_once(':').unwrap();
+                    let name = group.trim_start_matches("/data/");
+                    let demo = ds4d::record::dataset::read_demo(&out.join(file), name).unwrap();
+                    (demo.actions.len(), r.control_steps)
+                })
+                .collect()
+        };
+    let trimmed = demo_steps(&out, &rows);
+    for (steps, control_steps) in &trimmed {
+        assert!(
+            steps < control_steps && *steps * 3 > *control_steps,
+            "{trimmed:?}"
+        );
+    }
+    let kept_config = dir.join("study-kept.toml");
+    std::fs::write(
+        &kept_config,
+        std::fs::read_to_string(&config)
+            .unwrap()
+            .replace("[study]\n", "[study]\nrecord_clutched_steps = true\n"),
+    )
+    .unwrap();
+    let kept_out = dir.join("run-kept");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        kept_config.to_str().unwrap(),
+        "--out",
+        kept_out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let kept_rows = ds4d::study::read_trials_csv(&kept_out.join("trials.csv")).unwrap();
+    assert_eq!(kept_rows, {
+        // the same trials, metrics and all: only the demonstrations differ
+        let mut rows = rows.clone();
+        for (row, kept) in rows.iter_mut().zip(&kept_rows) {
+            row.demonstration = kept.demonstration.clone();
+        }
+        rows
+    });
+    for (steps, control_steps) in demo_steps(&kept_out, &kept_rows) {
+        assert_eq!(steps, control_steps);
+    }
     let _ = std::fs::remove_dir_all(&dir);
 }
 

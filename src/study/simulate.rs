@@ -33,7 +33,7 @@ use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
 use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
 use crate::teleop::input::RecordLine;
-use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig};
+use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig, TeleopState};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -196,6 +196,9 @@ pub struct TrialRun {
     pub regrasps: usize,
     /// The simulation diverged (the env reset the episode): the trial ended there, failed.
     pub diverged: bool,
+    /// Control steps clutched from start to end, left out of the demonstration
+    /// (`study.record_clutched_steps` off).
+    pub clutched_steps_left_out: usize,
 }
 
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
@@ -321,6 +324,8 @@ pub fn run_trial(
     gather(&mut operator, session.env(), &mut plan, 0.0);
     let mut step = 0usize;
     let mut diverged = false;
+    let mut previous_step_clutched = false;
+    let mut clutched_steps_left_out = 0usize;
     loop {
         let t_step = step as f64 * period;
         let mut report = None;
@@ -391,17 +396,29 @@ pub fn run_trial(
             let _ = episode.input_stream.push(&row);
         }
         let done = report.info.success_held || step + 1 >= max_steps;
-        episode
-            .push_step(
-                &report.state_before,
-                &report.obs_before,
-                delta,
-                report.action_abs,
-                report.info.reward,
-                done,
-                &report.obs_after,
-            )
-            .map_err(|e| e.to_string())?;
+        // a step clutched from start to end (the previous step ended clutched, this one too):
+        // the robot held its pose; left out of the demonstration unless asked for
+        let clutched = report
+            .teleop
+            .as_ref()
+            .is_some_and(|t| t.state == TeleopState::Clutched);
+        let whole_step_clutched = clutched && previous_step_clutched;
+        previous_step_clutched = clutched;
+        if whole_step_clutched && !config.study.record_clutched_steps && !done {
+            clutched_steps_left_out += 1;
+        } else {
+            episode
+                .push_step(
+                    &report.state_before,
+                    &report.obs_before,
+                    delta,
+                    report.action_abs,
+                    report.info.reward,
+                    done,
+                    &report.obs_after,
+                )
+                .map_err(|e| e.to_string())?;
+        }
         let env = session.env();
         series.push(&report, env);
         if step.is_multiple_of(5) {
@@ -445,6 +462,7 @@ pub fn run_trial(
             input_lines,
             regrasps: plan.regrasps,
             diverged,
+            clutched_steps_left_out,
         },
         env,
     ))
@@ -573,7 +591,14 @@ pub fn simulate_study(
             // the file is new (checked above): attempts are numbered from 0
             format!("{file_name}:/rejected/attempt_{rejected}")
         };
-        episode.meta.study_trial = Some(serde_json::to_value(&row).unwrap_or_default());
+        let mut trial_json = serde_json::to_value(&row).unwrap_or_default();
+        if let Some(fields) = trial_json.as_object_mut() {
+            fields.insert(
+                "clutched_steps_left_out".into(),
+                run.clutched_steps_left_out.into(),
+            );
+        }
+        episode.meta.study_trial = Some(trial_json);
         if row.metrics.success {
             writer
                 .write_demo(&episode)
