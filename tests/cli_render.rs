@@ -56,7 +56,7 @@ fn screenshot_refusals_exit_2_with_the_reason() {
             "--task",
             "lift",
             "--camera",
-            "sideview",
+            "leftview",
             "--out",
             out,
         ],
@@ -64,7 +64,7 @@ fn screenshot_refusals_exit_2_with_the_reason() {
     );
     assert_eq!(code, 2);
     assert!(
-        stderr.contains("unknown camera `sideview`") && stderr.contains("agentview"),
+        stderr.contains("unknown camera `leftview`") && stderr.contains("agentview"),
         "{stderr}"
     );
     let (code, _, stderr) = ds4d(

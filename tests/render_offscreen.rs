@@ -462,7 +462,7 @@ fn bad_requests_are_errors_not_panics() {
     let error = f
         .scene
         .geometry
-        .camera_view(&f.state, "sideview")
+        .camera_view(&f.state, "leftview")
         .unwrap_err()
         .to_string();
     assert!(

@@ -129,6 +129,20 @@ fn every_shipped_file_loads_from_the_binary_and_from_disk() {
         assert_eq!(hand.fovy_deg, 75.0);
         assert_eq!(hand.pos_m, Vector3::new(0.05, 0.0, 0.0));
         assert_eq!(embedded.camera("agentview").unwrap().fovy_deg, 45.0);
+        // robosuite 1.5.2's compiled cam_pos / cam_quat: robot0_robotview on the robot's base
+        // in every task, sideview in the table arenas (the bins arena has none)
+        let robotview = embedded.camera("robot0_robotview").unwrap();
+        assert_eq!(robotview.attached_to, "panda_link0");
+        assert_eq!(robotview.pos_m, Vector3::new(1.0, 0.0, 0.4));
+        assert_eq!(robotview.fovy_deg, 45.0);
+        match embedded.camera("sideview") {
+            Some(side) => {
+                assert_eq!(side.attached_to, "world");
+                assert_eq!(side.pos_m, Vector3::new(-0.056518, 1.276122, 1.487957));
+                assert_eq!(side.fovy_deg, 45.0);
+            }
+            None => assert_eq!(t.name, "pick_place_can"),
+        }
     }
     let err = load_builtin("juggle").unwrap_err();
     assert!(

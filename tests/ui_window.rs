@@ -433,9 +433,9 @@ fn gui_refuses_clearly_without_a_display_or_with_bad_arguments() {
         assert!(!stderr.contains("panicked"), "{stderr}");
     }
     // an unknown camera, input or scale is refused before a window opens
-    let (code, _, stderr) = ds4d(&["gui", "--camera", "sideview"], None, &dir);
+    let (code, _, stderr) = ds4d(&["gui", "--camera", "leftview"], None, &dir);
     assert_eq!(code, 2);
-    assert!(stderr.contains("no camera 'sideview'"), "{stderr}");
+    assert!(stderr.contains("no camera 'leftview'"), "{stderr}");
     let (code, _, stderr) = ds4d(&["gui", "--input", "joystick"], None, &dir);
     assert_eq!(code, 2);
     assert!(stderr.contains("unknown input `joystick`"), "{stderr}");
