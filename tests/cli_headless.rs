@@ -155,8 +155,8 @@ fn study_simulate_master_operators_clutch_through_long_reaches() {
             "{r:?}"
         );
     }
-    // the demonstrations leave out the steps spent clutched from start to end (the robot held
-    // its pose: a policy would learn to wait there), and keep them when asked to
+    // the demonstrations leave out the idle steps, clutched from start to end or no-ops (the
+    // robot held its pose: a policy would learn to wait there), and keep them when asked to
     let demo_steps =
         |out: &std::path::Path, rows: &[ds4d::study::TrialRow]| -> Vec<(usize, usize)> {
             rows.iter()
@@ -180,7 +180,7 @@ fn study_simulate_master_operators_clutch_through_long_reaches() {
         &kept_config,
         std::fs::read_to_string(&config)
             .unwrap()
-            .replace("[study]\n", "[study]\nrecord_clutched_steps = true\n"),
+            .replace("[study]\n", "[study]\nrecord_idle_steps = true\n"),
     )
     .unwrap();
     let kept_out = dir.join("run-kept");
@@ -348,6 +348,7 @@ g = f["data/demo_0"]
 out["row"] = json.loads(g.attrs["study_trial_json"])
 out["completion"] = float(g.attrs["study_completion_time_s"])
 out["steps"] = int(g.attrs["num_samples"])
+out["idle_left_out"] = int(g.attrs["study_idle_steps_left_out"])
 out["env_args"] = json.loads(f["data"].attrs["env_args"])
 print(json.dumps(out))
 "#;
@@ -373,7 +374,11 @@ print(json.dumps(out))
         (h5["completion"].as_f64().unwrap() - first.metrics.completion_time_s.unwrap()).abs()
             < 1e-9
     );
-    assert_eq!(h5["steps"], first.control_steps);
+    // every control step is either in the demonstration or counted as an idle one left out
+    let recorded = h5["steps"].as_u64().unwrap() as usize;
+    let left_out = h5["idle_left_out"].as_u64().unwrap() as usize;
+    assert_eq!(recorded + left_out, first.control_steps, "{h5}");
+    assert!(left_out > 0 && recorded > 0, "{h5}");
     // the recorder's env_args (robomimic recreates the env from them), with the study's name
     let args = &h5["env_args"];
     assert_eq!(args["env_name"], "Lift");

@@ -27,7 +27,7 @@ use super::table::{OperatorKind, TrialRow};
 use super::trial::{MASTER_STREAM_COLUMNS, MasterStream, SeriesRecorder, trial_row};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP, env_args};
 use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
-use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
+use crate::record::{DatasetWriter, Episode, EpisodeMeta, ObsValue, Observation, Rejection};
 use crate::tasks::TaskSpec;
 use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
@@ -196,9 +196,31 @@ pub struct TrialRun {
     pub regrasps: usize,
     /// The simulation diverged (the env reset the episode): the trial ended there, failed.
     pub diverged: bool,
-    /// Control steps clutched from start to end, left out of the demonstration
-    /// (`study.record_clutched_steps` off).
-    pub clutched_steps_left_out: usize,
+    /// Idle control steps (clutched from start to end, or no-ops) left out of the
+    /// demonstration (`study.record_idle_steps` off).
+    pub idle_steps_left_out: usize,
+}
+
+/// A demonstration step is a no-op when every arm component of its normalised delta is below
+/// this (0.02: 1 mm and 0.01 rad per step, 2 cm/s), its gripper command repeats the last and
+/// the fingers moved less than [`IDLE_FINGER_MOTION_M`] (a grasp closing is not idle).
+pub const IDLE_DELTA: f64 = 0.02;
+pub const IDLE_FINGER_MOTION_M: f64 = 0.0005;
+
+/// How far the fingers (`robot0_gripper_qpos`) moved between two observations, m (infinite
+/// when either lacks them).
+fn fingers_moved_m(before: &Observation, after: &Observation) -> f64 {
+    match (
+        before.get("robot0_gripper_qpos"),
+        after.get("robot0_gripper_qpos"),
+    ) {
+        (Some(ObsValue::LowDim(a)), Some(ObsValue::LowDim(b))) if a.len() == b.len() => a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max),
+        _ => f64::INFINITY,
+    }
 }
 
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
@@ -325,7 +347,8 @@ pub fn run_trial(
     let mut step = 0usize;
     let mut diverged = false;
     let mut previous_step_clutched = false;
-    let mut clutched_steps_left_out = 0usize;
+    let mut previous_gripper = f64::NAN;
+    let mut idle_steps_left_out = 0usize;
     loop {
         let t_step = step as f64 * period;
         let mut report = None;
@@ -396,16 +419,20 @@ pub fn run_trial(
             let _ = episode.input_stream.push(&row);
         }
         let done = report.info.success_held || step + 1 >= max_steps;
-        // a step clutched from start to end (the previous step ended clutched, this one too):
-        // the robot held its pose; left out of the demonstration unless asked for
+        // an idle step (clutched from start to end: the previous step ended clutched, this
+        // one too; or a no-op) is left out of the demonstration unless asked for
         let clutched = report
             .teleop
             .as_ref()
             .is_some_and(|t| t.state == TeleopState::Clutched);
         let whole_step_clutched = clutched && previous_step_clutched;
         previous_step_clutched = clutched;
-        if whole_step_clutched && !config.study.record_clutched_steps && !done {
-            clutched_steps_left_out += 1;
+        let no_op = delta[..6].iter().all(|d| d.abs() < IDLE_DELTA)
+            && (delta[6] - previous_gripper).abs() < 1e-6
+            && fingers_moved_m(&report.obs_before, &report.obs_after) < IDLE_FINGER_MOTION_M;
+        previous_gripper = delta[6];
+        if (whole_step_clutched || no_op) && !config.study.record_idle_steps && !done {
+            idle_steps_left_out += 1;
         } else {
             episode
                 .push_step(
@@ -462,7 +489,7 @@ pub fn run_trial(
             input_lines,
             regrasps: plan.regrasps,
             diverged,
-            clutched_steps_left_out,
+            idle_steps_left_out,
         },
         env,
     ))
@@ -593,10 +620,7 @@ pub fn simulate_study(
         };
         let mut trial_json = serde_json::to_value(&row).unwrap_or_default();
         if let Some(fields) = trial_json.as_object_mut() {
-            fields.insert(
-                "clutched_steps_left_out".into(),
-                run.clutched_steps_left_out.into(),
-            );
+            fields.insert("idle_steps_left_out".into(), run.idle_steps_left_out.into());
         }
         episode.meta.study_trial = Some(trial_json);
         if row.metrics.success {
