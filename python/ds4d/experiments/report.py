@@ -170,7 +170,8 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
         "otherwise), mean +- std (numpy, ddof 0) over seeds; each seed's value is the best "
         "evaluation during training (robomimic's convention; the last evaluation is in "
         "table2.csv). robomimic 0.3.0's algorithms with the settings of its "
-        "generate_paper_configs.py (scripted data: its PH settings, simulated operators: MH). "
+        "generate_paper_configs.py (scripted data: its PH settings with the GMM heads off, "
+        "simulated operators: MH). "
         "SIMULATED operators are model stand-ins, not people.",
         "",
         "| dataset | source | demos | BC | BC-RNN | BCQ | reference (BC / BC-RNN / BCQ) |",
