@@ -755,7 +755,14 @@ mod tests {
         assert_eq!(geometry.meshes.len(), 4 + 2 * 10);
         assert_eq!(
             geometry.camera_names().collect::<Vec<_>>(),
-            ["agentview", "frontview", "birdview", "robot0_eye_in_hand"]
+            [
+                "agentview",
+                "frontview",
+                "birdview",
+                "sideview",
+                "robot0_robotview",
+                "robot0_eye_in_hand"
+            ]
         );
         // agentview: MuJoCo pose from the task file
         let view = geometry.camera_view(&state, "agentview").unwrap();
@@ -769,7 +776,7 @@ mod tests {
         let forward = -hand.world_from_camera.rotation.column(2);
         assert!((forward - approach).norm() < 1e-5);
         assert_eq!(hand.fovy_deg, 75.0);
-        assert!(geometry.camera_view(&state, "sideview").is_err());
+        assert!(geometry.camera_view(&state, "leftview").is_err());
         // the cube starts on the table: its centre 0.8 + half size + 0.01 z offset (sampled size)
         let cube = spec.body_id("cube").unwrap();
         let z = state.world_from_task_body[cube.0].translation.z;
