@@ -1072,7 +1072,7 @@ fn malformed_files_name_the_file_the_field_and_the_problem() {
         ),
         (
             lift_with("fovy_deg = 75.0", "fovy_deg = 180.0"),
-            "cameras[3].fovy_deg",
+            "cameras[5].fovy_deg",
             "must lie in (0, 180) degrees",
         ),
         (
