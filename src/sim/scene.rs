@@ -257,29 +257,28 @@ impl World {
         self.objects.get(handle.0).ok_or(SimError::UnknownHandle)
     }
 
+    /// The rigid body behind an object.
+    fn object_body(&self, handle: ObjectHandle) -> Result<&rapier3d::prelude::RigidBody, SimError> {
+        let object = self.object(handle)?;
+        self.physics
+            .bodies
+            .get(object.body)
+            .ok_or(SimError::UnknownHandle)
+    }
+
     pub fn object_name(&self, handle: ObjectHandle) -> Result<&str, SimError> {
         Ok(&self.object(handle)?.name)
     }
 
     /// World placement of an object's frame.
     pub fn object_pose(&self, handle: ObjectHandle) -> Result<Se3, SimError> {
-        let object = self.object(handle)?;
-        let rb = self
-            .physics
-            .bodies
-            .get(object.body)
-            .ok_or(SimError::UnknownHandle)?;
+        let rb = self.object_body(handle)?;
         Ok(pose_from_rapier(rb.position()))
     }
 
     /// World velocity of an object's frame origin and its angular velocity.
     pub fn object_velocity(&self, handle: ObjectHandle) -> Result<ObjectVelocity, SimError> {
-        let object = self.object(handle)?;
-        let rb = self
-            .physics
-            .bodies
-            .get(object.body)
-            .ok_or(SimError::UnknownHandle)?;
+        let rb = self.object_body(handle)?;
         let origin = rb.position().translation;
         Ok(ObjectVelocity {
             linear_world_mps: vector_from_rapier(rb.velocity_at_point(origin)),
@@ -289,12 +288,7 @@ impl World {
 
     /// Rapier's (linear, angular) damping rates of an object's body, 1/s.
     pub fn object_damping_rates(&self, handle: ObjectHandle) -> Result<(f64, f64), SimError> {
-        let object = self.object(handle)?;
-        let rb = self
-            .physics
-            .bodies
-            .get(object.body)
-            .ok_or(SimError::UnknownHandle)?;
+        let rb = self.object_body(handle)?;
         Ok((
             f64::from(rb.linear_damping()),
             f64::from(rb.angular_damping()),
