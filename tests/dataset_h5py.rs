@@ -268,15 +268,7 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     let corrupt = format!(
         "import h5py\nwith h5py.File('{p}', 'r+') as f:\n    f['data/demo_1/states'][5, 12] += 0.01\n"
     );
-    let out = std::process::Command::new(dataset_common::python())
-        .args(["-c", &corrupt])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_python_snippet(&corrupt);
     let (code, stdout, _) = ds4d(&["dataset", "replay", p, "--verify"]);
     assert_eq!(code, 1, "{stdout}");
     assert!(
@@ -288,15 +280,7 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     let old = format!(
         "import h5py, json\nwith h5py.File('{p}', 'r+') as f:\n    a = json.loads(f['data'].attrs['env_args'])\n    a['env_version'] = 'ds4d-0.3.0'\n    f['data'].attrs['env_args'] = json.dumps(a)\n"
     );
-    let out = std::process::Command::new(dataset_common::python())
-        .args(["-c", &old])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    run_python_snippet(&old);
     let (code, stdout, stderr) = ds4d(&["dataset", "replay", p, "--verify"]);
     assert_eq!(code, 2, "{stdout}{stderr}");
     let current = ds4d::env::env_args::env_version();
@@ -637,4 +621,17 @@ fn recorder_lifecycle_start_on_motion_discard_redo_success_and_late_steps() {
     .unwrap_err();
     assert!(error.to_string().contains("does not exist"), "{error}");
     std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Runs a Python snippet with the project venv's interpreter (h5py); it must succeed.
+fn run_python_snippet(code: &str) {
+    let out = std::process::Command::new(dataset_common::python())
+        .args(["-c", code])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
