@@ -77,10 +77,75 @@ fn bench_env_reports_rates_and_ratios() {
     let report: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let rate = report["env_steps_per_sec"].as_f64().unwrap();
     assert!(rate > 0.0);
+    // without robosuite beside it, the ratio is against a constant, and labelled so
     assert_eq!(report["robosuite_env_steps_per_sec"], 153.0);
+    assert_eq!(report["robosuite_source"], "reference");
+    assert!(
+        report["robosuite_note"]
+            .as_str()
+            .unwrap()
+            .contains("another machine")
+    );
     assert!((report["speedup_vs_robosuite"].as_f64().unwrap() - rate / 153.0).abs() < 1e-9);
     let substep = report["substep_us"].as_f64().unwrap();
     assert!((substep - 1e6 / (rate * 25.0)).abs() < 1e-6);
+    let (code, stdout, _) = ds4d(&[
+        "bench",
+        "env",
+        "--task",
+        "lift",
+        "--steps",
+        "5",
+        "--samples",
+        "1",
+    ]);
+    assert_eq!(code, 0);
+    assert!(
+        stdout.contains("robosuite (constant from elsewhere)"),
+        "{stdout}"
+    );
+}
+
+#[test]
+fn bench_env_with_an_interpreter_that_has_no_robosuite_fails_clearly() {
+    // python3 without robosuite: the peer script's ImportError is reported, nothing is printed
+    // as a ratio
+    let (code, stdout, stderr) = ds4d(&[
+        "bench",
+        "env",
+        "--task",
+        "lift",
+        "--steps",
+        "5",
+        "--samples",
+        "1",
+        "--robosuite-python",
+        "/usr/bin/python3",
+    ]);
+    assert_ne!(code, 0);
+    assert!(stdout.is_empty(), "{stdout}");
+    assert!(
+        stderr.contains("robosuite's benchmark failed under /usr/bin/python3")
+            && stderr.contains("No module named"),
+        "{stderr}"
+    );
+    let (code, _, stderr) = ds4d(&[
+        "bench",
+        "env",
+        "--task",
+        "lift",
+        "--steps",
+        "5",
+        "--samples",
+        "1",
+        "--robosuite-python",
+        "/nonexistent/python",
+    ]);
+    assert_ne!(code, 0);
+    assert!(
+        stderr.contains("could not start /nonexistent/python"),
+        "{stderr}"
+    );
 }
 
 /// A small study: 2 simulated operators x 2 interfaces (master, keyboard) x lift x 2 trials.

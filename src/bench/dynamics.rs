@@ -38,7 +38,14 @@ pub struct DynamicsReport {
     pub model: String,
     pub nv: usize,
     pub kernels: Vec<KernelResult>,
+    /// Where the Pinocchio figures come from.
+    pub pinocchio_source: String,
 }
+
+/// Pinocchio is not run beside ds4d: its figures are constants, and the report says so.
+pub const PINOCCHIO_SOURCE: &str = "constants measured on another machine (Pinocchio 2.7 C++, \
+    g++ -O3, on the 2-core CI machine class), not in this run: the ratios compare runs on \
+    different machines";
 
 /// Measures every kernel; `samples` batches of `calls_per_sample` calls each.
 pub fn run(samples: usize, calls_per_sample: usize) -> DynamicsReport {
@@ -150,6 +157,7 @@ pub fn run(samples: usize, calls_per_sample: usize) -> DynamicsReport {
         model: "panda arm7 (fingers locked)".into(),
         nv: model.nv,
         kernels,
+        pinocchio_source: PINOCCHIO_SOURCE.into(),
     }
 }
 
@@ -175,6 +183,7 @@ impl DynamicsReport {
             );
         }
         out += "ratio = ours / Pinocchio (below 1: faster)\n";
+        out += &format!("pinocchio figures: {}\n", self.pinocchio_source);
         out
     }
 }

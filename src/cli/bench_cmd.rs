@@ -14,9 +14,15 @@ pub fn dynamics(samples: usize, calls: usize, json: bool) -> anyhow::Result<Exit
     Ok(ExitCode::SUCCESS)
 }
 
-pub fn env(task: &str, steps: usize, samples: usize, json: bool) -> anyhow::Result<ExitCode> {
+pub fn env(
+    task: &str,
+    steps: usize,
+    samples: usize,
+    robosuite_python: Option<&std::path::Path>,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
     let spec = super::headless_cmd::task_spec(task)?;
-    let report = bench::env::run(spec, steps, samples)?;
+    let report = bench::env::run(spec, steps, samples, robosuite_python)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

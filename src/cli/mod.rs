@@ -355,6 +355,11 @@ pub enum BenchCommand {
         /// Number of timed samples.
         #[arg(long, default_value_t = 7)]
         samples: usize,
+        /// A Python interpreter with robosuite and mujoco (e.g. a venv's bin/python): robosuite
+        /// is timed in the same run, on the same task, steps and samples. Without it the ratios
+        /// are against constants measured on another machine, and say so.
+        #[arg(long, value_name = "PYTHON")]
+        robosuite_python: Option<std::path::PathBuf>,
         #[arg(long)]
         json: bool,
     },
@@ -425,8 +430,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             task,
             steps,
             samples,
+            robosuite_python,
             json,
-        }) => bench_cmd::env(&task, steps, samples, json),
+        }) => {
+            // the flag, or the environment (so scripts can set it once)
+            let python = robosuite_python
+                .or_else(|| std::env::var_os("DS4D_ROBOSUITE_PYTHON").map(Into::into));
+            bench_cmd::env(&task, steps, samples, python.as_deref(), json)
+        }
         Command::Headless {
             task,
             policy: PolicyKind::Scripted,
