@@ -249,3 +249,167 @@ fn the_door_and_its_latch_have_robosuites_inertias_about_their_axes() {
     // the simulator carries them (tests/sim_objects.rs: a given inertia sets the latch's
     // spring period)
 }
+
+/// The delta action that drives the gripper toward `target_m` with its approach axis straight
+/// down at yaw `yaw_rad` (the law of the robosuite probe behind the next test).
+fn toward_downward(env: &Env, target_m: Vector3<f64>, yaw_rad: f64) -> [f64; 7] {
+    let current = env.world_from_gripper();
+    let desired = nalgebra::Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_rad).into_inner()
+        * nalgebra::Matrix3::from_diagonal(&Vector3::new(1.0, -1.0, -1.0));
+    let rotation_error =
+        ds4d::spatial::matrix_to_axis_angle(&(desired * current.rotation.transpose()));
+    let dp = (target_m - current.translation) / 0.05;
+    let mut a = [0.0; 7];
+    for k in 0..3 {
+        a[k] = dp[k].clamp(-1.0, 1.0) * 0.5;
+        a[k + 3] = (rotation_error[k] / 0.5).clamp(-1.0, 1.0);
+    }
+    a[6] = 1.0;
+    a
+}
+
+#[test]
+fn at_the_edge_of_its_reach_the_arm_settles_where_robosuites_does_without_saturating() {
+    // The can's target compartment at carry height with the gripper straight down is out of
+    // the Panda's reach. robosuite 1.5.2 (OSC_POSE, uncouple_pos_ori), driven by this law for
+    // 300 steps from reset, seeds 0 and 1: it stops at (0.167, 0.381, 0.983), approach axis
+    // (0.073, 0.055, -0.996), every joint torque under 51 N m. ds4d's full 6x6 task inertia,
+    // asked the same, swung between the torque limits and flung a held can out of the bin.
+    let target = Vector3::new(0.1975, 0.4025, 1.02);
+    for seed in [0, 1] {
+        let mut env = Env::new(
+            load_builtin("pick_place_can").unwrap(),
+            EnvConfig::default(),
+            seed,
+        )
+        .unwrap();
+        let start = env.world_from_gripper().rotation;
+        let yaw = start[(1, 0)].atan2(start[(0, 0)]);
+        let mut peak_torque_over_limit: f64 = 0.0;
+        for step in 0..300 {
+            let action = toward_downward(&env, target, yaw);
+            env.step(&Action::Delta(action)).unwrap();
+            if step >= 150 {
+                let efforts = env.world().joint_efforts();
+                for (k, limit) in [87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0]
+                    .iter()
+                    .enumerate()
+                {
+                    peak_torque_over_limit = peak_torque_over_limit.max(efforts[k].abs() / limit);
+                }
+            }
+        }
+        let reached = env.world_from_gripper();
+        let robosuite = Vector3::new(0.167, 0.381, 0.983);
+        let off_m = (reached.translation - robosuite).norm();
+        eprintln!(
+            "seed {seed}: settled at {:.3?}, {off_m:.4} m from robosuite's, axis {:.3?}, peak torque {:.2} of its limit",
+            reached.translation.as_slice(),
+            reached.rotation.column(2).as_slice(),
+            peak_torque_over_limit
+        );
+        assert!(
+            off_m < 0.012,
+            "seed {seed}: {off_m} m from where robosuite settles"
+        );
+        assert!(
+            peak_torque_over_limit < 0.9,
+            "seed {seed}: a joint torque reached {peak_torque_over_limit} of its limit while holding"
+        );
+        assert_eq!(env.divergences, 0);
+    }
+}
+
+#[test]
+fn what_falls_off_the_table_lands_on_robosuites_floor_at_z_0() {
+    // every robosuite arena has a floor plane at z = 0; push the cube off the table's far edge
+    let mut env = lift(0);
+    let cube = env.spec().body_id("cube").unwrap();
+    let handle = env.handles().bodies[cube.0];
+    let world_from_cube = env.world().object_pose(handle).unwrap();
+    let mut state = env.state();
+    // the cube is the only free object: its pose is the last 13 entries (position first)
+    let n = state.len();
+    state[n - 13] = world_from_cube.translation.x + 0.6;
+    env.set_state(&state).unwrap();
+    for _ in 0..60 {
+        env.step(&Action::Delta([0.0; 7])).unwrap();
+    }
+    let rest = env.world().object_pose(handle).unwrap().translation;
+    let speed = env
+        .world()
+        .object_velocity(handle)
+        .unwrap()
+        .linear_world_mps
+        .norm();
+    eprintln!("the cube came to rest at {rest:.4?}, speed {speed:.4} m/s");
+    assert!(
+        rest.z > 0.015 && rest.z < 0.03,
+        "cube half size 0.02 on the floor: z {}",
+        rest.z
+    );
+    assert!(speed < 0.01);
+    assert_eq!(env.divergences, 0);
+}
+
+/// The door's hinge angle after the latch is brought to `latch_rad` (and held there by a stiff
+/// PD on its joint) and the hinge pushed open with 2 N m for 1.5 s.
+fn door_angle_with_latch_held_at(latch_rad: f64) -> f64 {
+    let mut env = Env::new(load_builtin("door").unwrap(), EnvConfig::default(), 0).unwrap();
+    let hinge = env.spec().joint_id("door_hinge").unwrap();
+    let latch = env.spec().joint_id("door_latch_joint").unwrap();
+    let (latch_object, latch_index) = env.handles().joints[latch.0];
+    let (hinge_object, hinge_index) = env.handles().joints[hinge.0];
+    for step in 0..40 {
+        if step == 10 {
+            env.set_joint_effort(hinge, 2.0).unwrap();
+        }
+        env.begin_control_step(&Action::Delta([0.0; 7])).unwrap();
+        for _ in 0..25 {
+            let (q, qd) = env
+                .world()
+                .articulated_joint(latch_object, latch_index)
+                .unwrap();
+            let target = latch_rad * ((step + 1) as f64 / 5.0).min(1.0);
+            // stiff PD plus the latch spring's 1 N m/rad
+            env.set_joint_effort(latch, 50.0 * (target - q) - 1.5 * qd + q)
+                .unwrap();
+            assert!(env.physics_substep());
+        }
+        env.end_control_step().unwrap();
+    }
+    let (latch_q, _) = env
+        .world()
+        .articulated_joint(latch_object, latch_index)
+        .unwrap();
+    assert!((latch_q - latch_rad).abs() < 0.01, "latch at {latch_q}");
+    env.world()
+        .articulated_joint(hinge_object, hinge_index)
+        .unwrap()
+        .0
+}
+
+#[test]
+fn the_latch_frees_the_door_once_the_handle_turns_robosuites_1_23_rad() {
+    // robosuite 1.5.2 (Door, use_latch), the same protocol in MuJoCo (qfrc_applied 2 N m on the
+    // hinge, the latch's qpos held): the door stays within 0.128 rad up to 1.22 rad of latch
+    // either way (0.032 at 1.0, the tip resting on the post) and swings to its 0.4 limit from
+    // 1.24 on
+    for sign in [1.0, -1.0] {
+        let at_1_0 = door_angle_with_latch_held_at(sign * 1.0);
+        let at_1_22 = door_angle_with_latch_held_at(sign * 1.22);
+        let at_1_24 = door_angle_with_latch_held_at(sign * 1.24);
+        eprintln!(
+            "latch {sign:+}: door {at_1_0:.4} at 1.0, {at_1_22:.4} at 1.22, {at_1_24:.4} at 1.24 rad"
+        );
+        assert!((at_1_0 - 0.032).abs() < 0.005, "at 1.0 rad: {at_1_0}");
+        assert!(
+            at_1_22 < 0.15,
+            "the latch must still hold at 1.22 rad: {at_1_22}"
+        );
+        assert!(
+            at_1_24 > 0.39,
+            "the latch must be free at 1.24 rad: {at_1_24}"
+        );
+    }
+}

@@ -1,7 +1,7 @@
 //! Closed loop: the operational-space controller drives the 7-DoF Panda, integrated by our own
 //! ABA at 500 Hz (semi-implicit Euler), to random pose goals near robosuite's start posture.
 
-use ds4d::control::{OperationalSpaceController, OscConfig, PANDA_REST_POSTURE};
+use ds4d::control::{OperationalSpaceController, OscConfig, PANDA_REST_POSTURE, TaskInertia};
 use ds4d::model::algo::aba;
 use ds4d::model::{Data, Model};
 use ds4d::spatial::{Se3, Vector3, axis_angle_to_matrix, matrix_to_axis_angle};
@@ -68,11 +68,20 @@ fn track(
     (position_error, orientation_error, crossed)
 }
 
-#[test]
-fn reaches_ten_random_goals_within_2mm_and_0_01_rad_in_2s() {
+/// Ten random goals from the rest posture, each tracked for `duration_s` with `task_inertia`:
+/// every one ends within the given position and orientation errors, no joint limit crossed.
+fn ten_random_goals(
+    task_inertia: TaskInertia,
+    duration_s: f64,
+    max_position_m: f64,
+    max_orientation_rad: f64,
+) {
     let model = Model::panda_arm7();
-    let mut controller =
-        OperationalSpaceController::new(model.clone(), OscConfig::default()).unwrap();
+    let config = OscConfig {
+        task_inertia,
+        ..OscConfig::default()
+    };
+    let mut controller = OperationalSpaceController::new(model.clone(), config).unwrap();
     let start = controller.ee_pose(&PANDA_REST_POSTURE).unwrap();
     let mut rng = StdRng::seed_from_u64(2026);
     let mut worst = (0.0f64, 0.0f64);
@@ -84,7 +93,7 @@ fn reaches_ten_random_goals_within_2mm_and_0_01_rad_in_2s() {
             start.translation + offset_m,
         );
         let (position_error, orientation_error, crossed) =
-            track(&mut controller, &model, goal, 2.0);
+            track(&mut controller, &model, goal, duration_s);
         let peak = PEAK_SPEED.with(|p| p.replace(0.0));
         eprintln!("peak joint speed / limit {peak:.2}");
         eprintln!(
@@ -95,17 +104,31 @@ fn reaches_ten_random_goals_within_2mm_and_0_01_rad_in_2s() {
             orientation_error
         );
         assert!(
-            position_error < 0.002,
+            position_error < max_position_m,
             "goal {trial}: position error {position_error} m"
         );
         assert!(
-            orientation_error < 0.01,
+            orientation_error < max_orientation_rad,
             "goal {trial}: orientation error {orientation_error} rad"
         );
         assert!(!crossed, "goal {trial}: a joint limit was crossed");
         worst = (worst.0.max(position_error), worst.1.max(orientation_error));
     }
     eprintln!("worst: {:.2e} m, {:.2e} rad", worst.0, worst.1);
+}
+
+#[test]
+fn full_task_inertia_reaches_ten_random_goals_within_2mm_and_0_01_rad_in_2s() {
+    ten_random_goals(TaskInertia::Full, 2.0, 0.002, 0.01);
+}
+
+#[test]
+fn block_diagonal_task_inertia_reaches_ten_random_goals_within_2mm_and_0_01_rad_in_4s() {
+    assert_eq!(
+        OscConfig::default().task_inertia,
+        TaskInertia::BlockDiagonal
+    );
+    ten_random_goals(TaskInertia::BlockDiagonal, 4.0, 0.002, 0.01);
 }
 
 #[test]

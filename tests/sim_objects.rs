@@ -286,3 +286,33 @@ fn a_given_link_inertia_sets_the_dynamics() {
     println!("from the box's density: {from_box:.4} s");
     assert!(from_box < 0.5 * with_given, "{from_box} s");
 }
+
+#[test]
+fn a_held_joint_effort_turns_a_sprung_handle_to_effort_over_stiffness_and_survives_set_state() {
+    let config = lift_config();
+    let (_model, mut world) = robot_world(&config);
+    let door = world.add_articulated(&door()).unwrap();
+    // the handle's spring is 1 N m/rad: 0.5 N m holds it at 0.5 rad
+    world.set_articulated_effort(door, 1, 0.5).unwrap();
+    step_for(&mut world, 1000);
+    let (held, _) = world.articulated_joint(door, 1).unwrap();
+    assert!((held - 0.5).abs() < 0.01, "handle at {held} rad");
+    // the panel's joint got nothing
+    assert!(world.articulated_joint(door, 0).unwrap().0.abs() < 1e-3);
+    // a setting, not state: set_state keeps it
+    let state = world.state();
+    world.set_state(&state).unwrap();
+    step_for(&mut world, 500);
+    let (still, _) = world.articulated_joint(door, 1).unwrap();
+    assert!((still - 0.5).abs() < 0.01, "after set_state: {still} rad");
+    // 0 removes it: the spring takes the handle back
+    world.set_articulated_effort(door, 1, 0.0).unwrap();
+    step_for(&mut world, 1000);
+    let (back, _) = world.articulated_joint(door, 1).unwrap();
+    assert!(back.abs() < 0.01, "released: {back} rad");
+    // bad input is refused and changes nothing
+    assert!(world.set_articulated_effort(door, 1, f64::NAN).is_err());
+    assert!(world.set_articulated_effort(door, 2, 1.0).is_err());
+    step_for(&mut world, 100);
+    assert!(world.articulated_joint(door, 1).unwrap().0.abs() < 0.01);
+}

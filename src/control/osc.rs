@@ -31,17 +31,20 @@ pub const PANDA_REST_POSTURE: [f64; ARM_DOF] = [
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum TaskInertia {
     /// The full 6x6 Lambda = (J M^-1 J^T)^-1: position and orientation dynamics decouple exactly,
-    /// so each follows its critically damped PD (the default).
+    /// so each follows its critically damped PD. Near the edge of the workspace Lambda^-1 is
+    /// nearly singular and Lambda's largest direction grows without bound: asked for a pose
+    /// just out of reach, the arm swings between its torque limits.
     Full,
-    /// robosuite's `uncouple_pos_ori=True`: separate 3x3 inverses of Lambda^-1's diagonal blocks.
-    /// It ignores the position/orientation cross terms; in closed loop on the Panda a 2 cm step
-    /// overshoots by 2.8 mm, tilts the gripper by 0.02 rad and is still 0.45 mm off after 2 s,
-    /// where `Full` settles without overshoot or tilt.
+    /// robosuite's `uncouple_pos_ori=True` (its Panda default, and the default here): separate
+    /// 3x3 inverses of Lambda^-1's diagonal blocks. It ignores the position/orientation cross
+    /// terms, so a 2 cm step overshoots by 2.8 mm and tilts the gripper by 0.02 rad, but each
+    /// block stays well conditioned where the full matrix is not: asked for a pose out of reach,
+    /// the arm settles where robosuite's does (within 2 mm) with its torques inside the limits.
     BlockDiagonal,
 }
 
 /// Gains and limits; the defaults are robosuite's OSC_POSE defaults (kp 150, critical damping,
-/// null-space kp 10, 0.05 m / 0.5 rad per delta step), with the full task inertia.
+/// null-space kp 10, 0.05 m / 0.5 rad per delta step, the block-diagonal task inertia).
 #[derive(Clone, Debug, PartialEq)]
 pub struct OscConfig {
     /// Task-space stiffness for position (1/s^2: force = Lambda * kp * error).
@@ -81,7 +84,7 @@ impl Default for OscConfig {
             kp_null: 10.0,
             kd_null: 2.0 * 10f64.sqrt(),
             rest_posture: PANDA_REST_POSTURE,
-            task_inertia: TaskInertia::Full,
+            task_inertia: TaskInertia::BlockDiagonal,
             max_delta_position_m: 0.05,
             max_delta_rotation_rad: 0.5,
             max_position_error_m: 0.05,

@@ -1,6 +1,6 @@
 //! Builds a `sim::World` for one episode from a `TaskSpec` and its sampled `Layout`: the table,
 //! the fixtures, the free objects at their sampled sizes and poses, and articulated objects (the
-//! door with its panel and latch), and keeps the map from task bodies/joints to sim handles.
+//! door with its panel and latch), the floor, and keeps the map from task bodies/joints to sim handles.
 
 use crate::model::{JointKind, Model};
 use crate::sim::{
@@ -10,6 +10,7 @@ use crate::sim::{
 use crate::spatial::Se3;
 use crate::tasks::Layout;
 use crate::tasks::{BaseKind, BodyKind, Geom, Shape, TaskSpec};
+use nalgebra::Vector3;
 
 /// Where each task body and joint lives in the world.
 #[derive(Clone, Debug)]
@@ -21,7 +22,16 @@ pub struct SceneHandles {
     /// `joint_frame_from_link[BodyId.0]`: for a link, its frame seen from the sim's joint frame
     /// (the hinge anchor offset); identity for every other body.
     pub joint_frame_from_link: Vec<Se3>,
+    /// The floor: a static slab whose top face is the plane z = 0.
+    pub floor: ObjectHandle,
 }
+
+/// The floor's extent from the world origin along x and y, and its half thickness (m): far
+/// beyond anything a task can throw, thick enough that nothing falling crosses it in a step.
+pub const FLOOR_HALF_EXTENT_M: f64 = 50.0;
+pub const FLOOR_HALF_THICKNESS_M: f64 = 0.5;
+/// Friction of the floor (robosuite's default geom friction).
+pub const FLOOR_FRICTION: f64 = 1.0;
 
 fn primitive(shape: &Shape) -> Primitive {
     match *shape {
@@ -158,6 +168,18 @@ pub fn build_world(
             joints[link.hinge.joint.0] = Some((handle, k));
         }
     }
+    // robosuite's arenas all have a floor plane at z = 0: what falls off the table or out of a
+    // bin lands on it (without one it fell until the speed check called it a divergence)
+    let floor = world.add_static_box(
+        "floor",
+        Vector3::new(
+            FLOOR_HALF_EXTENT_M,
+            FLOOR_HALF_EXTENT_M,
+            FLOOR_HALF_THICKNESS_M,
+        ),
+        &Se3::from_translation(Vector3::new(0.0, 0.0, -FLOOR_HALF_THICKNESS_M)),
+        FLOOR_FRICTION,
+    )?;
     let joints = joints
         .into_iter()
         .enumerate()
@@ -182,6 +204,7 @@ pub fn build_world(
             bodies,
             joints,
             joint_frame_from_link,
+            floor,
         },
     ))
 }

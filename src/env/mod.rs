@@ -291,6 +291,17 @@ impl Env {
         &self.handles
     }
 
+    /// Holds an effort (N m for a hinge) on a task joint (the door's hinge or latch) from the
+    /// next physics step on, until replaced (0 removes it) or the episode is reset.
+    pub fn set_joint_effort(&mut self, joint: JointId, effort: f64) -> Result<(), EnvError> {
+        let &(handle, index) = self
+            .handles
+            .joints
+            .get(joint.0)
+            .ok_or_else(|| EnvError::InvalidAction(format!("no task joint {}", joint.0)))?;
+        Ok(self.world.set_articulated_effort(handle, index, effort)?)
+    }
+
     /// The gripper frame (the controlled point, robosuite's grip site) in the world.
     pub fn world_from_gripper(&self) -> Se3 {
         self.obs.world_from_gripper

@@ -10,7 +10,7 @@ use crate::env::{Env, EnvError};
 pub struct EpisodeResult {
     pub seed: u64,
     pub success: bool,
-    /// Control steps until success was held (or the horizon).
+    /// Control steps until success was held (or the horizon, or the step that diverged).
     pub steps: usize,
     pub divergences: usize,
 }
@@ -27,13 +27,15 @@ pub fn run_episode(
     let divergences_before = env.divergences;
     loop {
         let action = expert.act(env);
+        let steps_before = env.steps();
         let info = env.step(&action)?;
-        // a diverged simulation ends the episode as a failure (the env has already reset)
+        // a diverged simulation ends the episode as a failure (the env has already reset): the
+        // steps are those it reached, the one that diverged included
         if info.diverged {
             return Ok(EpisodeResult {
                 seed,
                 success: false,
-                steps: env.steps(),
+                steps: steps_before + 1,
                 divergences: env.divergences - divergences_before,
             });
         }

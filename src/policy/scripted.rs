@@ -576,7 +576,9 @@ const NUT_HALF_THICKNESS_M: f64 = 0.01;
 /// Where the door expert pinches the handle's lever, m along it from the latch axis (the lever
 /// reaches 0.15).
 const DOOR_GRIP_ON_LEVER_M: f64 = 0.11;
-/// The latch angle at which the latch tip clears the frame's post, rad.
+/// How far the expert turns the handle before it pulls, rad: the latch tip clears the frame's
+/// post at 1.23 rad (measured, the same as robosuite's; tests/env_robosuite_fidelity.rs), and
+/// the margin covers the lever slipping back while the door starts to move.
 const DOOR_LATCH_RELEASE_RAD: f64 = 1.4;
 
 /// `from` moved by `fraction` of the way to `to` (translation and rotation).

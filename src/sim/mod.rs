@@ -166,6 +166,8 @@ struct Articulation {
     objects: Vec<ObjectHandle>,
     /// Index into `World::recipes` (its spec holds the current joint limits).
     recipe: usize,
+    /// Held joint efforts (N m or N per joint), applied at every step; empty: none.
+    efforts: Vec<f64>,
 }
 
 /// The robot's collision shapes, computed once (convex hulls of the URDF meshes).
@@ -723,6 +725,7 @@ impl World {
             chain,
             objects: handles,
             recipe,
+            efforts: Vec::new(),
         });
         Ok(self.articulations.len() - 1)
     }
@@ -826,6 +829,11 @@ impl World {
             return Err(SimError::Diverged(reason.clone()));
         }
         self.robot.apply_efforts(&mut self.physics, &self.efforts);
+        for articulation in self.articulations.iter().filter(|a| !a.efforts.is_empty()) {
+            articulation
+                .chain
+                .apply_efforts(&mut self.physics, &articulation.efforts);
+        }
         self.physics.step();
         self.time_secs += self.config.timestep_secs;
         self.refresh_robot_state();

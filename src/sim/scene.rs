@@ -191,6 +191,42 @@ impl World {
         Ok(())
     }
 
+    /// Holds an effort (N m or N; e.g. a torque that pushes a door open) on joint `joint` of an
+    /// articulated object: applied at every step until replaced (0 removes it). A setting, like
+    /// the joint limits: not part of `state()`, kept by `set_state`.
+    pub fn set_articulated_effort(
+        &mut self,
+        handle: ArticulatedHandle,
+        joint: usize,
+        effort: f64,
+    ) -> Result<(), SimError> {
+        if !effort.is_finite() {
+            return Err(SimError::InvalidObject(format!(
+                "joint effort {effort} is not finite"
+            )));
+        }
+        let articulation = self
+            .articulations
+            .get_mut(handle.0)
+            .ok_or(SimError::UnknownHandle)?;
+        let nv = articulation.chain.nv();
+        if joint >= nv {
+            return Err(SimError::UnknownHandle);
+        }
+        if articulation.efforts.is_empty() {
+            articulation.efforts = vec![0.0; nv];
+        }
+        articulation.efforts[joint] = effort;
+        if articulation.efforts.iter().all(|&e| e == 0.0) {
+            // clear the forces the last efforts left on the bodies
+            articulation
+                .chain
+                .apply_efforts(&mut self.physics, &articulation.efforts);
+            articulation.efforts.clear();
+        }
+        Ok(())
+    }
+
     /// Sets the position limits of one joint of an articulated object (a latch: keep the hinge
     /// at [0, 0] until the handle turns). Infinite bounds remove the limit.
     pub fn set_articulated_limits(

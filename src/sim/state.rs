@@ -123,6 +123,10 @@ impl World {
             &self.recipes,
         )?;
         fresh.apply_state(state);
+        // held efforts on articulated objects (like their joint limits) are settings, not state
+        for (to, from) in fresh.articulations.iter_mut().zip(&self.articulations) {
+            to.efforts.clone_from(&from.efforts);
+        }
         // warm the contact solver: one step from the state with its efforts, then back to the
         // exact state; the contacts keep the impulses that step found as their warm start (a
         // cold start twists a cube held at 20 N by ~0.2 rad/s in the first step, a warm one by
