@@ -89,6 +89,8 @@ fn bench_env_reports_rates_and_ratios() {
     assert!((report["speedup_vs_robosuite"].as_f64().unwrap() - rate / 153.0).abs() < 1e-9);
     let substep = report["substep_us"].as_f64().unwrap();
     assert!((substep - 1e6 / (rate * 25.0)).abs() < 1e-6);
+    assert_eq!(report["actions"], "expert");
+    // robosuite's peer workload: uniform random delta actions
     let (code, stdout, _) = ds4d(&[
         "bench",
         "env",
@@ -98,8 +100,11 @@ fn bench_env_reports_rates_and_ratios() {
         "5",
         "--samples",
         "1",
+        "--actions",
+        "random",
     ]);
     assert_eq!(code, 0);
+    assert!(stdout.contains("(Random actions)"), "{stdout}");
     assert!(
         stdout.contains("robosuite (constant from elsewhere)"),
         "{stdout}"

@@ -8,7 +8,9 @@ use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
-use crate::env::{Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
+use rand::{Rng, SeedableRng};
+
+use crate::env::{Action, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
 use crate::policy::{Plan, ScriptedExpert};
 use crate::tasks::TaskSpec;
 
@@ -36,6 +38,8 @@ pub const MUJOCO_LIFT_STEP_US: f64 = 36.0;
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct EnvBenchReport {
     pub task: String,
+    /// What acted (robosuite's side always takes uniform random actions).
+    pub actions: BenchActions,
     /// Median over samples of control steps per wall second.
     pub env_steps_per_sec: f64,
     pub env_steps_per_sec_samples: Vec<f64>,
@@ -159,19 +163,31 @@ pub fn measure_robosuite(
     })
 }
 
-/// Times `samples` batches of `steps` control steps of the scripted expert (episodes restart
-/// from the next seed when one ends).
+/// What acts during the timed steps.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum BenchActions {
+    /// The task's scripted expert (reaches, grasps, carries: contact-heavy).
+    Expert,
+    /// Delta actions drawn uniformly from [-1, 1] with a fixed seed, robosuite's peer workload.
+    Random,
+}
+
+/// Times `samples` batches of `steps` control steps (episodes restart from the next seed when
+/// one ends).
 /// With `robosuite_python`, robosuite is timed afterwards on the same task, steps and samples.
 pub fn run(
     spec: TaskSpec,
     steps: usize,
     samples: usize,
+    actions: BenchActions,
     robosuite_python: Option<&Path>,
 ) -> Result<EnvBenchReport, PeerError> {
     let task = spec.name.clone();
     // tasks without an expert are timed with the Lift plan's actions (the arm still moves)
     let plan = Plan::for_task(&task).unwrap_or(Plan::Lift);
     let mut env = Env::new(spec, EnvConfig::default(), 0)?;
+    let mut rng = rand::rngs::StdRng::seed_from_u64(0);
     let mut expert = ScriptedExpert::new(plan);
     let mut seed = 0;
     let mut rates = Vec::with_capacity(samples);
@@ -180,7 +196,12 @@ pub fn run(
         let start = Instant::now();
         let cpu_start = super::process_cpu_secs();
         for _ in 0..steps.max(1) {
-            let action = expert.act(&env);
+            let action = match actions {
+                BenchActions::Expert => expert.act(&env),
+                BenchActions::Random => {
+                    Action::Delta(std::array::from_fn(|_| rng.random_range(-1.0..=1.0)))
+                }
+            };
             let info = env.step(&action)?;
             if info.success_held || info.horizon_reached || info.diverged {
                 seed += 1;
@@ -206,6 +227,7 @@ pub fn run(
     let cpu_substep_us = 1e6 / (cpu_median * SUBSTEPS_PER_CONTROL_STEP as f64);
     Ok(EnvBenchReport {
         task,
+        actions,
         env_steps_per_sec: median,
         env_steps_per_sec_samples: rates,
         substep_us,
@@ -230,8 +252,9 @@ impl EnvBenchReport {
             "robosuite (constant from elsewhere)"
         };
         format!(
-            "ds4d bench env: {}\nenv steps/s (median of {} samples): {:.0}  {label}: {:.0}  speedup: {:.2}x\nwall us per 2 ms physics step (controllers included): {:.1}  MuJoCo mj_step: {:.0}  ratio: {:.2}\nby CPU time: env steps/s {:.0} (speedup {:.2}x), us per physics step {:.1} (ratio {:.2})\nrobosuite figures: {}\n",
+            "ds4d bench env: {} ({:?} actions)\nenv steps/s (median of {} samples): {:.0}  {label}: {:.0}  speedup: {:.2}x\nwall us per 2 ms physics step (controllers included): {:.1}  MuJoCo mj_step: {:.0}  ratio: {:.2}\nby CPU time: env steps/s {:.0} (speedup {:.2}x), us per physics step {:.1} (ratio {:.2})\nrobosuite figures: {}\n",
             self.task,
+            self.actions,
             self.env_steps_per_sec_samples.len(),
             self.env_steps_per_sec,
             self.robosuite_env_steps_per_sec,

@@ -18,11 +18,12 @@ pub fn env(
     task: &str,
     steps: usize,
     samples: usize,
+    actions: bench::env::BenchActions,
     robosuite_python: Option<&std::path::Path>,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     let spec = super::headless_cmd::task_spec(task)?;
-    let report = bench::env::run(spec, steps, samples, robosuite_python)?;
+    let report = bench::env::run(spec, steps, samples, actions, robosuite_python)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

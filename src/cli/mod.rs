@@ -360,6 +360,10 @@ pub enum BenchCommand {
         /// are against constants measured on another machine, and say so.
         #[arg(long, value_name = "PYTHON")]
         robosuite_python: Option<std::path::PathBuf>,
+        /// What acts: the scripted expert (contact-heavy), or uniform random delta actions (the
+        /// workload robosuite's side runs).
+        #[arg(long, value_enum, default_value = "expert")]
+        actions: crate::bench::env::BenchActions,
         #[arg(long)]
         json: bool,
     },
@@ -431,12 +435,13 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             steps,
             samples,
             robosuite_python,
+            actions,
             json,
         }) => {
             // the flag, or the environment (so scripts can set it once)
             let python = robosuite_python
                 .or_else(|| std::env::var_os("DS4D_ROBOSUITE_PYTHON").map(Into::into));
-            bench_cmd::env(&task, steps, samples, python.as_deref(), json)
+            bench_cmd::env(&task, steps, samples, actions, python.as_deref(), json)
         }
         Command::Headless {
             task,
