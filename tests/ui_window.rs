@@ -552,7 +552,8 @@ import h5py, json, sys
 g = h5py.File(sys.argv[1], "r")["rejected/attempt_0"]
 row = json.loads(g.attrs["study_trial_json"])
 print(json.dumps({"kind": row["operator_kind"], "trial": row["trial"],
-    "steps": int(g.attrs["num_samples"]), "active": float(g.attrs["study_active_time_s"])}))
+    "steps": int(g.attrs["num_samples"]), "active": float(g.attrs["study_active_time_s"]),
+    "left_out": row["idle_steps_left_out"]}))
 "#;
     let result = Command::new(&python)
         .arg("-c")
@@ -563,7 +564,12 @@ print(json.dumps({"kind": row["operator_kind"], "trial": row["trial"],
     let stored = json(&String::from_utf8_lossy(&result.stdout));
     assert_eq!(stored["kind"], "human", "{stored}");
     assert_eq!(stored["trial"], 1, "{stored}");
-    assert_eq!(stored["steps"], 20, "{stored}");
+    // the key press moved the arm; the second of stillness after it is idle (no-ops), left out
+    // of the attempt as `study.record_idle_steps` (off) asks, and counted in its row
+    let steps = stored["steps"].as_u64().unwrap();
+    let left_out = stored["left_out"].as_u64().unwrap();
+    assert_eq!(steps + left_out, 20, "{stored}");
+    assert!(left_out >= 15, "{stored}");
     assert_eq!(stored["active"], 1.0, "{stored}");
     // and the report works on the output
     let (code, stdout, stderr) = ds4d(&["study", "report", "out"], None, &dir);
@@ -705,6 +711,39 @@ print(json.dumps({"columns": json.loads(s.attrs["columns"]), "rows": s.shape[0],
     // poses at 200 Hz over the demonstration's steps at 20 Hz (gripper and pedal rows too)
     assert!(rows >= 10.0 * steps * 0.9, "{stored}");
     assert_eq!(stored["clutch_max"], 1.0, "{stored}");
+    // idle steps (clutched throughout, no-ops) are left out of both demonstrations, as
+    // `study.record_idle_steps` (off) asks, and counted in the trial's row
+    let idle_script = r#"
+import h5py, json, sys
+out = []
+for path in sys.argv[1:]:
+    g = h5py.File(path, "r")["data/demo_0"]
+    row = json.loads(g.attrs["study_trial_json"])
+    out.append({"left_out": row["idle_steps_left_out"], "steps": int(g.attrs["num_samples"])})
+print(json.dumps(out))
+"#;
+    let simulated_file = dir.join("sim").join(
+        simulated["demonstration"]
+            .split(':')
+            .next()
+            .expect("file:group"),
+    );
+    let result = Command::new(&python)
+        .arg("-c")
+        .arg(idle_script)
+        .arg(dir.join("out/demos_lift.hdf5"))
+        .arg(&simulated_file)
+        .output()
+        .unwrap();
+    let idle = json(&String::from_utf8_lossy(&result.stdout));
+    eprintln!("idle steps left out (window, simulated): {idle}");
+    let window_left_out = idle[0]["left_out"].as_f64().unwrap();
+    let simulated_left_out = idle[1]["left_out"].as_f64().unwrap();
+    assert!(window_left_out >= 1.0, "{idle}");
+    assert!(
+        (window_left_out - simulated_left_out).abs() <= 0.2 * simulated_left_out + 3.0,
+        "{idle}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -16,7 +16,7 @@ use crate::demo::{EpisodeEnd, Recorder, RecorderConfig, RecorderState, StepEvent
 use crate::env::env_args;
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP};
 use crate::operate::{
-    ControlStepReport, OperateConfig, OperatorInput, SUBSTEP, Session as OperateSession,
+    ControlStepReport, IdleSteps, OperateConfig, OperatorInput, SUBSTEP, Session as OperateSession,
 };
 use crate::record::dataset::WriterOptions;
 use crate::spatial::Se3;
@@ -65,6 +65,11 @@ pub(super) struct Runner {
     recorder: Option<Recorder>,
     /// The step now running was observed by the recorder at its start.
     observed: bool,
+    /// Idle steps of the current episode (clutched throughout, no-ops): a study's
+    /// demonstrations leave them out unless `study.record_idle_steps` (as `study simulate`'s do).
+    idle_steps: IdleSteps,
+    /// Idle steps left out of the current trial's demonstration.
+    idle_steps_left_out: usize,
     pedals: PedalGestures,
     status: String,
     outcome: RecordingState,
@@ -146,6 +151,8 @@ impl Runner {
             keys: KeyLog::default(),
             recorder: None,
             observed: false,
+            idle_steps: IdleSteps::default(),
+            idle_steps_left_out: 0,
             pedals: PedalGestures::default(),
             status: String::new(),
             outcome: RecordingState::Off,
@@ -350,7 +357,31 @@ impl Runner {
         let session = self.session.as_ref().expect("session");
         let mut ended = None;
         let mut event = StepEvent::NotRecording;
-        if observed && let Some(recorder) = self.recorder.as_mut() {
+        if report.step_index == 0 {
+            self.idle_steps = IdleSteps::default();
+            self.idle_steps_left_out = 0;
+        }
+        let idle = self.idle_steps.is_idle(report);
+        // a study leaves idle steps out of its demonstrations (never a step that succeeds or
+        // diverges: the recorder's success streak and rejection need those)
+        let leave_out = idle
+            && !report.info.success
+            && !report.info.diverged
+            && self
+                .study
+                .as_ref()
+                .is_some_and(|s| !s.options.config.study.record_idle_steps)
+            && self
+                .recorder
+                .as_ref()
+                .is_some_and(|r| r.state() == RecorderState::Recording);
+        if leave_out {
+            self.idle_steps_left_out += 1;
+        }
+        if observed
+            && !leave_out
+            && let Some(recorder) = self.recorder.as_mut()
+        {
             event = recorder
                 .record_step(
                     session.env(),
@@ -365,7 +396,7 @@ impl Runner {
             }
         }
         if self.study.is_some() {
-            return self.study_report(report, event);
+            return self.study_report(report, event, leave_out);
         }
         if let Some((end, steps)) = ended {
             match end {
@@ -922,15 +953,24 @@ impl Runner {
     }
 
     /// A control step during the walk-through.
-    fn study_report(&mut self, report: &ControlStepReport, event: StepEvent) -> Result<(), String> {
+    /// `left_out`: an idle step of the trial kept out of its demonstration (the recorder did not
+    /// see it); the trial's metrics and clock count it all the same.
+    fn study_report(
+        &mut self,
+        report: &ControlStepReport,
+        event: StepEvent,
+        left_out: bool,
+    ) -> Result<(), String> {
         let next_step_start_s = self.next_step_start_s();
         let session = self.session.as_ref().expect("session");
         let env = session.env();
         let Some(study) = self.study.as_mut() else {
             return Ok(());
         };
+        let recorded =
+            left_out || matches!(event, StepEvent::Recorded { .. } | StepEvent::Ended { .. });
         let end = match (&event, study.walk.phase()) {
-            (StepEvent::NotRecording, Phase::Ready) => {
+            (StepEvent::NotRecording, Phase::Ready) if !left_out => {
                 // the series starts from the step in which the input first moves
                 if let Some(series) = study.series.as_mut() {
                     let targets = series_targets(&study.options.config, study.walk.current());
@@ -944,10 +984,7 @@ impl Runner {
                 }
                 None
             }
-            (
-                StepEvent::Recorded { .. } | StepEvent::Ended { .. },
-                Phase::Ready | Phase::Running { .. },
-            ) => {
+            (_, Phase::Ready | Phase::Running { .. }) if recorded => {
                 study.walk.first_motion();
                 if let Some(series) = study.series.as_mut() {
                     series.push(report, env);
@@ -1024,7 +1061,13 @@ impl Runner {
                     }
                 }
             };
-            let value = serde_json::to_value(&row).unwrap_or_default();
+            let mut value = serde_json::to_value(&row).unwrap_or_default();
+            if let Some(fields) = value.as_object_mut() {
+                fields.insert(
+                    "idle_steps_left_out".into(),
+                    std::mem::take(&mut self.idle_steps_left_out).into(),
+                );
+            }
             if let Err(e) = recorder.release_held(|episode| episode.meta.study_trial = Some(value))
             {
                 result = Err(e.to_string());

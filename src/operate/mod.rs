@@ -27,7 +27,7 @@ use std::time::{Duration, Instant};
 use serde::Serialize;
 
 use crate::env::{Action, Env, EnvError, SUBSTEPS_PER_CONTROL_STEP, StepInfo};
-use crate::record::Observation;
+use crate::record::{ObsValue, Observation};
 use crate::spatial::{Se3, matrix_to_axis_angle};
 use crate::tasks::TaskSpec;
 use crate::teleop::delta::{DeltaAction, DeltaDevice};
@@ -200,6 +200,66 @@ pub struct ControlStepReport {
     /// A delta device asked for an episode reset during this step.
     pub reset_requested: bool,
     pub realtime: RealTime,
+}
+
+/// A demonstration step is a no-op when every arm component of its normalised delta is below
+/// this (0.02: 1 mm and 0.01 rad per step, 2 cm/s), its gripper command repeats the last and
+/// the fingers moved less than [`IDLE_FINGER_MOTION_M`] (a grasp closing is not idle).
+pub const IDLE_DELTA: f64 = 0.02;
+pub const IDLE_FINGER_MOTION_M: f64 = 0.0005;
+
+/// Tells the idle control steps of an episode's reports apart: those a master spends clutched
+/// from start to end (the previous step ended clutched and this one did too: the robot holds
+/// while the hand is brought back), and no-ops (see [`IDLE_DELTA`]). Such a step repeats the
+/// previous state with a zero action; recorders leave them out of demonstrations unless asked
+/// (`study.record_idle_steps`). One per episode: feed it every report in order.
+#[derive(Clone, Debug)]
+pub struct IdleSteps {
+    previous_clutched: bool,
+    previous_gripper: f64,
+}
+
+impl Default for IdleSteps {
+    fn default() -> Self {
+        Self {
+            previous_clutched: false,
+            previous_gripper: f64::NAN,
+        }
+    }
+}
+
+impl IdleSteps {
+    /// Whether `report` (the episode's next) is idle.
+    pub fn is_idle(&mut self, report: &ControlStepReport) -> bool {
+        let clutched = report
+            .teleop
+            .as_ref()
+            .is_some_and(|t| t.state == TeleopState::Clutched);
+        let whole_step_clutched = clutched && self.previous_clutched;
+        self.previous_clutched = clutched;
+        let delta = &report.action_delta;
+        let no_op = delta[..6].iter().all(|d| d.abs() < IDLE_DELTA)
+            && (delta[6] - self.previous_gripper).abs() < 1e-6
+            && fingers_moved_m(&report.obs_before, &report.obs_after) < IDLE_FINGER_MOTION_M;
+        self.previous_gripper = delta[6];
+        whole_step_clutched || no_op
+    }
+}
+
+/// How far the fingers (`robot0_gripper_qpos`) moved between two observations, m (infinite
+/// when either lacks them).
+fn fingers_moved_m(before: &Observation, after: &Observation) -> f64 {
+    match (
+        before.get("robot0_gripper_qpos"),
+        after.get("robot0_gripper_qpos"),
+    ) {
+        (Some(ObsValue::LowDim(a)), Some(ObsValue::LowDim(b))) if a.len() == b.len() => a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max),
+        _ => f64::INFINITY,
+    }
 }
 
 /// What one `tick` did.

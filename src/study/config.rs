@@ -80,7 +80,7 @@ pub struct StudySection {
     pub first_layout_seed: u64,
     /// Keep, in the demonstrations, the idle control steps: those a master spends clutched from
     /// start to end (the robot holds its pose while the hand is brought back), and no-ops (the
-    /// arm's delta under `IDLE_DELTA` in every axis and the gripper command unchanged). Off by
+    /// arm's delta under `operate::IDLE_DELTA` in every axis and the gripper command unchanged). Off by
     /// default: such a step repeats the previous state with a zero action, and a policy
     /// trained on a second of them at the same place learns to wait there (the no-op actions
     /// OpenVLA's and DROID's pipelines drop). The trial's metrics count them either way.

@@ -26,14 +26,14 @@ use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, Tas
 use super::table::{OperatorKind, TrialRow};
 use super::trial::{MASTER_STREAM_COLUMNS, MasterStream, SeriesRecorder, trial_row};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP, env_args};
-use crate::operate::{OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
-use crate::record::{DatasetWriter, Episode, EpisodeMeta, ObsValue, Observation, Rejection};
+use crate::operate::{IdleSteps, OperateConfig, OperatorInput, Pacing, SUBSTEP, Session};
+use crate::record::{DatasetWriter, Episode, EpisodeMeta, Rejection};
 use crate::tasks::TaskSpec;
 use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::spacemouse::SpaceMouseState;
 use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
 use crate::teleop::input::RecordLine;
-use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig, TeleopState};
+use crate::teleop::{InputLink, MasterDevice, RawInput, Teleop, TeleopConfig};
 
 #[derive(Debug, thiserror::Error)]
 pub enum SimulateError {
@@ -201,28 +201,6 @@ pub struct TrialRun {
     pub idle_steps_left_out: usize,
 }
 
-/// A demonstration step is a no-op when every arm component of its normalised delta is below
-/// this (0.02: 1 mm and 0.01 rad per step, 2 cm/s), its gripper command repeats the last and
-/// the fingers moved less than [`IDLE_FINGER_MOTION_M`] (a grasp closing is not idle).
-pub const IDLE_DELTA: f64 = 0.02;
-pub const IDLE_FINGER_MOTION_M: f64 = 0.0005;
-
-/// How far the fingers (`robot0_gripper_qpos`) moved between two observations, m (infinite
-/// when either lacks them).
-fn fingers_moved_m(before: &Observation, after: &Observation) -> f64 {
-    match (
-        before.get("robot0_gripper_qpos"),
-        after.get("robot0_gripper_qpos"),
-    ) {
-        (Some(ObsValue::LowDim(a)), Some(ObsValue::LowDim(b))) if a.len() == b.len() => a
-            .iter()
-            .zip(b)
-            .map(|(x, y)| (x - y).abs())
-            .fold(0.0, f64::max),
-        _ => f64::INFINITY,
-    }
-}
-
 const DELTA_COLUMNS: [&str; 8] = ["t_s", "dx", "dy", "dz", "drx", "dry", "drz", "gripper"];
 
 /// Runs one trial in an operator session on a virtual clock; returns the env for the next.
@@ -346,8 +324,7 @@ pub fn run_trial(
     gather(&mut operator, session.env(), &mut plan, 0.0);
     let mut step = 0usize;
     let mut diverged = false;
-    let mut previous_step_clutched = false;
-    let mut previous_gripper = f64::NAN;
+    let mut idle_steps = IdleSteps::default();
     let mut idle_steps_left_out = 0usize;
     loop {
         let t_step = step as f64 * period;
@@ -419,19 +396,10 @@ pub fn run_trial(
             let _ = episode.input_stream.push(&row);
         }
         let done = report.info.success_held || step + 1 >= max_steps;
-        // an idle step (clutched from start to end: the previous step ended clutched, this
-        // one too; or a no-op) is left out of the demonstration unless asked for
-        let clutched = report
-            .teleop
-            .as_ref()
-            .is_some_and(|t| t.state == TeleopState::Clutched);
-        let whole_step_clutched = clutched && previous_step_clutched;
-        previous_step_clutched = clutched;
-        let no_op = delta[..6].iter().all(|d| d.abs() < IDLE_DELTA)
-            && (delta[6] - previous_gripper).abs() < 1e-6
-            && fingers_moved_m(&report.obs_before, &report.obs_after) < IDLE_FINGER_MOTION_M;
-        previous_gripper = delta[6];
-        if (whole_step_clutched || no_op) && !config.study.record_idle_steps && !done {
+        // an idle step (clutched from start to end, or a no-op) is left out of the
+        // demonstration unless asked for
+        let idle = idle_steps.is_idle(&report);
+        if idle && !config.study.record_idle_steps && !done {
             idle_steps_left_out += 1;
         } else {
             episode
