@@ -204,7 +204,12 @@ fn clutch_holds_the_robot_and_release_re_anchors_without_a_jump() {
 
 #[test]
 fn alignment_turns_at_the_rate_limit_then_waits_for_the_robot_within_tolerance() {
-    let mut rig = Rig::new(identity_config(1.0));
+    // the wait below lasts 2 s: longer than the default alignment timeout
+    let mut rig = Rig::new(MappingConfig {
+        alignment_timeout_secs: 10.0,
+        alignment_rate_rad_per_s: 0.5,
+        ..identity_config(1.0)
+    });
     let robot = Se3::from_translation(Vector3::new(0.3, -0.1, 1.1));
     let master_r = rotation_about_axis(&Vector3::z(), 1.0);
     rig.master_at(master_r, [0.0, 0.0, 0.0]);
@@ -435,4 +440,99 @@ fn world_contact_force_maps_to_the_master_tip_frame() {
         .mapping
         .tip_force_from_world_force(&base_r_tip, &Vector3::new(2.0, 0.0, 0.0), 0.5);
     assert_vec(&f, [0.0, -1.0, 0.0], 1e-12);
+}
+
+#[test]
+fn alignment_that_runs_out_of_time_follows_with_the_offset_kept_and_a_clutch_resumes_at_once() {
+    // the robot's gripper cannot turn (it stays put): after the 1.2 s timeout following begins,
+    // keeping the offset the commanded orientation reached, without a jump
+    let mut rig = Rig::new(MappingConfig {
+        alignment_rate_rad_per_s: 0.5,
+        ..identity_config(1.0)
+    });
+    let robot = Se3::from_translation(Vector3::new(0.3, -0.1, 1.1));
+    let master_r = rotation_about_axis(&Vector3::x(), 1.0);
+    rig.master_at(master_r, [0.0, 0.0, 0.0]);
+    let mut out = rig.step(&robot);
+    let mut steps = 0;
+    while out.state != TeleopState::Following {
+        rig.advance();
+        rig.master_at(master_r, [0.0, 0.0, 0.0]);
+        out = rig.step(&robot);
+        steps += 1;
+        assert!(steps < 1000, "never followed: {:?}", out.state);
+    }
+    let secs = steps as f64 * STEP.as_secs_f64();
+    assert!((secs - 1.2).abs() < 0.003, "followed after {secs} s");
+    // the commanded orientation had turned 0.5 rad/s * 1.2 s = 0.6 rad of the 1.0: 0.4 is kept
+    assert!(
+        (out.orientation_offset_rad - 0.4).abs() < 0.01,
+        "{}",
+        out.orientation_offset_rad
+    );
+    assert!(
+        out.reason().contains("23 deg orientation offset"),
+        "{}",
+        out.reason()
+    );
+    let engaged_r = out.world_from_gripper_goal.rotation;
+    // the master turns 0.2 rad more about world x: so does the gripper's goal, from where it was
+    let turn = rotation_about_axis(&Vector3::x(), 0.2);
+    rig.advance();
+    rig.master_at(turn * master_r, [0.01, 0.0, 0.0]);
+    let out = rig.step(&robot);
+    assert_eq!(out.state, TeleopState::Following);
+    assert!((out.world_from_gripper_goal.rotation - turn * engaged_r).norm() < 1e-9);
+    assert_vec(
+        &out.world_from_gripper_goal.translation,
+        [0.31, -0.1, 1.1],
+        1e-12,
+    );
+    // a clutch: released with the master turned back, following resumes on the next step with a
+    // new offset and no jump
+    rig.master.clutch_pressed = true;
+    rig.advance();
+    rig.master_at(master_r, [0.01, 0.0, 0.0]);
+    let held = rig.step(&robot);
+    assert_eq!(held.state, TeleopState::Clutched);
+    rig.master.clutch_pressed = false;
+    rig.advance();
+    rig.master_at(master_r, [0.01, 0.0, 0.0]);
+    let resumed = rig.step(&robot);
+    assert_eq!(resumed.state, TeleopState::Following);
+    assert!(
+        (resumed.world_from_gripper_goal.rotation - held.world_from_gripper_goal.rotation).norm()
+            < 1e-9
+    );
+}
+
+#[test]
+fn each_engagement_takes_the_half_turn_about_the_approach_axis_nearer_the_robot() {
+    // the master asks for the robot's orientation turned 170 deg about the gripper's z: the
+    // mapping aligns to the equivalent 10 deg away instead of winding the wrist 170 deg
+    let mut rig = Rig::new(identity_config(1.0));
+    let robot_r = rotation_about_axis(&Vector3::y(), 3.0);
+    let robot = Se3::new(robot_r, Vector3::new(0.3, -0.1, 1.1));
+    let master_r = robot_r * rotation_about_axis(&Vector3::z(), 170f64.to_radians());
+    rig.master_at(master_r, [0.0, 0.0, 0.0]);
+    let out = rig.step(&robot);
+    let error = out.orientation_error_rad.unwrap();
+    assert!((error - 10f64.to_radians()).abs() < 1e-9, "{error}");
+    // and the robot gets there: following, aligned (no offset)
+    let robot_there = Se3::new(
+        master_r * rotation_about_axis(&Vector3::z(), std::f64::consts::PI),
+        robot.translation,
+    );
+    let mut out = out;
+    for _ in 0..400 {
+        rig.advance();
+        rig.master_at(master_r, [0.0, 0.0, 0.0]);
+        out = rig.step(&robot_there);
+        if out.state == TeleopState::Following {
+            break;
+        }
+    }
+    assert_eq!(out.state, TeleopState::Following);
+    assert!(out.orientation_offset_rad < 1e-9);
+    assert_eq!(out.reason(), "following");
 }

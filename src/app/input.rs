@@ -196,7 +196,7 @@ pub fn teleop_state(session: &OperateSession) -> (TeleopState, String) {
             },
         ),
         OperatorInput::Master(_) => match session.last_teleop_output() {
-            Some(out) => (ui_state(out.state), out.state.reason().to_string()),
+            Some(out) => (ui_state(out.state), out.reason()),
             None => (
                 TeleopState::InputStale,
                 MappingState::InputStale.reason().to_string(),

@@ -147,7 +147,8 @@ pub fn monitor(
                 let line = serde_json::json!({
                     "t_secs": now.duration_since(start).as_secs_f64(),
                     "state": out.state,
-                    "reason": out.state.reason(),
+                    "reason": out.reason(),
+                    "orientation_offset_rad": out.orientation_offset_rad,
                     "goal_position_m": [robot.translation.x, robot.translation.y, robot.translation.z],
                     "gripper_width_m": out.gripper_width_m,
                     "status": status,
@@ -166,7 +167,7 @@ pub fn monitor(
                     } else {
                         "not connected"
                     },
-                    out.state.reason(),
+                    out.reason(),
                     status.message_rate_hz,
                     status
                         .last_message_age_secs
@@ -357,7 +358,9 @@ pub fn headless(
         if !json && Instant::now() >= next_print {
             next_print += Duration::from_secs(1);
             let s = session.summary();
-            let state = report.teleop.map(|o| o.state.reason()).unwrap_or("-");
+            let state = report
+                .teleop
+                .map_or_else(|| "-".to_string(), |o| o.reason());
             println!(
                 "{:5.1}s | {} | {:.0} Hz | latency newest p99 {:.2} ms | received {}, applied {}, \
                  rejected {}, lost {} | tracking median {} | {}",

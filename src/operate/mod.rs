@@ -836,7 +836,7 @@ impl Session {
             },
             realtime: self.realtime,
             state,
-            reason: state.map_or(String::new(), |s| s.reason().to_string()),
+            reason: self.last_teleop.map_or(String::new(), |o| o.reason()),
             link,
         }
     }

@@ -235,3 +235,101 @@ fn a_camera_on_the_robot_cannot_be_the_monitor_camera() {
     let err = monitor_world_from_camera(env.spec(), "nope").unwrap_err();
     assert!(err.to_string().contains("agentview"), "{err}");
 }
+
+/// Seconds from the master's first sample to following, for a master tip held still at
+/// `base_r_tip` (default settings but operator presence), at most `limit_secs` of virtual time.
+fn secs_to_following(tip_from_start: Matrix3<f64>, limit_secs: f64) -> Option<(f64, f64)> {
+    secs_to_following_from(
+        |base_r_tip_start| base_r_tip_start * tip_from_start,
+        limit_secs,
+    )
+}
+
+/// As `secs_to_following`, with the tip's orientation in the MTM base given from the one that
+/// maps to the gripper's start.
+fn secs_to_following_from(
+    base_r_tip_from: impl Fn(Matrix3<f64>) -> Matrix3<f64>,
+    limit_secs: f64,
+) -> Option<(f64, f64)> {
+    let env = lift_env();
+    let mut config = TeleopConfig::default();
+    config.mapping.operator_presence = OperatorPresence::Always;
+    let link = InputLink::new(InputLimits::default());
+    let teleop =
+        Teleop::with_device(Box::new(ScriptedMaster { link: link.clone() }), &config).unwrap();
+    let mut session = Session::new(env, OperatorInput::Master(teleop), &virtual_config()).unwrap();
+    let mapping = session.teleop().unwrap().mapping();
+    // the tip orientation that maps to the gripper's start orientation (pointing down), turned
+    let world_r_operator = session.world_from_camera().rotation * mapping.operator_from_base();
+    let start = session.env().world_from_gripper().rotation;
+    let base_r_tip = base_r_tip_from(world_r_operator.transpose() * start);
+    let t0 = Instant::now();
+    let position = Vector3::new(0.1, 0.0, 0.2);
+    for k in 0..(limit_secs * 1000.0) as u64 {
+        let t = k as f64 * 1e-3;
+        let now = t0 + Duration::from_secs_f64(t);
+        link.push(
+            RawInput::pose(&Se3::new(base_r_tip, position), 1.0 + t),
+            now,
+        )
+        .unwrap();
+        for report in session.tick(now).unwrap().reports {
+            if let Some(out) = report.teleop.filter(|o| o.state == TeleopState::Following) {
+                return Some((t, out.orientation_offset_rad));
+            }
+        }
+    }
+    None
+}
+
+#[test]
+fn following_begins_within_1_5_s_from_any_master_orientation_within_90_deg_of_pointing_down() {
+    // a grid of tip orientations: about each tip axis and two diagonals, 0 to 90 deg
+    let axes = [
+        Vector3::x(),
+        Vector3::y(),
+        Vector3::z(),
+        Vector3::new(1.0, 1.0, 0.0).normalize(),
+        Vector3::new(1.0, -1.0, 1.0).normalize(),
+    ];
+    let mut worst: f64 = 0.0;
+    let mut aligned = 0;
+    let mut total = 0;
+    for axis in axes {
+        for sign in [1.0, -1.0] {
+            for deg in [30.0, 60.0, 90.0f64] {
+                let turn = rotation_about_axis(&axis, sign * deg.to_radians());
+                let (secs, offset_rad) = secs_to_following(turn, 3.0)
+                    .unwrap_or_else(|| panic!("{deg} deg about {axis:?}: never followed"));
+                println!(
+                    "{:+.0} deg about {:.2?}: following after {secs:.3} s, offset {:.1} deg",
+                    sign * deg,
+                    axis.as_slice(),
+                    offset_rad.to_degrees()
+                );
+                worst = worst.max(secs);
+                total += 1;
+                if offset_rad < 5f64.to_radians() {
+                    aligned += 1;
+                }
+            }
+        }
+    }
+    println!("worst {worst:.3} s; {aligned} of {total} began aligned (within 5 deg)");
+    assert!(worst <= 1.5, "worst time to following {worst} s");
+    // measured: all 30 within 5 deg (the half-turn choice keeps every turn under 90 deg)
+    assert!(aligned >= total - 2, "{aligned} of {total} aligned");
+    let (secs, offset) = secs_to_following(Matrix3::identity(), 3.0).unwrap();
+    assert!(
+        secs < 0.1 && offset < 1e-9,
+        "already aligned: {secs} s, {offset} rad"
+    );
+    // the report that started this: the tip held at the identity in the MTM base (the mapped
+    // gripper points away from the table) waited forever; now it follows, with the offset shown
+    let (secs, offset) = secs_to_following_from(|_| Matrix3::identity(), 3.0).unwrap();
+    println!(
+        "tip at the identity: following after {secs:.3} s, offset {:.0} deg",
+        offset.to_degrees()
+    );
+    assert!(secs <= 1.5, "{secs} s");
+}

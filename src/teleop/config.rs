@@ -166,6 +166,11 @@ pub struct MappingConfig {
     /// While aligning, the commanded gripper orientation turns toward the master's at most this
     /// fast (rad/s).
     pub alignment_rate_rad_per_s: f64,
+    /// Alignment lasts at most this long (s): then following begins with the orientation offset
+    /// reached kept (relative orientation, as the dVRK's teleop does with `align_mtm` off), so an
+    /// orientation the robot cannot reach never leaves the operator waiting. The offset is shown
+    /// with the state.
+    pub alignment_timeout_secs: f64,
     /// Who gates following.
     pub operator_presence: OperatorPresence,
     /// Axis-aligned workspace box for the gripper target, world frame, metres (min corner).
@@ -200,7 +205,8 @@ impl Default for MappingConfig {
             tip_from_gripper_rpy_rad: [0.0, 0.0, 0.0],
             rotation_locked: false,
             start_orientation_tolerance_rad: 5f64.to_radians(),
-            alignment_rate_rad_per_s: 0.5,
+            alignment_rate_rad_per_s: 1.5,
+            alignment_timeout_secs: 1.2,
             operator_presence: OperatorPresence::Pedal,
             workspace_min_m: [-0.6, -0.6, 0.80],
             workspace_max_m: [0.6, 0.6, 1.6],
@@ -232,6 +238,9 @@ impl MappingConfig {
         }
         if !(self.alignment_rate_rad_per_s.is_finite() && self.alignment_rate_rad_per_s > 0.0) {
             return bad("mapping.alignment_rate_rad_per_s must be > 0");
+        }
+        if !(self.alignment_timeout_secs.is_finite() && self.alignment_timeout_secs >= 0.0) {
+            return bad("mapping.alignment_timeout_secs must be finite and >= 0");
         }
         for k in 0..3 {
             let (lo, hi) = (self.workspace_min_m[k], self.workspace_max_m[k]);

@@ -55,6 +55,22 @@ impl TeleopState {
     }
 }
 
+impl TeleopOutput {
+    /// The state's sentence, with the orientation offset when following kept one ("following,
+    /// 40 deg off the master's orientation: turn the master toward the gripper's to remove it"
+    /// is what the operator can do about it).
+    pub fn reason(&self) -> String {
+        let offset_deg = self.orientation_offset_rad.to_degrees();
+        if self.state == TeleopState::Following && offset_deg >= 1.0 {
+            format!(
+                "following with a {offset_deg:.0} deg orientation offset (the master's orientation was out of the robot's reach; clutch and turn the master to change it)"
+            )
+        } else {
+            self.state.reason().to_string()
+        }
+    }
+}
+
 /// Counters the mapping keeps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
 pub struct MappingCounters {
@@ -81,6 +97,10 @@ pub struct TeleopOutput {
     pub workspace_clamped: bool,
     /// The width has caught up with the master's gripper since (re)engaging.
     pub gripper_matched: bool,
+    /// While following: the orientation offset kept between the master's mapped orientation and
+    /// the gripper's (rad; 0 when following began aligned). Alignment that runs out of time
+    /// (`mapping.alignment_timeout_secs`) starts following with the offset it reached.
+    pub orientation_offset_rad: f64,
     /// Age of the master pose this step used (s).
     pub sample_age_secs: Option<f64>,
     /// Receive time of that pose (for receive-to-target latency).
@@ -101,6 +121,10 @@ struct Anchors {
     world_p_gripper0: Vector3<f64>,
     base_p_tip0: Vector3<f64>,
     world_r_gripper_locked: Matrix3<f64>,
+    /// `O` in `W_R_G = desired(B_R_M) O`: identity when following began aligned; otherwise the
+    /// rotation that kept the gripper where it was (relative orientation, the dVRK's
+    /// `align_mtm` off) when alignment ran out of time.
+    gripper_r_offset: Matrix3<f64>,
 }
 
 /// The mapping's state between steps. Build it from a checked `MappingConfig`.
@@ -121,6 +145,19 @@ pub struct TeleopMapping {
     last_now: Option<Instant>,
     pose_epoch: u64,
     counters: MappingCounters,
+    /// When the current alignment began (None while not aligning).
+    alignment_started_at: Option<Instant>,
+    /// The half turn about the gripper's approach axis chosen for this engagement: the Panda's
+    /// gripper looks the same either way round, so the mapping takes the one nearer the robot's.
+    half_turn: bool,
+    /// The last engagement was relative (an orientation offset kept): after a clutch, following
+    /// resumes the same way, at once.
+    engaged_relative: bool,
+}
+
+/// A half turn about z (the gripper's approach axis).
+fn half_turn_about_z() -> Matrix3<f64> {
+    Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0))
 }
 
 fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
@@ -149,6 +186,9 @@ impl TeleopMapping {
             last_now: None,
             pose_epoch: 0,
             counters: MappingCounters::default(),
+            alignment_started_at: None,
+            half_turn: false,
+            engaged_relative: false,
             config,
         })
     }
@@ -206,14 +246,42 @@ impl TeleopMapping {
         self.state = TeleopState::InputStale;
         self.gripper_matched = false;
         self.last_now = None;
+        self.alignment_started_at = None;
+        self.engaged_relative = false;
     }
 
-    /// `W_R_G` the master asks for: `W_R_C R_R_B B_R_M M_R_G`.
+    /// `W_R_G` the master asks for: `W_R_C R_R_B B_R_M M_R_G` (times the half turn about the
+    /// approach axis when this engagement chose it).
     pub fn desired_world_r_gripper(&self, base_r_tip: &Matrix3<f64>) -> Matrix3<f64> {
-        self.world_from_camera.rotation
+        let r = self.world_from_camera.rotation
             * self.operator_from_base
             * base_r_tip
-            * self.tip_from_gripper
+            * self.tip_from_gripper;
+        if self.half_turn {
+            r * half_turn_about_z()
+        } else {
+            r
+        }
+    }
+
+    /// Picks, for a new alignment, the half turn about the approach axis that brings the master's
+    /// orientation nearer `robot_world_r_gripper`.
+    fn choose_half_turn(
+        &mut self,
+        base_r_tip: &Matrix3<f64>,
+        robot_world_r_gripper: &Matrix3<f64>,
+    ) {
+        self.half_turn = false;
+        let plain = rotation_angle(
+            robot_world_r_gripper,
+            &self.desired_world_r_gripper(base_r_tip),
+        );
+        self.half_turn = true;
+        let turned = rotation_angle(
+            robot_world_r_gripper,
+            &self.desired_world_r_gripper(base_r_tip),
+        );
+        self.half_turn = turned < plain;
     }
 
     /// The paper's position map, literally in the camera frame, then to the world:
@@ -266,6 +334,11 @@ impl TeleopMapping {
         self.state = state;
         self.anchors = None;
         self.gripper_matched = false;
+        self.alignment_started_at = None;
+        // stale input or an absent operator start over; a clutch keeps how it was engaged
+        if state != TeleopState::Clutched {
+            self.engaged_relative = false;
+        }
     }
 
     /// One step at time `now`, given the newest master state and the robot's measured gripper
@@ -308,6 +381,16 @@ impl TeleopMapping {
             Some(_) if master.clutch_pressed => TeleopState::Clutched,
             Some(pose) => {
                 let base_from_tip = &pose.base_from_tip;
+                let aligning_or_following = matches!(
+                    self.state,
+                    TeleopState::Aligning
+                        | TeleopState::WaitingForAlignment
+                        | TeleopState::Following
+                );
+                if !aligning_or_following {
+                    // a new engagement: the nearer of the two equivalent gripper orientations
+                    self.choose_half_turn(&base_from_tip.rotation, &hold.rotation);
+                }
                 let desired_r = self.desired_world_r_gripper(&base_from_tip.rotation);
                 if robot_ok {
                     orientation_error_rad = Some(rotation_angle(
@@ -323,7 +406,16 @@ impl TeleopMapping {
                 if self.state == TeleopState::Following && self.anchors.is_some() {
                     TeleopState::Following
                 } else if self.config.rotation_locked {
-                    self.engage(&hold, &base_from_tip.translation);
+                    self.engage(&hold, &base_from_tip.translation, Matrix3::identity());
+                    TeleopState::Following
+                } else if self.engaged_relative && !aligning_or_following {
+                    // after a clutch of a relative engagement: resume at once, keeping the
+                    // gripper's orientation (a new offset from the master's current one)
+                    self.engage(
+                        &hold,
+                        &base_from_tip.translation,
+                        desired_r.transpose() * hold.rotation,
+                    );
                     TeleopState::Following
                 } else {
                     // turn the commanded orientation toward the master's, rate-limited
@@ -339,8 +431,20 @@ impl TeleopMapping {
                     goal = Se3::new(commanded_r, hold.translation);
                     let within = orientation_error_rad
                         .is_some_and(|e| e <= self.config.start_orientation_tolerance_rad);
+                    let started = *self.alignment_started_at.get_or_insert(now);
+                    let out_of_time = now.saturating_duration_since(started).as_secs_f64()
+                        >= self.config.alignment_timeout_secs;
                     if reached && within {
-                        self.engage(&goal, &base_from_tip.translation);
+                        self.engage(&goal, &base_from_tip.translation, Matrix3::identity());
+                        TeleopState::Following
+                    } else if out_of_time {
+                        // the robot cannot (or does not yet) reach the master's orientation:
+                        // follow from here, keeping the offset, rather than wait forever
+                        self.engage(
+                            &goal,
+                            &base_from_tip.translation,
+                            desired_r.transpose() * goal.rotation,
+                        );
                         TeleopState::Following
                     } else if reached {
                         TeleopState::WaitingForAlignment
@@ -374,7 +478,13 @@ impl TeleopMapping {
                     anchors.world_r_gripper_locked
                 } else {
                     self.desired_world_r_gripper(&pose.base_from_tip.rotation)
+                        * anchors.gripper_r_offset
                 };
+                // the error against what following asks for (offset included)
+                if robot_ok {
+                    orientation_error_rad =
+                        Some(rotation_angle(&robot_world_from_gripper.rotation, &world_r));
+                }
                 goal = Se3::new(world_r, world_p);
                 self.state = TeleopState::Following;
                 self.update_gripper(master, now, dt_secs);
@@ -399,11 +509,14 @@ impl TeleopMapping {
         )
     }
 
-    fn engage(&mut self, goal: &Se3, base_p_tip: &Vector3<f64>) {
+    fn engage(&mut self, goal: &Se3, base_p_tip: &Vector3<f64>, gripper_r_offset: Matrix3<f64>) {
+        self.alignment_started_at = None;
+        self.engaged_relative = rotation_angle(&Matrix3::identity(), &gripper_r_offset) > 1e-9;
         self.anchors = Some(Anchors {
             world_p_gripper0: goal.translation,
             base_p_tip0: *base_p_tip,
             world_r_gripper_locked: goal.rotation,
+            gripper_r_offset,
         });
         self.gripper_matched = false;
         self.counters.engagements += 1;
@@ -445,6 +558,12 @@ impl TeleopMapping {
             orientation_error_rad,
             workspace_clamped,
             gripper_matched: self.gripper_matched,
+            orientation_offset_rad: match (state, &self.anchors) {
+                (TeleopState::Following, Some(a)) if !self.config.rotation_locked => {
+                    rotation_angle(&Matrix3::identity(), &a.gripper_r_offset)
+                }
+                _ => 0.0,
+            },
             sample_age_secs: master.pose.and_then(|p| {
                 now.map(|n| n.saturating_duration_since(p.received_at).as_secs_f64())
             }),
