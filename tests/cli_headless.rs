@@ -115,18 +115,21 @@ fn bench_env_reports_rates_and_ratios() {
 fn bench_env_with_an_interpreter_that_has_no_robosuite_fails_clearly() {
     // python3 without robosuite: the peer script's ImportError is reported, nothing is printed
     // as a ratio
-    let (code, stdout, stderr) = ds4d(&[
-        "bench",
-        "env",
-        "--task",
-        "lift",
-        "--steps",
-        "5",
-        "--samples",
-        "1",
-        "--robosuite-python",
-        "/usr/bin/python3",
-    ]);
+    let bench_with = |python: &str| {
+        ds4d(&[
+            "bench",
+            "env",
+            "--task",
+            "lift",
+            "--steps",
+            "5",
+            "--samples",
+            "1",
+            "--robosuite-python",
+            python,
+        ])
+    };
+    let (code, stdout, stderr) = bench_with("/usr/bin/python3");
     assert_ne!(code, 0);
     assert!(stdout.is_empty(), "{stdout}");
     assert!(
@@ -134,18 +137,7 @@ fn bench_env_with_an_interpreter_that_has_no_robosuite_fails_clearly() {
             && stderr.contains("No module named"),
         "{stderr}"
     );
-    let (code, _, stderr) = ds4d(&[
-        "bench",
-        "env",
-        "--task",
-        "lift",
-        "--steps",
-        "5",
-        "--samples",
-        "1",
-        "--robosuite-python",
-        "/nonexistent/python",
-    ]);
+    let (code, _, stderr) = bench_with("/nonexistent/python");
     assert_ne!(code, 0);
     assert!(
         stderr.contains("could not start /nonexistent/python"),

@@ -42,6 +42,22 @@ fn position_m(t: f64) -> Vector3<f64> {
     )
 }
 
+/// A virtual-clock session of `env` driven by a scripted master with `config`, its input link,
+/// and the tip orientation (in the MTM base) that maps to the gripper's start orientation.
+fn scripted_master_session(
+    env: Env,
+    config: &TeleopConfig,
+) -> (Session, Arc<InputLink>, Matrix3<f64>) {
+    let link = InputLink::new(InputLimits::default());
+    let teleop =
+        Teleop::with_device(Box::new(ScriptedMaster { link: link.clone() }), config).unwrap();
+    let session = Session::new(env, OperatorInput::Master(teleop), &virtual_config()).unwrap();
+    let mapping = session.teleop().unwrap().mapping();
+    let world_r_operator = session.world_from_camera().rotation * mapping.operator_from_base();
+    let start = session.env().world_from_gripper().rotation;
+    (session, link, world_r_operator.transpose() * start)
+}
+
 fn virtual_config() -> OperateConfig {
     OperateConfig {
         pacing: Pacing::Virtual,
@@ -56,17 +72,12 @@ fn the_sim_follows_a_scripted_master_on_a_virtual_clock() {
     config.mapping.scale = 0.5;
     config.mapping.operator_presence = OperatorPresence::Always;
     config.mapping.alignment_rate_rad_per_s = 2.0;
-    let link = InputLink::new(InputLimits::default());
-    let teleop =
-        Teleop::with_device(Box::new(ScriptedMaster { link: link.clone() }), &config).unwrap();
-    let mut session = Session::new(env, OperatorInput::Master(teleop), &virtual_config()).unwrap();
+    let (mut session, link, base_r_tip_start) = scripted_master_session(env, &config);
     // the master holds its tip so that the mapped gripper points the way the robot's does, a
     // little turned (alignment has work to do)
     let mapping = session.teleop().unwrap().mapping();
     let world_r_operator = session.world_from_camera().rotation * mapping.operator_from_base();
-    let start = session.env().world_from_gripper().rotation;
-    let base_r_tip0: Matrix3<f64> =
-        world_r_operator.transpose() * start * rotation_about_axis(&Vector3::x(), 0.15);
+    let base_r_tip0: Matrix3<f64> = base_r_tip_start * rotation_about_axis(&Vector3::x(), 0.15);
     let t0 = Instant::now();
     let virtual_now = |t: f64| t0 + Duration::from_secs_f64(t);
     let wall = Instant::now();
@@ -251,18 +262,10 @@ fn secs_to_following_from(
     base_r_tip_from: impl Fn(Matrix3<f64>) -> Matrix3<f64>,
     limit_secs: f64,
 ) -> Option<(f64, f64)> {
-    let env = lift_env();
     let mut config = TeleopConfig::default();
     config.mapping.operator_presence = OperatorPresence::Always;
-    let link = InputLink::new(InputLimits::default());
-    let teleop =
-        Teleop::with_device(Box::new(ScriptedMaster { link: link.clone() }), &config).unwrap();
-    let mut session = Session::new(env, OperatorInput::Master(teleop), &virtual_config()).unwrap();
-    let mapping = session.teleop().unwrap().mapping();
-    // the tip orientation that maps to the gripper's start orientation (pointing down), turned
-    let world_r_operator = session.world_from_camera().rotation * mapping.operator_from_base();
-    let start = session.env().world_from_gripper().rotation;
-    let base_r_tip = base_r_tip_from(world_r_operator.transpose() * start);
+    let (mut session, link, base_r_tip_start) = scripted_master_session(lift_env(), &config);
+    let base_r_tip = base_r_tip_from(base_r_tip_start);
     let t0 = Instant::now();
     let position = Vector3::new(0.1, 0.0, 0.2);
     for k in 0..(limit_secs * 1000.0) as u64 {
