@@ -272,9 +272,11 @@ fn toward_downward(env: &Env, target_m: Vector3<f64>, yaw_rad: f64) -> [f64; 7] 
 fn at_the_edge_of_its_reach_the_arm_settles_where_robosuites_does_without_saturating() {
     // The can's target compartment at carry height with the gripper straight down is out of
     // the Panda's reach. robosuite 1.5.2 (OSC_POSE, uncouple_pos_ori), driven by this law for
-    // 300 steps from reset, seeds 0 and 1: it stops at (0.167, 0.381, 0.983), approach axis
-    // (0.073, 0.055, -0.996), every joint torque under 51 N m. ds4d's full 6x6 task inertia,
-    // asked the same, swung between the torque limits and flung a held can out of the bin.
+    // 300 steps from reset, seeds 0 and 1 (tests/peers/robosuite/reach_edge.py): it stops at
+    // (0.167, 0.381, 0.983), approach axis (0.073, 0.055, -0.996), inside its torque limits
+    // (joint 2, holding ~50 N m of gravity, peaks at 63-80 N m after step 150). ds4d's full 6x6
+    // task inertia, asked the same, swung between the torque limits and flung a held can out
+    // of the bin.
     let target = Vector3::new(0.1975, 0.4025, 1.02);
     for seed in [0, 1] {
         let mut env = Env::new(
@@ -392,7 +394,7 @@ fn door_angle_with_latch_held_at(latch_rad: f64) -> f64 {
 #[test]
 fn the_latch_frees_the_door_once_the_handle_turns_robosuites_1_23_rad() {
     // robosuite 1.5.2 (Door, use_latch), the same protocol in MuJoCo (qfrc_applied 2 N m on the
-    // hinge, the latch's qpos held): the door stays within 0.128 rad up to 1.22 rad of latch
+    // hinge, the latch's qpos held; tests/peers/robosuite/latch.py): the door stays within 0.128 rad up to 1.22 rad of latch
     // either way (0.032 at 1.0, the tip resting on the post) and swings to its 0.4 limit from
     // 1.24 on
     for sign in [1.0, -1.0] {
