@@ -2,7 +2,11 @@
 
 Run by ``ds4d bench env --robosuite-python PY`` with the interpreter that has robosuite
 (for example ``pip install robosuite==1.5.2 mujoco==3.3.0`` in a venv of its own). Arguments:
-the robosuite env name, control steps per sample, samples. Prints one JSON object.
+the robosuite env name and the control steps per sample. ds4d alternates its own samples with
+this script's, so both sides see the same machine load: the script prints one JSON line once
+the env is built (``ready``, versions), then answers each line read from stdin with one JSON
+line: ``sample`` times one sample of env steps, ``mujoco`` times 1000 bare ``mj_step`` calls.
+It exits at the end of its input.
 
 The workload is robosuite's default: Panda, OSC_POSE, 20 Hz control, no rendering, actions drawn
 uniformly from [-1, 1] with a fixed seed (the arm moves and makes contact); an episode that ends
@@ -10,7 +14,6 @@ is reset outside the timed region.
 """
 
 import json
-import statistics
 import sys
 import time
 
@@ -19,8 +22,13 @@ import numpy as np
 import robosuite
 
 
+def reply(obj: dict) -> None:
+    sys.stdout.write(json.dumps(obj) + "\n")
+    sys.stdout.flush()
+
+
 def main() -> None:
-    env_name, steps, samples = sys.argv[1], int(sys.argv[2]), int(sys.argv[3])
+    env_name, steps = sys.argv[1], max(int(sys.argv[2]), 1)
     env = robosuite.make(
         env_name,
         robots="Panda",
@@ -34,36 +42,38 @@ def main() -> None:
     rng = np.random.default_rng(0)
     env.reset()
     low, high = env.action_spec
-    rates, cpu_rates = [], []
-    for _ in range(max(samples, 1)):
-        actions = rng.uniform(low, high, size=(max(steps, 1), len(low)))
-        wall, cpu = time.perf_counter(), time.process_time()
-        for action in actions:
-            env.step(action)
-        rates.append(len(actions) / (time.perf_counter() - wall))
-        cpu_rates.append(len(actions) / (time.process_time() - cpu))
-        env.reset()
-    # MuJoCo's own step on this task's model, from the reset state
-    model, data = env.sim.model._model, env.sim.data._data
-    mj_us = []
-    for _ in range(max(samples, 1)):
-        start = time.perf_counter()
-        for _ in range(1000):
-            mujoco.mj_step(model, data)
-        mj_us.append((time.perf_counter() - start) * 1e3)
-    print(
-        json.dumps(
-            {
-                "env": env_name,
-                "robosuite_version": robosuite.__version__,
-                "mujoco_version": mujoco.__version__,
-                "env_steps_per_sec": statistics.median(rates),
-                "env_steps_per_sec_samples": rates,
-                "cpu_env_steps_per_sec": statistics.median(cpu_rates),
-                "mj_step_us": statistics.median(mj_us),
-            }
-        )
+    reply(
+        {
+            "ready": True,
+            "env": env_name,
+            "robosuite_version": robosuite.__version__,
+            "mujoco_version": mujoco.__version__,
+        }
     )
+    for line in sys.stdin:
+        command = line.strip()
+        if command == "sample":
+            actions = rng.uniform(low, high, size=(steps, len(low)))
+            wall, cpu = time.perf_counter(), time.process_time()
+            for action in actions:
+                env.step(action)
+            reply(
+                {
+                    "env_steps_per_sec": steps / (time.perf_counter() - wall),
+                    "cpu_env_steps_per_sec": steps / (time.process_time() - cpu),
+                }
+            )
+            env.reset()
+        elif command == "mujoco":
+            # MuJoCo's own step on this task's model, from the reset state
+            model, data = env.sim.model._model, env.sim.data._data
+            start = time.perf_counter()
+            for _ in range(1000):
+                mujoco.mj_step(model, data)
+            reply({"mj_step_us": (time.perf_counter() - start) * 1e3})
+            env.reset()
+        else:
+            reply({"error": f"unknown command {command!r}"})
 
 
 if __name__ == "__main__":
