@@ -184,6 +184,18 @@ pub fn pedals(session: &OperateSession) -> Option<PedalState> {
     })
 }
 
+/// Force feedback's bar (None unless a master with force feedback on drives).
+pub fn force_bar(session: &OperateSession) -> Option<crate::ui::ForceBar> {
+    let teleop = session.teleop()?;
+    let ff = teleop.force_feedback()?;
+    let status = teleop.haptic_status();
+    Some(crate::ui::ForceBar {
+        force_n: nalgebra::Vector3::from(status.last_sent_tip_n).norm(),
+        max_force_n: ff.config().max_force_n,
+        active: status.active,
+    })
+}
+
 /// The teleop state and the sentence behind it.
 pub fn teleop_state(session: &OperateSession) -> (TeleopState, String) {
     match session.input() {

@@ -748,6 +748,7 @@ impl Runner {
                 .map(|k| k.name().to_string())
                 .collect(),
             input: Some(health),
+            force_feedback: input::force_bar(session),
             operator: self.options.operator.clone(),
             scale: self.options.teleop.mapping.scale,
             episode_time_s: env.steps() as f64 / CONTROL_RATE_HZ,

@@ -140,6 +140,9 @@ pub fn monitor(
         }
         let out = teleop.update(now, &robot);
         robot = out.world_from_gripper_goal;
+        // no simulation here: force feedback renders zero while following (the wrench path
+        // to the master is exercised, nothing pushes)
+        teleop.feed_force(now, &Vector3::zeros());
         if now >= next_print {
             next_print += Duration::from_millis(500);
             let status = teleop.status(now);
@@ -153,6 +156,7 @@ pub fn monitor(
                     "gripper_width_m": out.gripper_width_m,
                     "status": status,
                     "mapping": out.mapping,
+                    "force_feedback": teleop.force_feedback_enabled().then(|| teleop.haptic_status()),
                 });
                 println!("{line}");
             } else {
@@ -160,7 +164,7 @@ pub fn monitor(
                 println!(
                     "{:7.2}s {} | {} | {:.0} Hz, age {}, latency {} | goal ({:+.3}, {:+.3}, {:+.3}) m, \
                      width {:.3} m | accepted {}, rejected {} (malformed {}, non-finite {}, \
-                     not orthonormal {}, invalid {}, jump {}), lost {} | {}",
+                     not orthonormal {}, invalid {}, jump {}), lost {} | {}{}",
                     now.duration_since(start).as_secs_f64(),
                     if status.connected {
                         "connected"
@@ -188,6 +192,12 @@ pub fn monitor(
                     c.rejected_jump,
                     c.lost_in_queue,
                     status.detail,
+                    force_feedback_text(
+                        teleop
+                            .force_feedback_enabled()
+                            .then(|| teleop.haptic_status())
+                            .as_ref()
+                    ),
                 );
             }
         }
@@ -363,7 +373,7 @@ pub fn headless(
                 .map_or_else(|| "-".to_string(), |o| o.reason());
             println!(
                 "{:5.1}s | {} | {:.0} Hz | latency newest p99 {:.2} ms | received {}, applied {}, \
-                 rejected {}, lost {} | tracking median {} | {}",
+                 rejected {}, lost {} | tracking median {} | {}{}",
                 started.elapsed().as_secs_f64(),
                 state,
                 s.link.as_ref().map_or(0.0, |l| l.message_rate_hz),
@@ -378,6 +388,7 @@ pub fn headless(
                     format!("{:.1} mm", s.tracking.position_error_m.median * 1e3)
                 },
                 report.realtime.describe(),
+                force_feedback_text(s.force_feedback.as_ref()),
             );
         }
         false
@@ -395,6 +406,14 @@ pub fn headless(
         duration_secs
     );
     println!("  message rate      {:.1} Hz", s.message_rate_hz);
+    if let Some(ff) = &s.force_feedback {
+        println!(
+            "  force feedback    {} wrenches sent ({} failed), last {:.2} N at the tip",
+            ff.sent,
+            ff.send_failures,
+            nalgebra::Vector3::from(ff.last_sent_tip_n).norm()
+        );
+    }
     println!(
         "  latency           receive -> applying substep: newest sample median {:.3} ms, p99 {:.3} ms, max {:.3} ms; \
          oldest new sample median {:.3} ms, p99 {:.3} ms ({} substeps with a new sample)",
@@ -445,4 +464,20 @@ pub fn headless(
     );
     println!("  state             {}", s.reason);
     Ok(ExitCode::SUCCESS)
+}
+
+/// " | force <N> N at the master" while force feedback is on (empty when it is off).
+fn force_feedback_text(status: Option<&crate::teleop::HapticStatus>) -> String {
+    status.map_or_else(String::new, |ff| {
+        let force = nalgebra::Vector3::from(ff.last_sent_tip_n);
+        format!(
+            " | force feedback {:.2} N at the master ({})",
+            force.norm(),
+            if ff.active {
+                "rendering"
+            } else {
+                "zero: not following"
+            }
+        )
+    })
 }

@@ -313,6 +313,50 @@ impl Env {
         Ok(self.osc.ee_pose(self.world.robot_q())?)
     }
 
+    /// The force the simulation put on the robot's hand and fingers in the last physics step
+    /// (world frame, N), for force feedback: the normal contact forces from everything but a
+    /// grasped object, plus the weight of each grasped free object (held between both fingers;
+    /// the squeeze itself cancels between them). A door handle in the grasp is a contact like
+    /// any other. Friction on the hand is not included (Rapier reports contact impulses along
+    /// the normal only).
+    pub fn gripper_feedback_force_world(&self) -> nalgebra::Vector3<f64> {
+        const HAND_BODY: usize = 7;
+        let fingers = [LEFT_FINGER_BODY, RIGHT_FINGER_BODY];
+        let touched_by = |finger: usize| {
+            self.world
+                .touching(SimBody::Robot(finger))
+                .unwrap_or_default()
+        };
+        let (left, right) = (touched_by(fingers[0]), touched_by(fingers[1]));
+        let grasped: Vec<crate::sim::ObjectHandle> = left
+            .iter()
+            .filter(|b| right.contains(b))
+            .filter_map(|b| match b {
+                SimBody::Object(h) if self.world.object_is_free(*h).unwrap_or(false) => Some(*h),
+                _ => None,
+            })
+            .collect();
+        let mut total = nalgebra::Vector3::zeros();
+        for body in [HAND_BODY, fingers[0], fingers[1]] {
+            for (by, force) in self
+                .world
+                .contact_forces_on(SimBody::Robot(body))
+                .unwrap_or_default()
+            {
+                match by {
+                    SimBody::Robot(_) => {}
+                    SimBody::Object(h) if grasped.contains(&h) => {}
+                    SimBody::Object(_) => total += force,
+                }
+            }
+        }
+        let gravity = self.config.sim.gravity_world_mps2;
+        for h in grasped {
+            total += gravity * self.world.object_mass_kg(h).unwrap_or(0.0);
+        }
+        total
+    }
+
     /// The last action as an absolute pose: goal position (3), goal axis-angle (3), gripper.
     pub fn last_action_abs(&self) -> [f64; 7] {
         self.last_action_abs

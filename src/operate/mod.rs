@@ -316,6 +316,8 @@ pub struct SessionSummary {
     pub state: Option<TeleopState>,
     pub reason: String,
     pub link: Option<LinkStatus>,
+    /// What force feedback last sent (None when it is off).
+    pub force_feedback: Option<crate::teleop::HapticStatus>,
 }
 
 struct StepStart {
@@ -684,6 +686,11 @@ impl Session {
         }
         let ran = self.env.physics_substep();
         self.substeps_total += 1;
+        if let OperatorInput::Master(teleop) = &mut self.input
+            && teleop.force_feedback_enabled()
+        {
+            teleop.feed_force(due, &self.env.gripper_feedback_force_world());
+        }
         if !ran || self.env.substeps_in_control_step() >= SUBSTEPS_PER_CONTROL_STEP {
             return self.end_step(due).map(Some);
         }
@@ -838,6 +845,10 @@ impl Session {
             state,
             reason: self.last_teleop.map_or(String::new(), |o| o.reason()),
             link,
+            force_feedback: match &self.input {
+                OperatorInput::Master(t) if t.force_feedback_enabled() => Some(t.haptic_status()),
+                _ => None,
+            },
         }
     }
 }

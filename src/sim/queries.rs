@@ -129,6 +129,40 @@ impl World {
         Ok(impulse / dt)
     }
 
+    /// Every body that pushed on `on` during the last step, with its normal contact force on
+    /// `on` (world frame, N), one entry per body, in the order the pairs were found.
+    pub fn contact_forces_on(&self, on: BodyId) -> Result<Vec<(BodyId, Vector3<f64>)>, SimError> {
+        let dt = self.config.timestep_secs;
+        let tag = on.tag();
+        let mut out: Vec<(BodyId, Vector3<f64>)> = Vec::new();
+        for &collider in self.colliders_of(on)? {
+            for pair in self.physics.narrow_phase.contact_pairs_with(collider) {
+                let on_is_first = pair.collider1 == collider;
+                let other = if on_is_first {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let Some(other_tag) = self.physics.colliders.get(other).map(|c| c.user_data) else {
+                    continue;
+                };
+                let Some(id) = BodyId::from_tag(other_tag).filter(|_| other_tag != tag) else {
+                    continue;
+                };
+                let on_second = vector_from_rapier(pair.total_impulse());
+                let force = if on_is_first { -on_second } else { on_second } / dt;
+                if force == Vector3::zeros() {
+                    continue;
+                }
+                match out.iter_mut().find(|(b, _)| *b == id) {
+                    Some((_, sum)) => *sum += force,
+                    None => out.push((id, force)),
+                }
+            }
+        }
+        Ok(out)
+    }
+
     /// First hit of the ray from `origin_world` along `direction_world` (any length) within
     /// `max_distance_m`; the robot's own shapes are skipped unless `include_robot`.
     pub fn cast_ray(

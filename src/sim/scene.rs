@@ -342,6 +342,23 @@ impl World {
             .unwrap_or(0.0))
     }
 
+    /// Whether an object moves freely (a dynamic body, not a link of an articulated object):
+    /// held in a grasp, its weight is the grasp's load.
+    pub fn object_is_free(&self, handle: ObjectHandle) -> Result<bool, SimError> {
+        let object = self.object(handle)?;
+        let dynamic = self
+            .physics
+            .bodies
+            .get(object.body)
+            .is_some_and(|rb| rb.is_dynamic());
+        Ok(dynamic
+            && self
+                .physics
+                .multibody_joints
+                .rigid_body_link(object.body)
+                .is_none())
+    }
+
     /// Teleports a dynamic object and sets its velocity (of the frame origin, world frame).
     pub fn set_object_state(
         &mut self,

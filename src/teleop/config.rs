@@ -16,6 +16,7 @@ pub struct TeleopConfig {
     pub mapping: MappingConfig,
     pub limits: InputLimits,
     pub backend: BackendConfig,
+    pub force_feedback: ForceFeedbackConfig,
 }
 
 /// Errors reading or checking a configuration.
@@ -261,6 +262,54 @@ impl MappingConfig {
         }
         if !(self.gripper_match_tolerance_m.is_finite() && self.gripper_match_tolerance_m >= 0.0) {
             return bad("mapping.gripper_match_tolerance_m must be >= 0");
+        }
+        Ok(())
+    }
+}
+
+/// Force feedback: the simulated gripper's contact force, felt at the master's tip. Off unless
+/// `force_feedback.enabled = true` (`--set force_feedback.enabled=true`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ForceFeedbackConfig {
+    pub enabled: bool,
+    /// Master force per unit of simulated force (the motion scale's counterpart).
+    pub scale: f64,
+    /// First-order low-pass on the scaled force, Hz (contact forces at 500 Hz are spiky).
+    pub cutoff_hz: f64,
+    /// The force sent never exceeds this norm, N (an MTM renders up to ~5 N comfortably).
+    pub max_force_n: f64,
+    /// The force sent changes by at most this much per second, N/s: engaging ramps up, a sudden
+    /// contact arrives within a few milliseconds but never as a step.
+    pub max_rate_n_per_s: f64,
+}
+
+impl Default for ForceFeedbackConfig {
+    fn default() -> Self {
+        Self {
+            enabled: false,
+            scale: 0.2,
+            cutoff_hz: 15.0,
+            max_force_n: 3.0,
+            max_rate_n_per_s: 100.0,
+        }
+    }
+}
+
+impl ForceFeedbackConfig {
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |what: &str| Err(ConfigError::Invalid(what.to_string()));
+        if !(self.scale.is_finite() && self.scale >= 0.0) {
+            return bad("force_feedback.scale must be finite and >= 0");
+        }
+        if !(self.cutoff_hz.is_finite() && self.cutoff_hz > 0.0) {
+            return bad("force_feedback.cutoff_hz must be > 0");
+        }
+        if !(self.max_force_n.is_finite() && self.max_force_n >= 0.0) {
+            return bad("force_feedback.max_force_n must be finite and >= 0");
+        }
+        if !(self.max_rate_n_per_s.is_finite() && self.max_rate_n_per_s > 0.0) {
+            return bad("force_feedback.max_rate_n_per_s must be > 0");
         }
         Ok(())
     }
@@ -544,6 +593,7 @@ impl TeleopConfig {
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.mapping.validate()?;
         self.limits.validate()?;
+        self.force_feedback.validate()?;
         if self.backend.ros.queue_depth == 0 {
             return Err(ConfigError::Invalid(
                 "backend.ros.queue_depth must be >= 1".into(),

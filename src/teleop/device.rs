@@ -6,6 +6,7 @@ use std::time::Instant;
 
 use nalgebra::Vector3;
 
+use super::haptics::WrenchSink;
 use super::input::{InputLink, LinkStatus};
 
 /// Errors opening or talking to a device.
@@ -51,14 +52,23 @@ pub trait MasterDevice: Send {
     fn status(&self, now: Instant) -> LinkStatus {
         self.link().status(now)
     }
+    /// Where wrenches go, shareable with the device thread (force feedback at the master's
+    /// rate). None: no haptics (a replayed stream).
+    fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
+        None
+    }
     /// Force feedback: a wrench on the master's tip in its body frame (N, N m), sent as
     /// `body/servo_cf`. Devices without haptics return `NoForceFeedback`.
     fn send_body_wrench(
         &self,
-        _force_n: Vector3<f64>,
-        _torque_nm: Vector3<f64>,
+        force_n: Vector3<f64>,
+        torque_nm: Vector3<f64>,
     ) -> Result<(), DeviceError> {
-        Err(DeviceError::NoForceFeedback)
+        check_wrench_finite(&force_n, &torque_nm)?;
+        self.wrench_sink()
+            .ok_or(DeviceError::NoForceFeedback)?
+            .send(force_n, torque_nm)
+            .map_err(DeviceError::Backend)
     }
 }
 

@@ -12,6 +12,7 @@ use nalgebra::{Matrix3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use super::config::InputLimits;
+use super::haptics::{HapticOutlet, HapticStatus, WrenchSink};
 use crate::spatial::{Se3, matrix_to_quaternion_wxyz, quaternion_wxyz_to_matrix};
 
 /// Foot pedals (and the head sensor) the mapping listens to.
@@ -371,6 +372,9 @@ pub struct InputLink {
     lost_in_queue: AtomicU64,
     /// The mapping has read the link (`take_for_step`) at least once.
     consumer_started: AtomicBool,
+    /// Force feedback: held while a wrench is sent, so a zero from the sim thread and a force
+    /// from the device thread can never cross.
+    haptics: Mutex<HapticOutlet>,
 }
 
 impl std::fmt::Debug for InputLink {
@@ -412,6 +416,7 @@ impl InputLink {
             connected: AtomicBool::new(false),
             lost_in_queue: AtomicU64::new(0),
             consumer_started: AtomicBool::new(false),
+            haptics: Mutex::new(HapticOutlet::default()),
         })
     }
 
@@ -463,6 +468,50 @@ impl InputLink {
     /// Validates one raw input and, if good, makes it the newest state. `received_at` is when
     /// the device thread got it.
     pub fn push(&self, input: RawInput, received_at: Instant) -> Result<(), Rejection> {
+        let is_pose = matches!(input, RawInput::Pose { .. });
+        let clutch_press = matches!(
+            input,
+            RawInput::Pedal {
+                pedal: Pedal::Clutch,
+                pressed: true
+            }
+        );
+        let result = self.push_locked(input, received_at);
+        if result.is_ok() && (is_pose || clutch_press) {
+            let (pose, clutch_pressed) = {
+                let state = self.lock();
+                (state.snapshot.pose, state.snapshot.clutch_pressed)
+            };
+            let mut haptics = self.lock_haptics();
+            if clutch_press {
+                haptics.on_clutch_pressed();
+            } else if let Some(pose) = pose {
+                haptics.on_pose(&pose.base_from_tip.rotation, clutch_pressed);
+            }
+        }
+        result
+    }
+
+    fn lock_haptics(&self) -> MutexGuard<'_, HapticOutlet> {
+        self.haptics.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Where force feedback goes (a backend's `body/servo_cf`); None detaches it.
+    pub fn set_wrench_sink(&self, sink: Option<Arc<dyn WrenchSink>>) {
+        self.lock_haptics().set_sink(sink);
+    }
+
+    /// The force to render, in the master's base frame (N), sent in the tip frame with every
+    /// accepted pose from now on; None renders zero (and sends it now if a force was applied).
+    pub fn set_haptic_target(&self, target_base_n: Option<Vector3<f64>>) {
+        self.lock_haptics().set_target(target_base_n);
+    }
+
+    pub fn haptic_status(&self) -> HapticStatus {
+        self.lock_haptics().status()
+    }
+
+    fn push_locked(&self, input: RawInput, received_at: Instant) -> Result<(), Rejection> {
         let mut state = self.lock();
         if let Some(recorder) = state.recorder.as_mut() {
             recorder.write(&input, received_at);

@@ -298,6 +298,12 @@ impl TeleopMapping {
         self.world_from_camera.transform_point(&camera_p_gripper)
     }
 
+    /// `B_R_W`: world vectors (a force on the gripper) in the master's base frame,
+    /// `(W_R_C R_R_B)^T`.
+    pub fn base_from_world_rotation(&self) -> Matrix3<f64> {
+        (self.world_from_camera.rotation * self.operator_from_base).transpose()
+    }
+
     /// Force feedback: a force on the robot gripper in the world frame (N) as the force on the
     /// master tip in its own (body) frame, `F_M = (W_R_C R_R_B B_R_M)^T F_W`, times `scale`.
     pub fn tip_force_from_world_force(

@@ -3,6 +3,8 @@
 //!
 //! - `input`: raw input events, validation, and the one-sample link a device thread writes to.
 //! - `mapping`: the pure master -> gripper mapping (`TeleopMapping::step`).
+//! - `haptics`: force feedback, the sim's contact force shaped for the master and sent with
+//!   every master pose.
 //! - `session`: `Teleop`, a device plus the mapping, with the call the sim loop makes every
 //!   physics step: `Teleop::update(now, &robot_world_from_gripper) -> TeleopOutput`.
 //! - backends for the MTM: `udp` (sawSocketStreamer), `ros1` (TCPROS), `ros2` (DDS), `replay`.
@@ -12,6 +14,7 @@
 pub mod config;
 pub mod delta;
 pub mod device;
+pub mod haptics;
 pub mod input;
 pub mod mapping;
 pub mod replay;
@@ -23,10 +26,11 @@ pub mod session;
 pub mod udp;
 
 pub use config::{
-    BackendKind, ConfigError, InputLimits, MappingConfig, OperatorFramePreset, OperatorPresence,
-    RosTopics, TeleopConfig, TopicPreset,
+    BackendKind, ConfigError, ForceFeedbackConfig, InputLimits, MappingConfig, OperatorFramePreset,
+    OperatorPresence, RosTopics, TeleopConfig, TopicPreset,
 };
 pub use device::{DeviceError, MasterDevice};
+pub use haptics::{ForceFeedback, HapticStatus, WrenchSink};
 pub use input::{
     InputCounters, InputLink, LinkStatus, MasterSnapshot, Pedal, RawInput, RecordLine, Recorder,
     Rejection, TracedInput,

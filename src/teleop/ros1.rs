@@ -12,6 +12,7 @@ use tokio::sync::{mpsc, watch};
 
 use super::config::{RosConfig, RosTopics};
 use super::device::{DeviceError, MasterDevice};
+use super::haptics::WrenchSink;
 use super::input::{InputLink, Pedal, RawInput, gripper_from_joint_state, pedal_from_joy_buttons};
 
 /// ROS 1 message types (std_msgs, geometry_msgs, sensor_msgs subsets), generated from msg/ros1.
@@ -88,7 +89,7 @@ type WrenchCommand = (Vector3<f64>, Vector3<f64>);
 pub struct Ros1Master {
     link: Arc<InputLink>,
     stop: watch::Sender<bool>,
-    wrench: mpsc::Sender<WrenchCommand>,
+    wrench: Arc<Ros1WrenchSink>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -105,7 +106,8 @@ impl Ros1Master {
             .enable_all()
             .build()?;
         let (stop, stop_rx) = watch::channel(false);
-        let (wrench, wrench_rx) = mpsc::channel(8);
+        // room for ~64 ms of 1 kHz feedback: a full queue drops a wrench and counts it
+        let (wrench, wrench_rx) = mpsc::channel(64);
         let thread = std::thread::Builder::new()
             .name("teleop-ros1".into())
             .spawn({
@@ -115,7 +117,7 @@ impl Ros1Master {
         Ok(Self {
             link,
             stop,
-            wrench,
+            wrench: Arc::new(Ros1WrenchSink(wrench)),
             thread: Some(thread),
         })
     }
@@ -130,15 +132,20 @@ impl MasterDevice for Ros1Master {
         &self.link
     }
 
-    fn send_body_wrench(
-        &self,
-        force_n: Vector3<f64>,
-        torque_nm: Vector3<f64>,
-    ) -> Result<(), DeviceError> {
-        super::device::check_wrench_finite(&force_n, &torque_nm)?;
-        self.wrench
+    fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
+        Some(self.wrench.clone())
+    }
+}
+
+/// Hands wrenches to the connection task, which publishes them on `body/servo_cf`.
+struct Ros1WrenchSink(mpsc::Sender<WrenchCommand>);
+
+impl WrenchSink for Ros1WrenchSink {
+    fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
+        super::device::check_wrench_finite(&force_n, &torque_nm).map_err(|e| e.to_string())?;
+        self.0
             .try_send((force_n, torque_nm))
-            .map_err(|e| DeviceError::Backend(format!("wrench not sent: {e}")))
+            .map_err(|e| format!("wrench not sent: {e}"))
     }
 }
 

@@ -15,6 +15,7 @@ use std::time::{Duration, Instant};
 
 use super::config::RosConfig;
 use super::device::{DeviceError, MasterDevice};
+use super::haptics::WrenchSink;
 use super::input::{InputLink, Pedal, RawInput, gripper_from_joint_state, pedal_from_joy_buttons};
 use nalgebra::Vector3;
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
@@ -155,7 +156,7 @@ fn topic_name(topic: &str) -> Result<Name, DeviceError> {
 pub struct Ros2Master {
     link: Arc<InputLink>,
     stop: Arc<AtomicBool>,
-    wrench: Mutex<Publisher<msgs::WrenchStamped>>,
+    wrench: Arc<Ros2WrenchSink>,
     _gravity: Option<Publisher<msgs::Bool>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -289,7 +290,7 @@ impl Ros2Master {
         Ok(Self {
             link,
             stop,
-            wrench: Mutex::new(wrench),
+            wrench: Arc::new(Ros2WrenchSink(Mutex::new(wrench))),
             _gravity: gravity,
             thread: Some(thread),
         })
@@ -425,12 +426,17 @@ impl MasterDevice for Ros2Master {
         &self.link
     }
 
-    fn send_body_wrench(
-        &self,
-        force_n: Vector3<f64>,
-        torque_nm: Vector3<f64>,
-    ) -> Result<(), DeviceError> {
-        super::device::check_wrench_finite(&force_n, &torque_nm)?;
+    fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
+        Some(self.wrench.clone())
+    }
+}
+
+/// `body/servo_cf` as a `geometry_msgs/WrenchStamped`.
+struct Ros2WrenchSink(Mutex<Publisher<msgs::WrenchStamped>>);
+
+impl WrenchSink for Ros2WrenchSink {
+    fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
+        super::device::check_wrench_finite(&force_n, &torque_nm).map_err(|e| e.to_string())?;
         let v = |v: Vector3<f64>| msgs::Point {
             x: v.x,
             y: v.y,
@@ -447,10 +453,12 @@ impl MasterDevice for Ros2Master {
             },
         };
         let publisher = self
-            .wrench
+            .0
             .lock()
-            .map_err(|_| DeviceError::Backend("wrench publisher poisoned".into()))?;
-        publisher.publish(message).map_err(create_error)
+            .map_err(|_| "wrench publisher poisoned".to_string())?;
+        publisher
+            .publish(message)
+            .map_err(|e| create_error(e).to_string())
     }
 }
 

@@ -6,6 +6,7 @@ use nalgebra::Vector3;
 
 use super::config::{BackendKind, TeleopConfig};
 use super::device::{DeviceError, MasterDevice};
+use super::haptics::{ForceFeedback, HapticStatus};
 use super::input::{InputLink, LinkStatus};
 use super::mapping::{TeleopMapping, TeleopOutput};
 use crate::spatial::Se3;
@@ -30,6 +31,8 @@ use crate::spatial::Se3;
 pub struct Teleop {
     device: Box<dyn MasterDevice>,
     mapping: TeleopMapping,
+    /// Some when `force_feedback.enabled` and the device can send wrenches.
+    force_feedback: Option<ForceFeedback>,
 }
 
 impl Teleop {
@@ -45,7 +48,46 @@ impl Teleop {
         config: &TeleopConfig,
     ) -> Result<Self, DeviceError> {
         let mapping = TeleopMapping::new(config.mapping.clone(), &config.limits)?;
-        Ok(Self { device, mapping })
+        let force_feedback = if config.force_feedback.enabled {
+            let sink = device.wrench_sink().ok_or(DeviceError::NoForceFeedback)?;
+            device.link().set_wrench_sink(Some(sink));
+            Some(ForceFeedback::new(config.force_feedback.clone()))
+        } else {
+            None
+        };
+        Ok(Self {
+            device,
+            mapping,
+            force_feedback,
+        })
+    }
+
+    /// Whether simulated forces are sent to the master (`force_feedback.enabled`).
+    pub fn force_feedback_enabled(&self) -> bool {
+        self.force_feedback.is_some()
+    }
+
+    /// Force feedback, once per physics step after the physics: `world_force_n` is the force
+    /// the simulation put on the robot's gripper (contacts, a grasped object's load). Shaped by
+    /// [`ForceFeedback`] and rendered only while following; the device thread sends it in the
+    /// tip frame with each master pose. Does nothing unless force feedback is enabled.
+    pub fn feed_force(&mut self, now: Instant, world_force_n: &Vector3<f64>) {
+        let following = self.mapping.state() == super::mapping::TeleopState::Following;
+        let base_from_world = self.mapping.base_from_world_rotation();
+        if let Some(ff) = self.force_feedback.as_mut() {
+            let target = ff.step(now, &base_from_world, world_force_n, following);
+            self.device.link().set_haptic_target(target);
+        }
+    }
+
+    /// What the master was last sent (all zeros and `outlet: false` without force feedback).
+    pub fn haptic_status(&self) -> HapticStatus {
+        self.device.link().haptic_status()
+    }
+
+    /// The shaping state (None without force feedback): clamped, NaN inputs seen.
+    pub fn force_feedback(&self) -> Option<&ForceFeedback> {
+        self.force_feedback.as_ref()
     }
 
     /// One physics step: reads the newest master state (no waiting) and maps it, given the
@@ -100,6 +142,16 @@ impl Teleop {
         torque_nm: Vector3<f64>,
     ) -> Result<(), DeviceError> {
         self.device.send_body_wrench(force_n, torque_nm)
+    }
+}
+
+impl Drop for Teleop {
+    /// The master is never left pushing: a force still applied is zeroed.
+    fn drop(&mut self) {
+        if self.force_feedback.is_some() {
+            self.device.link().set_haptic_target(None);
+            self.device.link().set_wrench_sink(None);
+        }
     }
 }
 

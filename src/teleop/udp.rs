@@ -12,6 +12,7 @@ use serde_json::Value;
 
 use super::config::UdpConfig;
 use super::device::{DeviceError, MasterDevice};
+use super::haptics::WrenchSink;
 use super::input::{InputLink, Pedal, RawInput};
 
 /// What one datagram says, before validation.
@@ -132,9 +133,8 @@ fn parse(bytes: &[u8], config: &UdpConfig) -> Option<Datagram> {
 /// A sawSocketStreamer receiver.
 pub struct UdpMaster {
     link: Arc<InputLink>,
-    socket: UdpSocket,
+    sink: Arc<UdpWrenchSink>,
     local_addr: SocketAddr,
-    peer: Arc<Mutex<Option<SocketAddr>>>,
     stop: Arc<AtomicBool>,
     thread: Option<JoinHandle<()>>,
 }
@@ -169,9 +169,8 @@ impl UdpMaster {
             })?;
         Ok(Self {
             link,
-            socket,
+            sink: Arc::new(UdpWrenchSink { socket, peer }),
             local_addr,
-            peer,
             stop,
             thread: Some(thread),
         })
@@ -241,20 +240,27 @@ impl MasterDevice for UdpMaster {
         &self.link
     }
 
-    /// Sends `{"body/servo_cf": {"Force": [fx, fy, fz, tx, ty, tz]}}` to the streamer (the last
-    /// sender), which calls the arm's `body/servo_cf` command.
-    fn send_body_wrench(
-        &self,
-        force_n: Vector3<f64>,
-        torque_nm: Vector3<f64>,
-    ) -> Result<(), DeviceError> {
+    fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
+        Some(self.sink.clone())
+    }
+}
+
+/// Sends `{"body/servo_cf": {"Force": [fx, fy, fz, tx, ty, tz]}}` to the streamer (the last
+/// sender), which calls the arm's `body/servo_cf` command.
+struct UdpWrenchSink {
+    socket: UdpSocket,
+    peer: Arc<Mutex<Option<SocketAddr>>>,
+}
+
+impl WrenchSink for UdpWrenchSink {
+    fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
         let peer = self
             .peer
             .lock()
             .ok()
             .and_then(|p| *p)
-            .ok_or_else(|| DeviceError::Backend("no streamer has sent to us yet".into()))?;
-        super::device::check_wrench_finite(&force_n, &torque_nm)?;
+            .ok_or_else(|| "no streamer has sent to us yet".to_string())?;
+        super::device::check_wrench_finite(&force_n, &torque_nm).map_err(|e| e.to_string())?;
         let values = [
             force_n.x,
             force_n.y,
@@ -264,7 +270,9 @@ impl MasterDevice for UdpMaster {
             torque_nm.z,
         ];
         let message = serde_json::json!({ "body/servo_cf": { "Force": values } });
-        self.socket.send_to(message.to_string().as_bytes(), peer)?;
+        self.socket
+            .send_to(message.to_string().as_bytes(), peer)
+            .map_err(|e| e.to_string())?;
         Ok(())
     }
 }

@@ -62,6 +62,17 @@ pub struct InputHealth {
     pub detail: String,
 }
 
+/// Force feedback's bar: the force last sent to the master.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ForceBar {
+    /// Norm of the force at the master's tip, N.
+    pub force_n: f64,
+    /// The clamp (the bar's full length), N.
+    pub max_force_n: f64,
+    /// Rendering (following); false: held at zero.
+    pub active: bool,
+}
+
 /// What the recorder is doing.
 #[derive(Clone, Debug, PartialEq)]
 pub enum RecordingState {
@@ -115,6 +126,8 @@ pub struct OperatorView {
     pub input_kind: String,
     pub inputs: Vec<String>,
     pub input: Option<InputHealth>,
+    /// Force feedback (None when it is off).
+    pub force_feedback: Option<ForceBar>,
     pub operator: String,
     /// lambda: gripper displacement per master displacement.
     pub scale: f64,
@@ -168,6 +181,7 @@ impl OperatorView {
             input_kind: String::new(),
             inputs: Vec::new(),
             input: None,
+            force_feedback: None,
             operator: String::new(),
             scale: 1.0,
             episode_time_s: 0.0,

@@ -107,6 +107,17 @@ fn input_line(view: &OperatorView) -> (Color32, String) {
 }
 
 /// Draws the overlay for one frame and appends what the operator asked for to `commands`.
+fn force_bar_text(bar: &super::ForceBar) -> String {
+    if bar.active {
+        format!(
+            "force feedback {:.2} N (max {:.1})",
+            bar.force_n, bar.max_force_n
+        )
+    } else {
+        "force feedback: zero (not following)".to_string()
+    }
+}
+
 pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec<UiCommand>) {
     // keyboard shortcuts, unless a text field is being typed into
     if !ctx.egui_wants_keyboard_input() {
@@ -136,6 +147,13 @@ pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec
                 && !input.detail.is_empty()
             {
                 ui.small(&input.detail);
+            }
+            if let Some(bar) = &view.force_feedback {
+                ui.add(
+                    egui::ProgressBar::new((bar.force_n / bar.max_force_n.max(1e-9)) as f32)
+                        .desired_width(200.0)
+                        .text(force_bar_text(bar)),
+                );
             }
             ui.label(format!(
                 "operator: {}   scale: {:.2}",
@@ -457,6 +475,11 @@ mod tests {
                 ok: true,
                 detail: String::new(),
             }),
+            force_feedback: Some(crate::ui::ForceBar {
+                force_n: 1.25,
+                max_force_n: 3.0,
+                active: true,
+            }),
             operator: "ana".into(),
             scale: 0.5,
             episode_time_s: 83.3,
@@ -530,6 +553,7 @@ mod tests {
             "goal: lift the cube",
             "teleop: following",
             "input: udp 998 Hz, last 2 ms ago, latency 0.4 ms",
+            "force feedback 1.25 N (max 3.0)",
             "operator: ana   scale: 0.50",
             "time: 01:23.3",
             "success: not yet (3/10)",
