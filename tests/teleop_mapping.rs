@@ -8,7 +8,7 @@ use ds4d::spatial::{Matrix3, Se3, Vector3, rotation_about_axis};
 use ds4d::teleop::config::PoseConfig;
 use ds4d::teleop::input::{GripperSample, PoseSample};
 use ds4d::teleop::{
-    InputLimits, MappingConfig, MasterSnapshot, OperatorFramePreset, OperatorPresence,
+    AlignMode, InputLimits, MappingConfig, MasterSnapshot, OperatorFramePreset, OperatorPresence,
     TeleopMapping, TeleopState,
 };
 
@@ -535,4 +535,60 @@ fn each_engagement_takes_the_half_turn_about_the_approach_axis_nearer_the_robot(
     assert_eq!(out.state, TeleopState::Following);
     assert!(out.orientation_offset_rad < 1e-9);
     assert_eq!(out.reason(), "following");
+}
+
+#[test]
+fn align_master_holds_the_robot_asks_the_master_to_turn_and_falls_back_to_relative_in_time() {
+    // mapping.align = "master": the robot holds, the output names the master pose whose mapped
+    // orientation is the gripper's (position: the master's where the alignment began)
+    let mut rig = Rig::new(MappingConfig {
+        align: AlignMode::Master,
+        ..identity_config(1.0)
+    });
+    let robot = Se3::new(
+        rotation_about_axis(&Vector3::y(), 0.7),
+        Vector3::new(0.3, -0.1, 1.1),
+    );
+    let master_r = rotation_about_axis(&Vector3::x(), 1.0);
+    rig.master_at(master_r, [0.02, 0.0, 0.0]);
+    let out = rig.step(&robot);
+    assert_eq!(out.state, TeleopState::Aligning);
+    assert!(out.reason().starts_with("aligning the master's wrist"));
+    let goal = out.master_goal.expect("a master goal while aligning");
+    let mapped = rig.mapping.desired_world_r_gripper(&goal.rotation);
+    assert!((mapped - robot.rotation).norm() < 1e-12, "{mapped}");
+    assert_vec(&goal.translation, [0.02, 0.0, 0.0], 1e-12);
+    assert!((out.world_from_gripper_goal.rotation - robot.rotation).norm() < 1e-12);
+    // the operator holds the wrist where it is: after the 1.2 s timeout following begins with
+    // the offset kept (the robot never turned), and the goal is no longer sent
+    let mut steps = 1;
+    let mut out = out;
+    while out.state != TeleopState::Following {
+        rig.advance();
+        rig.master_at(master_r, [0.02, 0.0, 0.0]);
+        out = rig.step(&robot);
+        assert!((out.world_from_gripper_goal.rotation - robot.rotation).norm() < 1e-12);
+        steps += 1;
+        assert!(steps < 1000, "never followed: {:?}", out.state);
+    }
+    let secs = (steps - 1) as f64 * STEP.as_secs_f64();
+    assert!((secs - 1.2).abs() < 0.003, "followed after {secs} s");
+    assert!(out.master_goal.is_none());
+    assert!(
+        out.orientation_offset_rad > 0.5,
+        "{}",
+        out.orientation_offset_rad
+    );
+    // a second engagement where the master meets the goal: following at once, no offset
+    let mut rig = Rig::new(MappingConfig {
+        align: AlignMode::Master,
+        ..identity_config(1.0)
+    });
+    rig.master_at(master_r, [0.0, 0.0, 0.0]);
+    let goal = rig.step(&robot).master_goal.unwrap();
+    rig.advance();
+    rig.master_at(goal.rotation, [0.0, 0.0, 0.0]);
+    let out = rig.step(&robot);
+    assert_eq!(out.state, TeleopState::Following);
+    assert!(out.orientation_offset_rad < 1e-9);
 }

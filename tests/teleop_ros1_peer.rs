@@ -83,6 +83,11 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
 
     let mut peer = mtm_stand_in(port, &ros_home, "4");
     let mut wrenches_sent = 0u64;
+    let mut moves_sent = 0u64;
+    let move_goal = ds4d::spatial::Se3::new(
+        ds4d::spatial::rotation_about_axis(&ds4d::spatial::Vector3::z(), 0.5),
+        ds4d::spatial::Vector3::new(0.01, -0.02, 0.03),
+    );
     let stats = support::follow(&mut session, Duration::from_secs(30), |session, report| {
         // force feedback: a 2 N world-frame contact force, every 5th control step while following
         if report
@@ -96,6 +101,17 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
                 .is_ok()
         {
             wrenches_sent += 1;
+        }
+        // move_cp (mapping.align = "master" drives the wrist with it): a known pose
+        if report.step_index % 7 == 0
+            && session
+                .teleop()
+                .unwrap()
+                .device()
+                .move_tip(&move_goal)
+                .is_ok()
+        {
+            moves_sent += 1;
         }
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
@@ -120,6 +136,19 @@ fn rospy_mtm_at_1khz_gravity_request_and_reconnect_after_roscore_restart() {
     assert!(sent["wrenches"].as_u64().unwrap() >= 1, "{sent}");
     let norm = sent["last_force_norm_n"].as_f64().unwrap();
     assert!((norm - 2.0).abs() < 1e-9, "{norm}");
+    // move_cp reached it as that pose (quaternion x, y, z, w)
+    assert!(moves_sent >= 5, "{moves_sent}");
+    assert!(sent["moves"].as_u64().unwrap() >= 1, "{sent}");
+    let last: Vec<f64> = sent["last_move"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let expected = [0.01, -0.02, 0.03, 0.0, 0.0, 0.25f64.sin(), 0.25f64.cos()];
+    for (got, want) in last.iter().zip(expected) {
+        assert!((got - want).abs() < 1e-9, "{last:?}");
+    }
     support::assert_sim_followed("ros1", &stats);
     let rate = stats.summary.message_rate_hz;
     // the sender paces itself at 1 kHz; a loaded machine may slow it, never speed it up

@@ -83,7 +83,19 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     .unwrap();
 
     let mut peer = mtm_stand_in("4");
-    let stats = support::follow(&mut session, Duration::from_secs(60), |_, _| {
+    // move_cp and body/servo_cf (align = "master", force feedback) as the peer must read them
+    let move_goal = ds4d::spatial::Se3::new(
+        ds4d::spatial::rotation_about_axis(&ds4d::spatial::Vector3::z(), 0.5),
+        ds4d::spatial::Vector3::new(0.01, -0.02, 0.03),
+    );
+    let (mut moves_sent, mut wrenches_sent) = (0u64, 0u64);
+    let stats = support::follow(&mut session, Duration::from_secs(60), |session, report| {
+        if report.step_index % 7 == 0 {
+            let teleop = session.teleop().unwrap();
+            moves_sent += u64::from(teleop.device().move_tip(&move_goal).is_ok());
+            let force = ds4d::spatial::Vector3::new(0.0, 1.5, 0.0);
+            wrenches_sent += u64::from(teleop.send_body_wrench(force, force * 0.0).is_ok());
+        }
         matches!(peer.child.try_wait(), Ok(Some(_)))
     });
     let sent = support::peer_summary(peer);
@@ -99,6 +111,25 @@ fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
     assert!(counters.pedal_events >= 2, "latched pedals arrive");
     assert!(sent["gravity_requests"].as_u64().unwrap() >= 1);
     assert_eq!(sent["gravity_value"], serde_json::Value::Bool(true));
+    assert!(
+        moves_sent >= 5 && wrenches_sent >= 5,
+        "{moves_sent} {wrenches_sent}"
+    );
+    assert!(sent["moves"].as_u64().unwrap() >= 1, "{sent}");
+    assert!(sent["wrenches"].as_u64().unwrap() >= 1, "{sent}");
+    let numbers = |key: &str| -> Vec<f64> {
+        sent[key]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect()
+    };
+    let expected = [0.01, -0.02, 0.03, 0.0, 0.0, 0.25f64.sin(), 0.25f64.cos()];
+    for (got, want) in numbers("last_move").iter().zip(expected) {
+        assert!((got - want).abs() < 1e-9, "{sent}");
+    }
+    assert_eq!(numbers("last_force"), vec![0.0, 1.5, 0.0]);
     support::assert_sim_followed("ros2", &stats);
     let rate = stats.summary.message_rate_hz;
     // the sender paces itself at 1 kHz; a loaded machine may slow it, never speed it up

@@ -91,13 +91,14 @@ pub fn show_config(config: &TeleopConfig, json: bool) -> anyhow::Result<ExitCode
     );
     let topics = config.backend.ros.resolved_topics();
     println!(
-        "ROS topics: pose {}, gripper {}, clutch {}, operator present {}, gravity {}, wrench {}",
+        "ROS topics: pose {}, gripper {}, clutch {}, operator present {}, gravity {}, wrench {}, move {}",
         topics.measured_cp,
         topics.gripper_measured_js,
         topics.clutch,
         topics.operator_present,
         topics.use_gravity_compensation,
-        topics.body_servo_cf
+        topics.body_servo_cf,
+        topics.move_cp
     );
     println!("master motion along the MTM base axis -> gripper motion in the world:");
     for (name, v) in &directions {

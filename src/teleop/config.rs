@@ -132,6 +132,18 @@ impl PoseConfig {
     }
 }
 
+/// Who turns to meet whom when following begins.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum AlignMode {
+    /// The robot's gripper turns to the master's mapped orientation (the seed paper's way).
+    Robot,
+    /// The master's wrist is driven to the orientation that maps to the gripper's (`move_cp` on
+    /// the MTM, the dVRK's `align_mtm`); the robot holds. Following starts when the operator
+    /// lets the wrist get within `start_orientation_tolerance_rad`.
+    Master,
+}
+
 /// Who says the operator is at the console.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -174,6 +186,9 @@ pub struct MappingConfig {
     pub alignment_timeout_secs: f64,
     /// Who gates following.
     pub operator_presence: OperatorPresence,
+    /// Who turns at engagement: "robot" (the gripper turns to the master) or "master" (the
+    /// MTM's wrist is driven to the gripper's mapped orientation, as the dVRK does).
+    pub align: AlignMode,
     /// Axis-aligned workspace box for the gripper target, world frame, metres (min corner).
     pub workspace_min_m: [f64; 3],
     /// Max corner of the workspace box, metres.
@@ -209,6 +224,7 @@ impl Default for MappingConfig {
             alignment_rate_rad_per_s: 1.5,
             alignment_timeout_secs: 1.2,
             operator_presence: OperatorPresence::Pedal,
+            align: AlignMode::Robot,
             workspace_min_m: [-0.6, -0.6, 0.80],
             workspace_max_m: [0.6, 0.6, 1.6],
             gripper_closed_angle_rad: 0.0,
@@ -463,6 +479,11 @@ pub struct RosTopics {
     pub body_servo_cf: String,
     /// `body_servo_cf` takes a WrenchStamped (dVRK 2.x) rather than a Wrench (1.x).
     pub body_servo_cf_stamped: bool,
+    /// Moves the master's tip to a pose (`mapping.align = "master"`): `move_cp`, a PoseStamped
+    /// (dVRK 2.x), or `set_position_goal_cartesian`, a Pose (1.x).
+    pub move_cp: String,
+    /// `move_cp` takes a PoseStamped (dVRK 2.x) rather than a Pose (1.x).
+    pub move_cp_stamped: bool,
 }
 
 impl Default for RosTopics {
@@ -489,6 +510,8 @@ impl RosTopics {
                 use_gravity_compensation: format!("/dvrk/{arm}/set_gravity_compensation"),
                 body_servo_cf: format!("/dvrk/{arm}/set_wrench_body"),
                 body_servo_cf_stamped: false,
+                move_cp: format!("/dvrk/{arm}/set_position_goal_cartesian"),
+                move_cp_stamped: false,
             },
             TopicPreset::Dvrk2_0 => Self {
                 measured_cp: format!("/{arm}/measured_cp"),
@@ -498,6 +521,8 @@ impl RosTopics {
                 use_gravity_compensation: format!("/{arm}/use_gravity_compensation"),
                 body_servo_cf: format!("/{arm}/body/servo_cf"),
                 body_servo_cf_stamped: true,
+                move_cp: format!("/{arm}/move_cp"),
+                move_cp_stamped: true,
             },
             TopicPreset::Dvrk2_4 => Self {
                 measured_cp: format!("/{arm}/measured_cp"),
@@ -507,6 +532,8 @@ impl RosTopics {
                 use_gravity_compensation: format!("/{arm}/use_gravity_compensation"),
                 body_servo_cf: format!("/{arm}/body/servo_cf"),
                 body_servo_cf_stamped: true,
+                move_cp: format!("/{arm}/move_cp"),
+                move_cp_stamped: true,
             },
         }
     }

@@ -22,6 +22,8 @@ pub enum DeviceError {
     Backend(String),
     #[error("this device has no force feedback")]
     NoForceFeedback,
+    #[error("this device cannot be moved (mapping.align = \"master\" needs udp, ros1 or ros2)")]
+    CannotMove,
 }
 
 /// Refuses a force-feedback wrench with a NaN or infinite component, before any backend sends
@@ -51,6 +53,15 @@ pub trait MasterDevice: Send {
     /// Connection state, message rate, last-message age, latency and counters.
     fn status(&self, now: Instant) -> LinkStatus {
         self.link().status(now)
+    }
+    /// Drives the master's tip to `base_from_tip` (`move_cp`: the console's own trajectory).
+    /// Devices that cannot be moved return `CannotMove`.
+    fn move_tip(&self, _base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
+        Err(DeviceError::CannotMove)
+    }
+    /// Whether `move_tip` reaches a master.
+    fn can_move(&self) -> bool {
+        false
     }
     /// Where wrenches go, shareable with the device thread (force feedback at the master's
     /// rate). None: no haptics (a replayed stream).

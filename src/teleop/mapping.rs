@@ -16,7 +16,7 @@ use std::time::{Duration, Instant};
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
 
-use super::config::{ConfigError, InputLimits, MappingConfig, OperatorPresence};
+use super::config::{AlignMode, ConfigError, InputLimits, MappingConfig, OperatorPresence};
 use super::input::{InputCounters, MasterSnapshot};
 use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle, rpy_to_matrix};
 
@@ -61,7 +61,9 @@ impl TeleopOutput {
     /// is what the operator can do about it).
     pub fn reason(&self) -> String {
         let offset_deg = self.orientation_offset_rad.to_degrees();
-        if self.state == TeleopState::Following && offset_deg >= 1.0 {
+        if self.state == TeleopState::Aligning && self.master_goal.is_some() {
+            "aligning the master's wrist to the gripper's orientation (let it turn)".to_string()
+        } else if self.state == TeleopState::Following && offset_deg >= 1.0 {
             format!(
                 "following with a {offset_deg:.0} deg orientation offset (the master's orientation was out of the robot's reach; clutch and turn the master to change it)"
             )
@@ -101,6 +103,11 @@ pub struct TeleopOutput {
     /// the gripper's (rad; 0 when following began aligned). Alignment that runs out of time
     /// (`mapping.alignment_timeout_secs`) starts following with the offset it reached.
     pub orientation_offset_rad: f64,
+    /// `B_X_M` the master's tip should be driven to (`mapping.align = "master"`, while
+    /// aligning): the master's position at the start of the alignment, with the orientation
+    /// that maps to the gripper's. `Teleop` sends it as the master's `move_cp`.
+    #[serde(skip)]
+    pub master_goal: Option<Se3>,
     /// Age of the master pose this step used (s).
     pub sample_age_secs: Option<f64>,
     /// Receive time of that pose (for receive-to-target latency).
@@ -153,6 +160,8 @@ pub struct TeleopMapping {
     /// The last engagement was relative (an orientation offset kept): after a clutch, following
     /// resumes the same way, at once.
     engaged_relative: bool,
+    /// While the master is being aligned (`AlignMode::Master`): where its tip should go.
+    master_goal: Option<Se3>,
 }
 
 /// A half turn about z (the gripper's approach axis).
@@ -189,6 +198,7 @@ impl TeleopMapping {
             alignment_started_at: None,
             half_turn: false,
             engaged_relative: false,
+            master_goal: None,
             config,
         })
     }
@@ -262,6 +272,19 @@ impl TeleopMapping {
         } else {
             r
         }
+    }
+
+    /// `B_R_M` whose mapped orientation is `world_r_gripper` (the inverse of
+    /// `desired_world_r_gripper`, with this engagement's half turn).
+    pub fn base_r_tip_for(&self, world_r_gripper: &Matrix3<f64>) -> Matrix3<f64> {
+        let r = if self.half_turn {
+            world_r_gripper * half_turn_about_z()
+        } else {
+            *world_r_gripper
+        };
+        (self.world_from_camera.rotation * self.operator_from_base).transpose()
+            * r
+            * self.tip_from_gripper.transpose()
     }
 
     /// Picks, for a new alignment, the half turn about the approach axis that brings the master's
@@ -339,6 +362,7 @@ impl TeleopMapping {
     fn disengage(&mut self, state: TeleopState) {
         self.state = state;
         self.anchors = None;
+        self.master_goal = None;
         self.gripper_matched = false;
         self.alignment_started_at = None;
         // stale input or an absent operator start over; a clutch keeps how it was engaged
@@ -423,6 +447,33 @@ impl TeleopMapping {
                         desired_r.transpose() * hold.rotation,
                     );
                     TeleopState::Following
+                } else if self.config.align == AlignMode::Master {
+                    // the dVRK's way: the robot holds and the master's wrist is driven to the
+                    // orientation that maps to the gripper's; follow once it is there
+                    let base_p_tip = self
+                        .master_goal
+                        .map_or(base_from_tip.translation, |g| g.translation);
+                    self.master_goal =
+                        Some(Se3::new(self.base_r_tip_for(&hold.rotation), base_p_tip));
+                    let within = orientation_error_rad
+                        .is_some_and(|e| e <= self.config.start_orientation_tolerance_rad);
+                    let started = *self.alignment_started_at.get_or_insert(now);
+                    let out_of_time = now.saturating_duration_since(started).as_secs_f64()
+                        >= self.config.alignment_timeout_secs;
+                    if within {
+                        self.engage(&hold, &base_from_tip.translation, Matrix3::identity());
+                        TeleopState::Following
+                    } else if out_of_time {
+                        // the operator holds the wrist elsewhere: follow from here, relative
+                        self.engage(
+                            &hold,
+                            &base_from_tip.translation,
+                            desired_r.transpose() * hold.rotation,
+                        );
+                        TeleopState::Following
+                    } else {
+                        TeleopState::Aligning
+                    }
                 } else {
                     // turn the commanded orientation toward the master's, rate-limited
                     let remaining = matrix_to_axis_angle(&(hold.rotation.transpose() * desired_r));
@@ -517,6 +568,7 @@ impl TeleopMapping {
 
     fn engage(&mut self, goal: &Se3, base_p_tip: &Vector3<f64>, gripper_r_offset: Matrix3<f64>) {
         self.alignment_started_at = None;
+        self.master_goal = None;
         self.engaged_relative = rotation_angle(&Matrix3::identity(), &gripper_r_offset) > 1e-9;
         self.anchors = Some(Anchors {
             world_p_gripper0: goal.translation,
@@ -564,6 +616,7 @@ impl TeleopMapping {
             orientation_error_rad,
             workspace_clamped,
             gripper_matched: self.gripper_matched,
+            master_goal: self.master_goal.filter(|_| state == TeleopState::Aligning),
             orientation_offset_rad: match (state, &self.anchors) {
                 (TeleopState::Following, Some(a)) if !self.config.rotation_locked => {
                     rotation_angle(&Matrix3::identity(), &a.gripper_r_offset)

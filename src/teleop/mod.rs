@@ -26,8 +26,8 @@ pub mod session;
 pub mod udp;
 
 pub use config::{
-    BackendKind, ConfigError, ForceFeedbackConfig, InputLimits, MappingConfig, OperatorFramePreset,
-    OperatorPresence, RosTopics, TeleopConfig, TopicPreset,
+    AlignMode, BackendKind, ConfigError, ForceFeedbackConfig, InputLimits, MappingConfig,
+    OperatorFramePreset, OperatorPresence, RosTopics, TeleopConfig, TopicPreset,
 };
 pub use device::{DeviceError, MasterDevice};
 pub use haptics::{ForceFeedback, HapticStatus, WrenchSink};

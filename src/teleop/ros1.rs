@@ -85,11 +85,19 @@ pub fn lagged_count(text: &str) -> Option<u64> {
 
 type WrenchCommand = (Vector3<f64>, Vector3<f64>);
 
+/// What the device hands to the connection task to publish.
+enum Command {
+    Wrench(WrenchCommand),
+    /// `move_cp`: the master's tip to this `B_X_M`.
+    Move(crate::spatial::Se3),
+}
+
 /// A ROS 1 master connection, supervised on a thread named `teleop-ros1`.
 pub struct Ros1Master {
     link: Arc<InputLink>,
     stop: watch::Sender<bool>,
     wrench: Arc<Ros1WrenchSink>,
+    commands: mpsc::Sender<Command>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
 
@@ -117,7 +125,8 @@ impl Ros1Master {
         Ok(Self {
             link,
             stop,
-            wrench: Arc::new(Ros1WrenchSink(wrench)),
+            wrench: Arc::new(Ros1WrenchSink(wrench.clone())),
+            commands: wrench,
             thread: Some(thread),
         })
     }
@@ -135,16 +144,29 @@ impl MasterDevice for Ros1Master {
     fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
         Some(self.wrench.clone())
     }
+
+    fn move_tip(&self, base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
+        if !base_from_tip.is_finite() {
+            return Err(DeviceError::Backend("non-finite master goal".into()));
+        }
+        self.commands
+            .try_send(Command::Move(*base_from_tip))
+            .map_err(|e| DeviceError::Backend(format!("move_cp not sent: {e}")))
+    }
+
+    fn can_move(&self) -> bool {
+        true
+    }
 }
 
 /// Hands wrenches to the connection task, which publishes them on `body/servo_cf`.
-struct Ros1WrenchSink(mpsc::Sender<WrenchCommand>);
+struct Ros1WrenchSink(mpsc::Sender<Command>);
 
 impl WrenchSink for Ros1WrenchSink {
     fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
         super::device::check_wrench_finite(&force_n, &torque_nm).map_err(|e| e.to_string())?;
         self.0
-            .try_send((force_n, torque_nm))
+            .try_send(Command::Wrench((force_n, torque_nm)))
             .map_err(|e| format!("wrench not sent: {e}"))
     }
 }
@@ -164,6 +186,12 @@ enum WrenchPublisher {
     Plain(Publisher<geometry_msgs::Wrench>),
 }
 
+/// dVRK 2.x takes a PoseStamped on `move_cp`, 1.x a Pose on `set_position_goal_cartesian`.
+enum MovePublisher {
+    Stamped(Publisher<geometry_msgs::PoseStamped>),
+    Plain(Publisher<geometry_msgs::Pose>),
+}
+
 /// One live connection: the node, its subscriber tasks and publishers.
 struct Session {
     node: NodeHandle,
@@ -172,6 +200,7 @@ struct Session {
     tasks: Vec<tokio::task::JoinHandle<()>>,
     _gravity: Option<Publisher<std_msgs::Bool>>,
     wrench: WrenchPublisher,
+    move_cp: MovePublisher,
     pose_topic: String,
 }
 
@@ -191,6 +220,52 @@ impl Session {
         match self.master.get_system_state().await {
             Ok(state) => state.is_subscribed(&self.pose_topic, &self.node_name),
             Err(_) => false,
+        }
+    }
+
+    async fn publish(&self, command: Command) {
+        match command {
+            Command::Wrench(wrench) => self.publish_wrench(wrench).await,
+            Command::Move(goal) => self.publish_move(&goal).await,
+        }
+    }
+
+    async fn publish_move(&self, base_from_tip: &crate::spatial::Se3) {
+        let q = crate::spatial::matrix_to_quaternion_wxyz(&base_from_tip.rotation);
+        let t = &base_from_tip.translation;
+        let pose = geometry_msgs::Pose {
+            position: geometry_msgs::Point {
+                x: t.x,
+                y: t.y,
+                z: t.z,
+            },
+            orientation: geometry_msgs::Quaternion {
+                x: q[1],
+                y: q[2],
+                z: q[3],
+                w: q[0],
+            },
+        };
+        let sent = match &self.move_cp {
+            MovePublisher::Stamped(publisher) => {
+                let stamp = roslibrust::codegen::integral_types::Time::try_from(
+                    std::time::SystemTime::now(),
+                )
+                .unwrap_or_default();
+                let message = geometry_msgs::PoseStamped {
+                    header: std_msgs::Header {
+                        seq: 0,
+                        stamp,
+                        frame_id: String::new(),
+                    },
+                    pose,
+                };
+                publisher.publish(&message).await
+            }
+            MovePublisher::Plain(publisher) => publisher.publish(&pose).await,
+        };
+        if let Err(e) = sent {
+            tracing::debug!("move_cp: {e}");
         }
     }
 
@@ -352,6 +427,19 @@ async fn connect(
                 .map_err(io_error)?,
         )
     };
+    let move_cp = if topics.move_cp_stamped {
+        MovePublisher::Stamped(
+            node.advertise(&topics.move_cp, 1, false)
+                .await
+                .map_err(io_error)?,
+        )
+    } else {
+        MovePublisher::Plain(
+            node.advertise(&topics.move_cp, 1, false)
+                .await
+                .map_err(io_error)?,
+        )
+    };
     Ok(Session {
         node,
         node_name,
@@ -359,6 +447,7 @@ async fn connect(
         tasks,
         _gravity: gravity,
         wrench,
+        move_cp,
         pose_topic: topics.measured_cp.clone(),
     })
 }
@@ -367,7 +456,7 @@ async fn supervise(
     config: RosConfig,
     link: Arc<InputLink>,
     mut stop: watch::Receiver<bool>,
-    mut wrench: mpsc::Receiver<WrenchCommand>,
+    mut wrench: mpsc::Receiver<Command>,
 ) {
     let topics = config.resolved_topics();
     let period = Duration::try_from_secs_f64(config.master_check_period_secs)
@@ -406,7 +495,7 @@ async fn supervise(
                         break;
                     }
                 }
-                Some(command) = wrench.recv() => session.publish_wrench(command).await,
+                Some(command) = wrench.recv() => session.publish(command).await,
             }
         }
         drop(session);

@@ -157,6 +157,7 @@ pub struct Ros2Master {
     link: Arc<InputLink>,
     stop: Arc<AtomicBool>,
     wrench: Arc<Ros2WrenchSink>,
+    move_cp: Mutex<Publisher<msgs::PoseStamped>>,
     _gravity: Option<Publisher<msgs::Bool>>,
     thread: Option<std::thread::JoinHandle<()>>,
 }
@@ -243,6 +244,16 @@ impl Ros2Master {
         let wrench = node
             .create_publisher(&wrench_topic, Some(writer_qos.clone()))
             .map_err(create_error)?;
+        let move_topic = node
+            .create_topic(
+                &topic_name(&topics.move_cp)?,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &writer_qos,
+            )
+            .map_err(create_error)?;
+        let move_cp = node
+            .create_publisher(&move_topic, Some(writer_qos.clone()))
+            .map_err(create_error)?;
         let gravity = if config.request_gravity_compensation {
             let latched = writer_qos
                 .clone()
@@ -291,6 +302,7 @@ impl Ros2Master {
             link,
             stop,
             wrench: Arc::new(Ros2WrenchSink(Mutex::new(wrench))),
+            move_cp: Mutex::new(move_cp),
             _gravity: gravity,
             thread: Some(thread),
         })
@@ -428,6 +440,43 @@ impl MasterDevice for Ros2Master {
 
     fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
         Some(self.wrench.clone())
+    }
+
+    /// `move_cp` as a `geometry_msgs/PoseStamped`.
+    fn move_tip(&self, base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
+        if !base_from_tip.is_finite() {
+            return Err(DeviceError::Backend("non-finite master goal".into()));
+        }
+        let q = crate::spatial::matrix_to_quaternion_wxyz(&base_from_tip.rotation);
+        let t = &base_from_tip.translation;
+        let message = msgs::PoseStamped {
+            header: msgs::Header {
+                stamp: msgs::Time::now(),
+                frame_id: String::new(),
+            },
+            pose: msgs::Pose {
+                position: msgs::Point {
+                    x: t.x,
+                    y: t.y,
+                    z: t.z,
+                },
+                orientation: msgs::Quaternion {
+                    x: q[1],
+                    y: q[2],
+                    z: q[3],
+                    w: q[0],
+                },
+            },
+        };
+        let publisher = self
+            .move_cp
+            .lock()
+            .map_err(|_| DeviceError::Backend("move_cp publisher poisoned".into()))?;
+        publisher.publish(message).map_err(create_error)
+    }
+
+    fn can_move(&self) -> bool {
+        true
     }
 }
 

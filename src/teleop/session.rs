@@ -33,11 +33,21 @@ pub struct Teleop {
     mapping: TeleopMapping,
     /// Some when `force_feedback.enabled` and the device can send wrenches.
     force_feedback: Option<ForceFeedback>,
+    /// The master goal last sent with `move_tip` during this alignment (`align = "master"`).
+    master_goal_sent: Option<Se3>,
+    /// `move_tip` failures (each alignment logs its first).
+    pub move_failures: u64,
 }
 
 impl Teleop {
     /// Opens the configured backend and builds the mapping.
     pub fn open(config: &TeleopConfig) -> Result<Self, DeviceError> {
+        // a recorded stream cannot be moved: say so before opening it
+        if config.mapping.align == super::config::AlignMode::Master
+            && config.backend.kind == BackendKind::Replay
+        {
+            return Err(DeviceError::CannotMove);
+        }
         let device = open_device(config)?;
         Self::with_device(device, config)
     }
@@ -48,6 +58,9 @@ impl Teleop {
         config: &TeleopConfig,
     ) -> Result<Self, DeviceError> {
         let mapping = TeleopMapping::new(config.mapping.clone(), &config.limits)?;
+        if config.mapping.align == super::config::AlignMode::Master && !device.can_move() {
+            return Err(DeviceError::CannotMove);
+        }
         let force_feedback = if config.force_feedback.enabled {
             let sink = device.wrench_sink().ok_or(DeviceError::NoForceFeedback)?;
             device.link().set_wrench_sink(Some(sink));
@@ -59,6 +72,8 @@ impl Teleop {
             device,
             mapping,
             force_feedback,
+            master_goal_sent: None,
+            move_failures: 0,
         })
     }
 
@@ -95,7 +110,45 @@ impl Teleop {
     /// `OperationalSpaceController::set_goal` and `gripper_width_m` to the finger controller.
     pub fn update(&mut self, now: Instant, robot_world_from_gripper: &Se3) -> TeleopOutput {
         let master = self.device.link().take_for_step();
-        self.mapping.step(now, &master, robot_world_from_gripper)
+        let out = self.mapping.step(now, &master, robot_world_from_gripper);
+        self.drive_master(&out);
+        out
+    }
+
+    /// `align = "master"`: sends each alignment's master goal once (again if it moves), and
+    /// when following begins frees the wrist from it with a zero wrench, as the dVRK's
+    /// teleop does on entering ENABLED.
+    fn drive_master(&mut self, out: &TeleopOutput) {
+        match out.master_goal {
+            Some(goal) => {
+                let moved = self.master_goal_sent.is_none_or(|sent| {
+                    (sent.translation - goal.translation).norm() > 1e-3
+                        || crate::spatial::matrix_to_axis_angle(
+                            &(sent.rotation.transpose() * goal.rotation),
+                        )
+                        .norm()
+                            > 1e-2
+                });
+                if moved {
+                    if let Err(why) = self.device.move_tip(&goal) {
+                        if self.move_failures == 0 {
+                            tracing::warn!("cannot move the master: {why}");
+                        }
+                        self.move_failures += 1;
+                    }
+                    self.master_goal_sent = Some(goal);
+                }
+            }
+            None => {
+                if self.master_goal_sent.take().is_some()
+                    && out.state == super::mapping::TeleopState::Following
+                {
+                    let _ = self
+                        .device
+                        .send_body_wrench(Vector3::zeros(), Vector3::zeros());
+                }
+            }
+        }
     }
 
     pub fn status(&self, now: Instant) -> LinkStatus {

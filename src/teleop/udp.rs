@@ -243,6 +243,27 @@ impl MasterDevice for UdpMaster {
     fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
         Some(self.sink.clone())
     }
+
+    /// Sends `{"move_cp": {"Goal": {"Rotation": rows, "Translation": [x, y, z]}}}` to the
+    /// streamer, which calls the arm's `move_cp` (a trajectory to the goal).
+    fn move_tip(&self, base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
+        if !base_from_tip.is_finite() {
+            return Err(DeviceError::Backend("non-finite master goal".into()));
+        }
+        let r = &base_from_tip.rotation;
+        let rows: Vec<[f64; 3]> = (0..3).map(|i| [r[(i, 0)], r[(i, 1)], r[(i, 2)]]).collect();
+        let t = &base_from_tip.translation;
+        let message = serde_json::json!({
+            "move_cp": { "Goal": { "Rotation": rows, "Translation": [t.x, t.y, t.z] } }
+        });
+        self.sink
+            .send_text(&message.to_string())
+            .map_err(DeviceError::Backend)
+    }
+
+    fn can_move(&self) -> bool {
+        true
+    }
 }
 
 /// Sends `{"body/servo_cf": {"Force": [fx, fy, fz, tx, ty, tz]}}` to the streamer (the last
@@ -252,14 +273,24 @@ struct UdpWrenchSink {
     peer: Arc<Mutex<Option<SocketAddr>>>,
 }
 
-impl WrenchSink for UdpWrenchSink {
-    fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
+impl UdpWrenchSink {
+    /// One datagram to the streamer (the last sender).
+    fn send_text(&self, text: &str) -> Result<(), String> {
         let peer = self
             .peer
             .lock()
             .ok()
             .and_then(|p| *p)
             .ok_or_else(|| "no streamer has sent to us yet".to_string())?;
+        self.socket
+            .send_to(text.as_bytes(), peer)
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    }
+}
+
+impl WrenchSink for UdpWrenchSink {
+    fn send(&self, force_n: Vector3<f64>, torque_nm: Vector3<f64>) -> Result<(), String> {
         super::device::check_wrench_finite(&force_n, &torque_nm).map_err(|e| e.to_string())?;
         let values = [
             force_n.x,
@@ -270,10 +301,7 @@ impl WrenchSink for UdpWrenchSink {
             torque_nm.z,
         ];
         let message = serde_json::json!({ "body/servo_cf": { "Force": values } });
-        self.socket
-            .send_to(message.to_string().as_bytes(), peer)
-            .map_err(|e| e.to_string())?;
-        Ok(())
+        self.send_text(&message.to_string())
     }
 }
 

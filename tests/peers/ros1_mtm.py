@@ -1,7 +1,8 @@
 """A dVRK MTM stand-in for ROS 1 (rospy, Debian's system python3): streams /MTML/measured_cp
 (PoseStamped) and /MTML/gripper/measured_js along the scripted trajectory, latches the pedals
 (coag pressed = operator present, clutch released), and records whether someone asked for
-gravity compensation on /MTML/use_gravity_compensation and what arrived on /MTML/body/servo_cf.
+gravity compensation on /MTML/use_gravity_compensation and what arrived on /MTML/body/servo_cf
+and /MTML/move_cp.
 
 Usage: ros1_mtm.py RATE_HZ DURATION_S  (ROS_MASTER_URI, ROS_HOSTNAME from the environment;
 prints a JSON summary)
@@ -37,6 +38,14 @@ def main():
         wrench["norm"] = (f.x * f.x + f.y * f.y + f.z * f.z) ** 0.5
 
     rospy.Subscriber("/MTML/body/servo_cf", WrenchStamped, on_wrench)
+    move = {"count": 0, "last": None}
+
+    def on_move(msg):
+        p, q = msg.pose.position, msg.pose.orientation
+        move["count"] += 1
+        move["last"] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+
+    rospy.Subscriber("/MTML/move_cp", PoseStamped, on_move)
     pose_pub = rospy.Publisher("/MTML/measured_cp", PoseStamped, queue_size=None)
     gripper_pub = rospy.Publisher("/MTML/gripper/measured_js", JointState, queue_size=None)
     coag = rospy.Publisher("/footpedals/coag", Joy, queue_size=1, latch=True)
@@ -79,7 +88,8 @@ def main():
         time.sleep(0.01)
     print(json.dumps({"poses": sent, "gravity_requests": gravity["requests"],
                       "gravity_value": gravity["value"], "wrenches": wrench["count"],
-                      "last_force_norm_n": wrench["norm"]}), flush=True)
+                      "last_force_norm_n": wrench["norm"], "moves": move["count"],
+                      "last_move": move["last"]}), flush=True)
     rospy.signal_shutdown("done")
     return 0
 

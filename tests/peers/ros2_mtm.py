@@ -84,6 +84,25 @@ class Bool(IdlStruct, typename="std_msgs::msg::dds_::Bool_"):
     data: bool = False
 
 
+@dataclass
+class Vector3(IdlStruct, typename="geometry_msgs::msg::dds_::Vector3_"):
+    x: types.float64 = 0.0
+    y: types.float64 = 0.0
+    z: types.float64 = 0.0
+
+
+@dataclass
+class Wrench(IdlStruct, typename="geometry_msgs::msg::dds_::Wrench_"):
+    force: Vector3 = field(default_factory=Vector3)
+    torque: Vector3 = field(default_factory=Vector3)
+
+
+@dataclass
+class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped_"):
+    header: Header = field(default_factory=Header)
+    wrench: Wrench = field(default_factory=Wrench)
+
+
 def main():
     rate_hz, duration_s = float(sys.argv[1]), float(sys.argv[2])
     dp = DomainParticipant(0)
@@ -96,6 +115,21 @@ def main():
     coag_w = DataWriter(dp, Topic(dp, "rt/footpedals/coag", Joy), qos=latched)
     clutch_w = DataWriter(dp, Topic(dp, "rt/footpedals/clutch", Joy), qos=latched)
     gravity_r = DataReader(dp, Topic(dp, "rt/MTML/use_gravity_compensation", Bool), qos=latched)
+    any_writer = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile,
+                     Policy.History.KeepLast(100))
+    move_r = DataReader(dp, Topic(dp, "rt/MTML/move_cp", PoseStamped), qos=any_writer)
+    wrench_r = DataReader(dp, Topic(dp, "rt/MTML/body/servo_cf", WrenchStamped), qos=any_writer)
+    commands = {"moves": 0, "last_move": None, "wrenches": 0, "last_force": None}
+
+    def take_commands():
+        for m in move_r.take(100):
+            p, q = m.pose.position, m.pose.orientation
+            commands["moves"] += 1
+            commands["last_move"] = [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
+        for w in wrench_r.take(100):
+            f = w.wrench.force
+            commands["wrenches"] += 1
+            commands["last_force"] = [f.x, f.y, f.z]
     coag_w.write(Joy(buttons=[1]))
     clutch_w.write(Joy(buttons=[0]))
     deadline = time.time() + 30.0
@@ -122,14 +156,17 @@ def main():
         if k % 10 == 0:
             grip_w.write(JointState(header=Header(stamp=stamp), name=["gripper"],
                                     position=[trajectory.gripper_rad(u)]))
+            take_commands()
     gravity = []
     deadline = time.time() + 5.0
     while not gravity and time.time() < deadline:
         gravity = [s.data for s in gravity_r.take(10)]
         time.sleep(0.01)
     pose_w.wait_for_acks(duration(seconds=2))
+    take_commands()
     print(json.dumps({"poses": sent, "gravity_requests": len(gravity),
-                      "gravity_value": gravity[-1] if gravity else None}), flush=True)
+                      "gravity_value": gravity[-1] if gravity else None, **commands}),
+          flush=True)
     return 0
 
 
