@@ -16,8 +16,8 @@ packages+=(libudev-dev)
 # build, feature ros1 (roslibrust's HTTP client links OpenSSL)
 packages+=(libssl-dev)
 # tests: the ROS 1 peers (roscore and rospy with the message packages, on Debian's python3)
-packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs
-           python3-std-msgs python3-geometry-msgs python3-sensor-msgs)
+packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs ros-tf2-msgs
+           python3-std-msgs python3-geometry-msgs python3-sensor-msgs python3-tf2-msgs)
 # tests: a private network namespace for the DDS test (unshare, ip), Python venvs for the peers
 packages+=(util-linux iproute2 python3 python3-venv)
 # the renderer without a GPU: Mesa's lavapipe (Vulkan) and the loader

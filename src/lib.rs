@@ -15,6 +15,8 @@ pub mod record;
 #[cfg(feature = "gui")]
 pub mod render;
 pub mod sim;
+#[cfg(feature = "ros1")]
+pub mod simnode;
 pub mod spatial;
 pub mod study;
 pub mod tasks;

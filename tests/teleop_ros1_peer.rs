@@ -9,7 +9,6 @@
 
 mod support;
 
-use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
 use ds4d::operate::{OperateConfig, OperatorInput, Session};
@@ -17,32 +16,11 @@ use ds4d::teleop::{BackendKind, OperatorPresence, Teleop, TeleopConfig, TeleopSt
 use support::GroupChild;
 
 fn roscore(port: u16, ros_home: &std::path::Path) -> GroupChild {
-    GroupChild::spawn(
-        "roscore",
-        Command::new("roscore")
-            .args(["-p", &port.to_string()])
-            .env("ROS_HOSTNAME", "localhost")
-            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
-            .env("ROS_HOME", ros_home)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null()),
-    )
+    support::roscore(port, ros_home)
 }
 
 fn mtm_stand_in(port: u16, ros_home: &std::path::Path, seconds: &str) -> GroupChild {
-    GroupChild::spawn(
-        "ros1_mtm.py",
-        Command::new("/usr/bin/python3")
-            .arg(support::peers_dir().join("ros1_mtm.py"))
-            .args(["1000", seconds])
-            .env("ROS_HOSTNAME", "localhost")
-            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
-            .env("ROS_HOME", ros_home)
-            .env_remove("PYTHONPATH")
-            .env_remove("PYTHONHOME")
-            .stdout(Stdio::piped())
-            .stderr(Stdio::null()),
-    )
+    support::rospy_peer("ros1_mtm.py", &["1000", seconds], port, ros_home)
 }
 
 fn wait_for(what: &str, limit: Duration, mut ok: impl FnMut() -> bool) {

@@ -244,6 +244,14 @@ pub enum TeleopCommand {
         seed: u64,
         #[arg(long, visible_alias = "duration", default_value_t = 10.0)]
         duration_secs: f64,
+        /// Publish the simulation over ROS 1 as the SimulatorNode (joint states, gripper pose,
+        /// /tf, robot_description, task state under /ds4d) on the ROS master of --master-uri
+        /// (or the settings' backend.ros.master_uri).
+        #[arg(long)]
+        publish_ros1: bool,
+        /// SimulatorNode frames per second.
+        #[arg(long, default_value_t = 100.0)]
+        publish_rate_hz: f64,
         #[arg(long)]
         json: bool,
     },
@@ -517,6 +525,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             camera,
             seed,
             duration_secs,
+            publish_ros1,
+            publish_rate_hz,
             json,
         }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
@@ -528,6 +538,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     master_uri,
                     domain_id,
                     replay_file,
+                    publish_ros1,
+                    publish_rate_hz,
                 },
                 &task,
                 &camera,

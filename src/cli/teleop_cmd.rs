@@ -315,6 +315,9 @@ pub struct BackendOptions {
     pub master_uri: Option<String>,
     pub domain_id: Option<u16>,
     pub replay_file: Option<std::path::PathBuf>,
+    /// Publish the simulation over ROS 1 (the SimulatorNode) at this rate.
+    pub publish_ros1: bool,
+    pub publish_rate_hz: f64,
 }
 
 /// `ds4d teleop headless`: the task's simulation follows a master, paced to the wall clock,
@@ -363,6 +366,9 @@ pub fn headless(
         ..OperateConfig::default()
     };
     let mut session = Session::new(env, OperatorInput::Master(teleop), &operate)?;
+    if backend.publish_ros1 {
+        attach_sim_node(&mut session, &config, backend.publish_rate_hz)?;
+    }
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let started = Instant::now();
     session.run_for(Duration::from_secs_f64(duration_secs), |session, report| {
@@ -395,9 +401,28 @@ pub fn headless(
         false
     })?;
     let s = session.summary();
+    let sim_node = sim_node_status(&session);
     if json {
-        println!("{}", serde_json::to_string_pretty(&s)?);
+        let mut value = serde_json::to_value(&s)?;
+        value["sim_node"] = serde_json::to_value(&sim_node)?;
+        println!("{}", serde_json::to_string_pretty(&value)?);
         return Ok(ExitCode::SUCCESS);
+    }
+    if let Some(node) = &sim_node {
+        println!(
+            "  ROS 1 SimulatorNode {} frames published ({}{})",
+            node.frames_published,
+            if node.connected {
+                "connected"
+            } else {
+                "not connected"
+            },
+            if node.detail.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", node.detail)
+            }
+        );
     }
     let c = &s.samples.input;
     println!(
@@ -481,4 +506,56 @@ fn force_feedback_text(status: Option<&crate::teleop::HapticStatus>) -> String {
             }
         )
     })
+}
+
+#[cfg(feature = "ros1")]
+fn attach_sim_node(
+    session: &mut crate::operate::Session,
+    config: &TeleopConfig,
+    rate_hz: f64,
+) -> anyhow::Result<()> {
+    let node = crate::simnode::SimulatorNode::open(
+        &crate::simnode::SimNodeConfig {
+            master_uri: config.backend.ros.master_uri.clone(),
+            rate_hz,
+            ..crate::simnode::SimNodeConfig::default()
+        },
+        crate::model::PANDA_URDF.to_string(),
+    )?;
+    session.attach_sim_node(node);
+    Ok(())
+}
+
+#[cfg(not(feature = "ros1"))]
+fn attach_sim_node(
+    _session: &mut crate::operate::Session,
+    _config: &TeleopConfig,
+    _rate_hz: f64,
+) -> anyhow::Result<()> {
+    anyhow::bail!("--publish-ros1 needs the ros1 feature")
+}
+
+/// What the SimulatorNode did, for the summary.
+#[derive(Debug, serde::Serialize)]
+struct NodeReport {
+    connected: bool,
+    frames_published: u64,
+    detail: String,
+}
+
+#[cfg(feature = "ros1")]
+fn sim_node_status(session: &crate::operate::Session) -> Option<NodeReport> {
+    session.sim_node().map(|node| {
+        let s = node.status();
+        NodeReport {
+            connected: s.connected,
+            frames_published: s.frames_published,
+            detail: s.detail,
+        }
+    })
+}
+
+#[cfg(not(feature = "ros1"))]
+fn sim_node_status(_session: &crate::operate::Session) -> Option<NodeReport> {
+    None
 }

@@ -357,6 +357,11 @@ pub struct Session {
     rotation_errors: Vec<f64>,
     rates_hz: Vec<f64>,
     last_rate_reading: Option<Instant>,
+    /// ds4d as a ROS SimulatorNode: frames offered at its rate from the physics substeps.
+    #[cfg(feature = "ros1")]
+    sim_node: Option<(crate::simnode::SimulatorNode, crate::simnode::FrameBuilder)>,
+    /// Episodes started since the first (`reset_episode` calls).
+    episodes: u64,
 }
 
 impl std::fmt::Debug for Session {
@@ -446,7 +451,23 @@ impl Session {
             rotation_errors: Vec::new(),
             rates_hz: Vec::new(),
             last_rate_reading: None,
+            #[cfg(feature = "ros1")]
+            sim_node: None,
+            episodes: 0,
         })
+    }
+
+    /// Publishes the simulation over ROS 1 from now on (ds4d as the SimulatorNode): a frame at
+    /// every physics substep the node's rate makes due, built on this thread, published on the
+    /// node's.
+    #[cfg(feature = "ros1")]
+    pub fn attach_sim_node(&mut self, node: crate::simnode::SimulatorNode) {
+        self.sim_node = Some((node, crate::simnode::FrameBuilder::default()));
+    }
+
+    #[cfg(feature = "ros1")]
+    pub fn sim_node(&self) -> Option<&crate::simnode::SimulatorNode> {
+        self.sim_node.as_ref().map(|(node, _)| node)
     }
 
     pub fn env(&self) -> &Env {
@@ -526,6 +547,7 @@ impl Session {
     /// robot at its start posture for `seed`, the mapping re-aligning from there.
     pub fn reset_episode(&mut self, seed: u64) -> Result<(), OperateError> {
         self.env.reset(seed)?;
+        self.episodes += 1;
         self.step_start = None;
         self.goal = self.env.measured_world_from_gripper()?;
         self.gripper_width_m = self.env.gripper_target_width_m();
@@ -690,6 +712,12 @@ impl Session {
             && teleop.force_feedback_enabled()
         {
             teleop.feed_force(due, &self.env.gripper_feedback_force_world());
+        }
+        #[cfg(feature = "ros1")]
+        if let Some((node, builder)) = &self.sim_node
+            && node.due(due)
+        {
+            node.offer(builder.frame(&mut self.env, self.episodes));
         }
         if !ran || self.env.substeps_in_control_step() >= SUBSTEPS_PER_CONTROL_STEP {
             return self.end_step(due).map(Some);

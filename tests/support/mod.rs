@@ -257,6 +257,37 @@ impl GroupChild {
     }
 }
 
+/// Debian's roscore on 127.0.0.1:`port`, its logs under `ros_home`.
+pub fn roscore(port: u16, ros_home: &Path) -> GroupChild {
+    GroupChild::spawn(
+        "roscore",
+        std::process::Command::new("roscore")
+            .args(["-p", &port.to_string()])
+            .env("ROS_HOSTNAME", "localhost")
+            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
+            .env("ROS_HOME", ros_home)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::null()),
+    )
+}
+
+/// A rospy script of tests/peers with Debian's python3 against the roscore on `port`.
+pub fn rospy_peer(script: &'static str, args: &[&str], port: u16, ros_home: &Path) -> GroupChild {
+    GroupChild::spawn(
+        script,
+        std::process::Command::new("/usr/bin/python3")
+            .arg(peers_dir().join(script))
+            .args(args)
+            .env("ROS_HOSTNAME", "localhost")
+            .env("ROS_MASTER_URI", format!("http://localhost:{port}"))
+            .env("ROS_HOME", ros_home)
+            .env_remove("PYTHONPATH")
+            .env_remove("PYTHONHOME")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::null()),
+    )
+}
+
 impl Drop for GroupChild {
     fn drop(&mut self) {
         self.stop(Duration::from_secs(3));

@@ -1,0 +1,129 @@
+//! ds4d as the SimulatorNode over ROS 1, against real peers: Debian's roscore and a rospy
+//! listener (tests/peers/ros1_sim_listener.py). The Lift session, driven by a delta stream and
+//! paced to the wall clock, publishes at 100 Hz: the listener gets joint states at that rate with
+//! the Panda's 9 joint names and the final joint positions, the gripper pose in `world`, `/tf`
+//! for every URDF link and task body, the latched URDF and task state; the simulation keeps up
+//! with real time while publishing.
+
+#![cfg(feature = "ros1")]
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use ds4d::operate::{OperateConfig, OperatorInput, Session};
+use ds4d::simnode::{SimNodeConfig, SimulatorNode};
+use ds4d::teleop::delta::{DeltaAction, DeltaReplay};
+
+#[test]
+fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
+    let port = support::free_port();
+    let ros_home = std::env::temp_dir().join(format!("ds4d-simnode-test-{}", std::process::id()));
+    std::fs::create_dir_all(&ros_home).unwrap();
+    let _core = support::roscore(port, &ros_home);
+
+    let env = ds4d::env::Env::new(
+        ds4d::tasks::load_builtin("lift").unwrap(),
+        ds4d::env::EnvConfig::default(),
+        0,
+    )
+    .unwrap();
+    // 1 s moving +x, then still (so the last published state is the final one)
+    let moving = DeltaAction {
+        arm: [0.5, 0.0, 0.0, 0.0, 0.0, 0.0],
+        gripper: -1.0,
+        reset: false,
+    };
+    let actions = (0..20).map(|k| (k as f64 * 0.05, moving)).collect();
+    let input = OperatorInput::Delta(Box::new(DeltaReplay::new(actions)));
+    let mut session = Session::new(env, input, &OperateConfig::default()).unwrap();
+    let node = SimulatorNode::open(
+        &SimNodeConfig {
+            master_uri: format!("http://localhost:{port}"),
+            rate_hz: 100.0,
+            ..SimNodeConfig::default()
+        },
+        ds4d::model::PANDA_URDF.to_string(),
+    )
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(20);
+    while !node.status().connected {
+        assert!(
+            Instant::now() < deadline,
+            "never connected: {:?}",
+            node.status()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    session.attach_sim_node(node);
+    let listener = support::rospy_peer("ros1_sim_listener.py", &["2.0"], port, &ros_home);
+    session
+        .run_for(Duration::from_secs(5), |_, _| false)
+        .unwrap();
+    let realtime = session.realtime();
+    let status = session.sim_node().unwrap().status();
+    let final_q = session.env().world().robot_q().to_vec();
+    let final_gripper = session.env().world_from_gripper();
+    let heard = support::peer_summary(listener);
+    println!(
+        "SimulatorNode {status:?}, {}; listener {heard}",
+        realtime.describe()
+    );
+
+    // joint states at the configured rate, the Panda's names, the final positions
+    let in_window = heard["joint_states_in_window"].as_f64().unwrap();
+    let rate = in_window / heard["window_s"].as_f64().unwrap();
+    assert!(
+        (90.0..=101.0).contains(&rate),
+        "{rate} joint states per second"
+    );
+    let names: Vec<&str> = heard["names"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    assert_eq!(names.len(), 9);
+    assert_eq!(names[0], "panda_joint1");
+    assert_eq!(names[8], "panda_finger_joint2");
+    let last_q: Vec<f64> = heard["last_q"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (got, want) in last_q.iter().zip(&final_q) {
+        assert!((got - want).abs() < 1e-3, "{last_q:?} vs {final_q:?}");
+    }
+    // the gripper moved along +x and was published where it ended
+    let pose = heard["last_pose"].as_array().unwrap();
+    assert_eq!(pose[7], "world");
+    assert!((pose[0].as_f64().unwrap() - final_gripper.translation.x).abs() < 2e-3);
+    // /tf: every URDF link and every task body, in world
+    let frames: Vec<&str> = heard["tf_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    for frame in [
+        "panda_link0",
+        "panda_link7",
+        "panda_hand",
+        "panda_leftfinger",
+        "cube",
+        "table",
+    ] {
+        assert!(frames.contains(&frame), "{frame} not in {frames:?}");
+    }
+    let cube = heard["tf_cube"].as_array().unwrap();
+    assert_eq!(cube[3], "world");
+    assert!((cube[2].as_f64().unwrap() - 0.82).abs() < 0.01, "{cube:?}");
+    assert_eq!(heard["description_is_panda"], true);
+    assert_eq!(heard["task_state"]["task"], "lift");
+    assert_eq!(heard["task_state"]["success"], false);
+    assert!(status.frames_published >= 400, "{status:?}");
+    // publishing did not slow the simulation
+    assert!(realtime.realtime_factor > 0.95, "{}", realtime.describe());
+    assert_eq!(realtime.dropped_substeps, 0, "{}", realtime.describe());
+}
