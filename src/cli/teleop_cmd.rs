@@ -306,6 +306,10 @@ pub enum MasterInputKind {
     Ros1,
     Ros2,
     Replay,
+    /// An external ROS 1 node's world-frame goals: PoseStamped on /ds4d/goal_pose, Float64
+    /// finger opening (m) on /ds4d/goal_gripper_width.
+    #[value(name = "ros1-goal")]
+    Ros1Goal,
 }
 
 /// Backend options of `ds4d teleop headless` (each overrides the settings file).
@@ -341,6 +345,7 @@ pub fn headless(
         MasterInputKind::Ros1 => BackendKind::Ros1,
         MasterInputKind::Ros2 => BackendKind::Ros2,
         MasterInputKind::Replay => BackendKind::Replay,
+        MasterInputKind::Ros1Goal => BackendKind::Ros1Goal,
     };
     if let Some(bind) = &backend.bind {
         config.backend.udp.bind = bind.clone();

@@ -396,6 +396,8 @@ pub enum BackendKind {
     Ros1,
     Ros2,
     Replay,
+    /// An external ROS 1 node's world-frame goals (the seed paper's InterfaceNode).
+    Ros1Goal,
 }
 
 /// The backend and its connection settings.
@@ -562,6 +564,10 @@ pub struct RosConfig {
     pub queue_depth: usize,
     /// How often the ROS 1 backend checks that the master still knows us (s).
     pub master_check_period_secs: f64,
+    /// `ros1-goal`: world-frame gripper goals (`geometry_msgs/PoseStamped`).
+    pub goal_pose_topic: String,
+    /// `ros1-goal`: finger opening goals, m (`std_msgs/Float64`).
+    pub goal_gripper_width_topic: String,
 }
 
 impl Default for RosConfig {
@@ -578,6 +584,8 @@ impl Default for RosConfig {
             request_gravity_compensation: true,
             queue_depth: 1000,
             master_check_period_secs: 0.5,
+            goal_pose_topic: "/ds4d/goal_pose".into(),
+            goal_gripper_width_topic: "/ds4d/goal_gripper_width".into(),
         }
     }
 }

@@ -54,6 +54,11 @@ pub trait MasterDevice: Send {
     fn status(&self, now: Instant) -> LinkStatus {
         self.link().status(now)
     }
+    /// Its poses are world-frame gripper goals (an external node's), not a master's tip: the
+    /// mapping passes them through (`TeleopMapping::step_world_goal`).
+    fn world_goals(&self) -> bool {
+        false
+    }
     /// Drives the master's tip to `base_from_tip` (`move_cp`: the console's own trajectory).
     /// Devices that cannot be moved return `CannotMove`.
     fn move_tip(&self, _base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {

@@ -566,6 +566,50 @@ impl TeleopMapping {
         )
     }
 
+    /// One step for an input whose poses are world-frame gripper goals (an external node's:
+    /// `MasterDevice::world_goals`): a fresh pose is the goal itself (inside the workspace box),
+    /// the gripper sample is the finger opening in metres (clamped to the gripper's range, no
+    /// ramp); stale input holds, as with a master. No clutch, presence or alignment.
+    pub fn step_world_goal(
+        &mut self,
+        now: Instant,
+        master: &MasterSnapshot,
+        robot_world_from_gripper: &Se3,
+    ) -> TeleopOutput {
+        self.counters.steps += 1;
+        self.last_now = Some(now);
+        let hold = match self.hold_goal {
+            Some(goal) => goal,
+            None if robot_world_from_gripper.is_finite() => *robot_world_from_gripper,
+            None => Se3::identity(),
+        };
+        let fresh =
+            |received_at: Instant| now.saturating_duration_since(received_at) <= self.input_timeout;
+        let Some(pose) = master.pose.filter(|p| fresh(p.received_at)) else {
+            self.hold_goal = Some(hold);
+            self.disengage(TeleopState::InputStale);
+            return self.output(TeleopState::InputStale, hold, None, false, master);
+        };
+        let (world_p, clamped) = self.clamp_to_workspace(&pose.base_from_tip.translation);
+        if clamped {
+            self.counters.workspace_clamped_steps += 1;
+        }
+        let goal = Se3::new(pose.base_from_tip.rotation, world_p);
+        if self.state != TeleopState::Following {
+            self.counters.engagements += 1;
+        }
+        self.state = TeleopState::Following;
+        if let Some(g) = master.gripper.filter(|g| fresh(g.received_at)) {
+            self.width_m = g.angle_rad.clamp(0.0, self.config.gripper_max_width_m);
+            self.gripper_matched = true;
+        }
+        self.hold_goal = Some(goal);
+        let error = robot_world_from_gripper
+            .is_finite()
+            .then(|| rotation_angle(&robot_world_from_gripper.rotation, &goal.rotation));
+        self.output(TeleopState::Following, goal, error, clamped, master)
+    }
+
     fn engage(&mut self, goal: &Se3, base_p_tip: &Vector3<f64>, gripper_r_offset: Matrix3<f64>) {
         self.alignment_started_at = None;
         self.master_goal = None;

@@ -7,7 +7,8 @@
 //!   every master pose.
 //! - `session`: `Teleop`, a device plus the mapping, with the call the sim loop makes every
 //!   physics step: `Teleop::update(now, &robot_world_from_gripper) -> TeleopOutput`.
-//! - backends for the MTM: `udp` (sawSocketStreamer), `ros1` (TCPROS), `ros2` (DDS), `replay`.
+//! - backends for the MTM: `udp` (sawSocketStreamer), `ros1` (TCPROS), `ros2` (DDS), `replay`;
+//!   and `ros1`'s goal mode, an external node's world-frame goals (`MasterDevice::world_goals`).
 //! - `delta`: the comparison devices (keyboard, SpaceMouse, gamepad) producing robosuite-style
 //!   delta actions.
 

@@ -93,7 +93,17 @@ enum Command {
 }
 
 /// A ROS 1 master connection, supervised on a thread named `teleop-ros1`.
+/// What the backend subscribes to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Mode {
+    /// A dVRK MTM: measured_cp, gripper, pedals; commands back (gravity, wrench, move_cp).
+    Master,
+    /// An external node's world-frame goals and gripper widths.
+    Goal,
+}
+
 pub struct Ros1Master {
+    mode: Mode,
     link: Arc<InputLink>,
     stop: watch::Sender<bool>,
     wrench: Arc<Ros1WrenchSink>,
@@ -110,6 +120,18 @@ impl std::fmt::Debug for Ros1Master {
 impl Ros1Master {
     /// Starts connecting (in the background; `status` says how it goes).
     pub fn open(config: &RosConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        Self::start(config, link, Mode::Master)
+    }
+
+    /// An external InterfaceNode instead of an MTM: world-frame goal poses
+    /// (`geometry_msgs/PoseStamped` on `backend.ros.goal_pose_topic`) and gripper widths
+    /// (`std_msgs/Float64`, m, on `backend.ros.goal_gripper_width_topic`), validated like master
+    /// samples; the mapping passes them through (`MasterDevice::world_goals`).
+    pub fn open_goal(config: &RosConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        Self::start(config, link, Mode::Goal)
+    }
+
+    fn start(config: &RosConfig, link: Arc<InputLink>, mode: Mode) -> Result<Self, DeviceError> {
         let runtime = tokio::runtime::Builder::new_current_thread()
             .enable_all()
             .build()?;
@@ -120,9 +142,10 @@ impl Ros1Master {
             .name("teleop-ros1".into())
             .spawn({
                 let (config, link) = (config.clone(), link.clone());
-                move || runtime.block_on(supervise(config, link, stop_rx, wrench_rx))
+                move || runtime.block_on(supervise(config, link, stop_rx, wrench_rx, mode))
             })?;
         Ok(Self {
+            mode,
             link,
             stop,
             wrench: Arc::new(Ros1WrenchSink(wrench.clone())),
@@ -134,7 +157,14 @@ impl Ros1Master {
 
 impl MasterDevice for Ros1Master {
     fn name(&self) -> &'static str {
-        "ros1"
+        match self.mode {
+            Mode::Master => "ros1",
+            Mode::Goal => "ros1-goal",
+        }
+    }
+
+    fn world_goals(&self) -> bool {
+        self.mode == Mode::Goal
     }
 
     fn link(&self) -> &Arc<InputLink> {
@@ -142,7 +172,7 @@ impl MasterDevice for Ros1Master {
     }
 
     fn wrench_sink(&self) -> Option<Arc<dyn WrenchSink>> {
-        Some(self.wrench.clone())
+        (self.mode == Mode::Master).then(|| self.wrench.clone() as Arc<dyn WrenchSink>)
     }
 
     fn move_tip(&self, base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
@@ -155,7 +185,7 @@ impl MasterDevice for Ros1Master {
     }
 
     fn can_move(&self) -> bool {
-        true
+        self.mode == Mode::Master
     }
 }
 
@@ -199,8 +229,8 @@ struct Session {
     master: MasterClient,
     tasks: Vec<tokio::task::JoinHandle<()>>,
     _gravity: Option<Publisher<std_msgs::Bool>>,
-    wrench: WrenchPublisher,
-    move_cp: MovePublisher,
+    wrench: Option<WrenchPublisher>,
+    move_cp: Option<MovePublisher>,
     pose_topic: String,
 }
 
@@ -247,7 +277,8 @@ impl Session {
             },
         };
         let sent = match &self.move_cp {
-            MovePublisher::Stamped(publisher) => {
+            None => return,
+            Some(MovePublisher::Stamped(publisher)) => {
                 let stamp = roslibrust::codegen::integral_types::Time::try_from(
                     std::time::SystemTime::now(),
                 )
@@ -262,7 +293,7 @@ impl Session {
                 };
                 publisher.publish(&message).await
             }
-            MovePublisher::Plain(publisher) => publisher.publish(&pose).await,
+            Some(MovePublisher::Plain(publisher)) => publisher.publish(&pose).await,
         };
         if let Err(e) = sent {
             tracing::debug!("move_cp: {e}");
@@ -280,7 +311,8 @@ impl Session {
             torque: v(torque),
         };
         let sent = match &self.wrench {
-            WrenchPublisher::Stamped(publisher) => {
+            None => return,
+            Some(WrenchPublisher::Stamped(publisher)) => {
                 let stamp = roslibrust::codegen::integral_types::Time::try_from(
                     std::time::SystemTime::now(),
                 )
@@ -295,7 +327,7 @@ impl Session {
                 };
                 publisher.publish(&message).await
             }
-            WrenchPublisher::Plain(publisher) => publisher.publish(&wrench).await,
+            Some(WrenchPublisher::Plain(publisher)) => publisher.publish(&wrench).await,
         };
         if let Err(e) = sent {
             tracing::debug!("body/servo_cf: {e}");
@@ -311,6 +343,7 @@ async fn connect(
     config: &RosConfig,
     topics: &RosTopics,
     link: &Arc<InputLink>,
+    mode: Mode,
 ) -> Result<Session, String> {
     let timeout = Duration::from_secs(2);
     let node = tokio::time::timeout(
@@ -332,9 +365,13 @@ async fn connect(
     let depth = config.queue_depth;
     let mut tasks = Vec::new();
 
+    let pose_topic = match mode {
+        Mode::Master => topics.measured_cp.clone(),
+        Mode::Goal => config.goal_pose_topic.clone(),
+    };
     // pose: either message type, decoded here
     let mut pose = node
-        .subscribe_any(&topics.measured_cp, depth)
+        .subscribe_any(&pose_topic, depth)
         .await
         .map_err(io_error)?;
     tasks.push(tokio::spawn({
@@ -354,6 +391,43 @@ async fn connect(
             }
         }
     }));
+    if mode == Mode::Goal {
+        let mut width = node
+            .subscribe::<std_msgs::Float64>(&config.goal_gripper_width_topic, depth)
+            .await
+            .map_err(io_error)?;
+        tasks.push(tokio::spawn({
+            let link = link.clone();
+            async move {
+                while let Some(message) = width.next().await {
+                    let received_at = Instant::now();
+                    match message {
+                        // the width (m) rides in the gripper sample; the link refuses a NaN
+                        Ok(m) => {
+                            let _ = link.push(
+                                RawInput::Gripper {
+                                    angle_rad: m.data,
+                                    stamp_secs: crate::teleop::input::wall_clock_secs(),
+                                },
+                                received_at,
+                            );
+                        }
+                        Err(e) => note_subscriber_error(&link, &e),
+                    }
+                }
+            }
+        }));
+        return Ok(Session {
+            node,
+            node_name,
+            master,
+            tasks,
+            _gravity: None,
+            wrench: None,
+            move_cp: None,
+            pose_topic,
+        });
+    }
     let mut gripper = node
         .subscribe::<sensor_msgs::JointState>(&topics.gripper_measured_js, depth)
         .await
@@ -446,9 +520,9 @@ async fn connect(
         master,
         tasks,
         _gravity: gravity,
-        wrench,
-        move_cp,
-        pose_topic: topics.measured_cp.clone(),
+        wrench: Some(wrench),
+        move_cp: Some(move_cp),
+        pose_topic,
     })
 }
 
@@ -457,6 +531,7 @@ async fn supervise(
     link: Arc<InputLink>,
     mut stop: watch::Receiver<bool>,
     mut wrench: mpsc::Receiver<Command>,
+    mode: Mode,
 ) {
     let topics = config.resolved_topics();
     let period = Duration::try_from_secs_f64(config.master_check_period_secs)
@@ -467,7 +542,7 @@ async fn supervise(
         link.set_detail(format!("connecting to the ROS master at {uri}"));
         let attempt = tokio::select! {
             _ = stop.changed() => return,
-            attempt = connect(&config, &topics, &link) => attempt,
+            attempt = connect(&config, &topics, &link, mode) => attempt,
         };
         let session = match attempt {
             Ok(session) => session,

@@ -110,7 +110,12 @@ impl Teleop {
     /// `OperationalSpaceController::set_goal` and `gripper_width_m` to the finger controller.
     pub fn update(&mut self, now: Instant, robot_world_from_gripper: &Se3) -> TeleopOutput {
         let master = self.device.link().take_for_step();
-        let out = self.mapping.step(now, &master, robot_world_from_gripper);
+        let out = if self.device.world_goals() {
+            self.mapping
+                .step_world_goal(now, &master, robot_world_from_gripper)
+        } else {
+            self.mapping.step(now, &master, robot_world_from_gripper)
+        };
         self.drive_master(&out);
         out
     }
@@ -228,6 +233,13 @@ pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, Devic
         )?)),
         #[cfg(not(feature = "ros1"))]
         BackendKind::Ros1 => Err(DeviceError::NotBuilt("ros1")),
+        #[cfg(feature = "ros1")]
+        BackendKind::Ros1Goal => Ok(Box::new(super::ros1::Ros1Master::open_goal(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros1"))]
+        BackendKind::Ros1Goal => Err(DeviceError::NotBuilt("ros1")),
         #[cfg(feature = "ros2")]
         BackendKind::Ros2 => Ok(Box::new(super::ros2::Ros2Master::open(
             &config.backend.ros,
