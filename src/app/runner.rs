@@ -139,8 +139,12 @@ impl Runner {
             max_catch_up_substeps: 2 * SUBSTEPS_PER_CONTROL_STEP,
             ..OperateConfig::default()
         };
-        let session = OperateSession::new(env, input, &operate_config)
+        #[allow(unused_mut)]
+        let mut session = OperateSession::new(env, input, &operate_config)
             .map_err(|e| SessionError::Input(e.to_string()))?;
+        if let Some(rate_hz) = options.publish_ros1_rate_hz {
+            attach_sim_node(&mut session, &options.teleop, rate_hz)?;
+        }
         let episode_start_gripper_m = position(&session.env().world_from_gripper());
         let mut runner = Runner {
             options,
@@ -565,7 +569,10 @@ impl Runner {
         &mut self,
         make: impl FnOnce(&Self, Env, OperatorInput) -> Rebuilt,
     ) -> Result<(), String> {
-        let session = self.session.take().expect("session");
+        #[allow(unused_mut)]
+        let mut session = self.session.take().expect("session");
+        #[cfg(feature = "ros1")]
+        let sim_node = session.take_sim_node();
         let (env, input) = session.into_parts();
         let rebuilt = make(self, env, input);
         if let Some((kind, keyboard)) = rebuilt.input_kind {
@@ -573,7 +580,15 @@ impl Runner {
             self.keyboard = keyboard;
         }
         match OperateSession::new(rebuilt.env, rebuilt.input, &self.operate_config) {
-            Ok(session) => self.session = Some(session),
+            #[allow(unused_mut)]
+            Ok(mut session) => {
+                // the SimulatorNode carries on publishing the new session
+                #[cfg(feature = "ros1")]
+                if let Some(node) = sim_node {
+                    session.attach_sim_node(node);
+                }
+                self.session = Some(session);
+            }
             Err(e) => return Err(format!("cannot restart the session: {e}")),
         }
         self.start_master_trace();
@@ -1116,4 +1131,35 @@ fn next_rejected_name(path: &std::path::Path) -> Result<String, String> {
     let writer = crate::record::DatasetWriter::open_or_create(path, &serde_json::json!({}))
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(writer.next_rejected_name())
+}
+
+/// ds4d as the SimulatorNode (ROS 1) for the window's session.
+#[cfg(feature = "ros1")]
+fn attach_sim_node(
+    session: &mut OperateSession,
+    teleop: &crate::teleop::TeleopConfig,
+    rate_hz: f64,
+) -> Result<(), SessionError> {
+    let node = crate::simnode::SimulatorNode::open(
+        &crate::simnode::SimNodeConfig {
+            master_uri: teleop.backend.ros.master_uri.clone(),
+            rate_hz,
+            ..crate::simnode::SimNodeConfig::default()
+        },
+        crate::model::PANDA_URDF.to_string(),
+    )
+    .map_err(|e| SessionError::Input(e.to_string()))?;
+    session.attach_sim_node(node);
+    Ok(())
+}
+
+#[cfg(not(feature = "ros1"))]
+fn attach_sim_node(
+    _session: &mut OperateSession,
+    _teleop: &crate::teleop::TeleopConfig,
+    _rate_hz: f64,
+) -> Result<(), SessionError> {
+    Err(SessionError::Input(
+        "--publish-ros1 needs the ros1 feature".into(),
+    ))
 }

@@ -465,6 +465,12 @@ impl Session {
         self.sim_node = Some((node, crate::simnode::FrameBuilder::default()));
     }
 
+    /// Detaches the SimulatorNode (to attach it to the session that replaces this one).
+    #[cfg(feature = "ros1")]
+    pub fn take_sim_node(&mut self) -> Option<crate::simnode::SimulatorNode> {
+        self.sim_node.take().map(|(node, _)| node)
+    }
+
     #[cfg(feature = "ros1")]
     pub fn sim_node(&self) -> Option<&crate::simnode::SimulatorNode> {
         self.sim_node.as_ref().map(|(node, _)| node)
