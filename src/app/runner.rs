@@ -571,7 +571,7 @@ impl Runner {
     ) -> Result<(), String> {
         #[allow(unused_mut)]
         let mut session = self.session.take().expect("session");
-        #[cfg(feature = "ros1")]
+        #[cfg(any(feature = "ros1", feature = "ros2"))]
         let sim_node = session.take_sim_node();
         let (env, input) = session.into_parts();
         let rebuilt = make(self, env, input);
@@ -583,7 +583,7 @@ impl Runner {
             #[allow(unused_mut)]
             Ok(mut session) => {
                 // the SimulatorNode carries on publishing the new session
-                #[cfg(feature = "ros1")]
+                #[cfg(any(feature = "ros1", feature = "ros2"))]
                 if let Some(node) = sim_node {
                     session.attach_sim_node(node);
                 }

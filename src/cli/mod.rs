@@ -249,6 +249,10 @@ pub enum TeleopCommand {
         /// (or the settings' backend.ros.master_uri).
         #[arg(long)]
         publish_ros1: bool,
+        /// The same over ROS 2 (DDS domain of --domain-id or backend.ros.domain_id; loopback only
+        /// unless backend.ros.loopback_only = false).
+        #[arg(long)]
+        publish_ros2: bool,
         /// SimulatorNode frames per second.
         #[arg(long, default_value_t = 100.0)]
         publish_rate_hz: f64,
@@ -526,6 +530,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             duration_secs,
             publish_ros1,
+            publish_ros2,
             publish_rate_hz,
             json,
         }) => {
@@ -539,6 +544,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     domain_id,
                     replay_file,
                     publish_ros1,
+                    publish_ros2,
                     publish_rate_hz,
                 },
                 &task,

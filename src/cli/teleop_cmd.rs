@@ -321,6 +321,8 @@ pub struct BackendOptions {
     pub replay_file: Option<std::path::PathBuf>,
     /// Publish the simulation over ROS 1 (the SimulatorNode) at this rate.
     pub publish_ros1: bool,
+    /// ... or over ROS 2 (DDS domain `backend.ros.domain_id`, loopback unless configured).
+    pub publish_ros2: bool,
     pub publish_rate_hz: f64,
 }
 
@@ -371,8 +373,17 @@ pub fn headless(
         ..OperateConfig::default()
     };
     let mut session = Session::new(env, OperatorInput::Master(teleop), &operate)?;
-    if backend.publish_ros1 {
-        attach_sim_node(&mut session, &config, backend.publish_rate_hz)?;
+    anyhow::ensure!(
+        !(backend.publish_ros1 && backend.publish_ros2),
+        "--publish-ros1 and --publish-ros2 exclude each other"
+    );
+    if backend.publish_ros1 || backend.publish_ros2 {
+        attach_sim_node(
+            &mut session,
+            &config,
+            backend.publish_ros2,
+            backend.publish_rate_hz,
+        )?;
     }
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let started = Instant::now();
@@ -415,7 +426,7 @@ pub fn headless(
     }
     if let Some(node) = &sim_node {
         println!(
-            "  ROS 1 SimulatorNode {} frames published ({}{})",
+            "  SimulatorNode {} frames published ({}{})",
             node.frames_published,
             if node.connected {
                 "connected"
@@ -513,15 +524,24 @@ fn force_feedback_text(status: Option<&crate::teleop::HapticStatus>) -> String {
     })
 }
 
-#[cfg(feature = "ros1")]
+#[cfg(any(feature = "ros1", feature = "ros2"))]
 fn attach_sim_node(
     session: &mut crate::operate::Session,
     config: &TeleopConfig,
+    ros2: bool,
     rate_hz: f64,
 ) -> anyhow::Result<()> {
+    use crate::simnode::SimNodeBackend;
     let node = crate::simnode::SimulatorNode::open(
         &crate::simnode::SimNodeConfig {
+            backend: if ros2 {
+                SimNodeBackend::Ros2
+            } else {
+                SimNodeBackend::Ros1
+            },
             master_uri: config.backend.ros.master_uri.clone(),
+            domain_id: config.backend.ros.domain_id,
+            loopback_only: config.backend.ros.loopback_only,
             rate_hz,
             ..crate::simnode::SimNodeConfig::default()
         },
@@ -531,13 +551,14 @@ fn attach_sim_node(
     Ok(())
 }
 
-#[cfg(not(feature = "ros1"))]
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
 fn attach_sim_node(
     _session: &mut crate::operate::Session,
     _config: &TeleopConfig,
+    _ros2: bool,
     _rate_hz: f64,
 ) -> anyhow::Result<()> {
-    anyhow::bail!("--publish-ros1 needs the ros1 feature")
+    anyhow::bail!("--publish-ros1 / --publish-ros2 need the ros1 / ros2 feature")
 }
 
 /// What the SimulatorNode did, for the summary.
@@ -548,7 +569,7 @@ struct NodeReport {
     detail: String,
 }
 
-#[cfg(feature = "ros1")]
+#[cfg(any(feature = "ros1", feature = "ros2"))]
 fn sim_node_status(session: &crate::operate::Session) -> Option<NodeReport> {
     session.sim_node().map(|node| {
         let s = node.status();
@@ -560,7 +581,7 @@ fn sim_node_status(session: &crate::operate::Session) -> Option<NodeReport> {
     })
 }
 
-#[cfg(not(feature = "ros1"))]
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
 fn sim_node_status(_session: &crate::operate::Session) -> Option<NodeReport> {
     None
 }

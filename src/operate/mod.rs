@@ -358,7 +358,7 @@ pub struct Session {
     rates_hz: Vec<f64>,
     last_rate_reading: Option<Instant>,
     /// ds4d as a ROS SimulatorNode: frames offered at its rate from the physics substeps.
-    #[cfg(feature = "ros1")]
+    #[cfg(any(feature = "ros1", feature = "ros2"))]
     sim_node: Option<(crate::simnode::SimulatorNode, crate::simnode::FrameBuilder)>,
     /// Episodes started since the first (`reset_episode` calls).
     episodes: u64,
@@ -451,7 +451,7 @@ impl Session {
             rotation_errors: Vec::new(),
             rates_hz: Vec::new(),
             last_rate_reading: None,
-            #[cfg(feature = "ros1")]
+            #[cfg(any(feature = "ros1", feature = "ros2"))]
             sim_node: None,
             episodes: 0,
         })
@@ -460,18 +460,18 @@ impl Session {
     /// Publishes the simulation over ROS 1 from now on (ds4d as the SimulatorNode): a frame at
     /// every physics substep the node's rate makes due, built on this thread, published on the
     /// node's.
-    #[cfg(feature = "ros1")]
+    #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn attach_sim_node(&mut self, node: crate::simnode::SimulatorNode) {
         self.sim_node = Some((node, crate::simnode::FrameBuilder::default()));
     }
 
     /// Detaches the SimulatorNode (to attach it to the session that replaces this one).
-    #[cfg(feature = "ros1")]
+    #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn take_sim_node(&mut self) -> Option<crate::simnode::SimulatorNode> {
         self.sim_node.take().map(|(node, _)| node)
     }
 
-    #[cfg(feature = "ros1")]
+    #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn sim_node(&self) -> Option<&crate::simnode::SimulatorNode> {
         self.sim_node.as_ref().map(|(node, _)| node)
     }
@@ -719,7 +719,7 @@ impl Session {
         {
             teleop.feed_force(due, &self.env.gripper_feedback_force_world());
         }
-        #[cfg(feature = "ros1")]
+        #[cfg(any(feature = "ros1", feature = "ros2"))]
         if let Some((node, builder)) = &self.sim_node
             && node.due(due)
         {

@@ -1,10 +1,11 @@
-//! ds4d as the seed paper's ROS SimulatorNode (ROS 1, feature `ros1`): the running simulation's
-//! state published for other nodes (RViz, planners, an InterfaceNode of any language).
+//! ds4d as the seed paper's ROS SimulatorNode (ROS 1 with feature `ros1`, ROS 2 with `ros2`):
+//! the running simulation's state published for other nodes (RViz, planners, an InterfaceNode
+//! of any language).
 //!
 //! The sim thread hands a [`SimFrame`] to the node at most `rate_hz` times a second
 //! ([`SimulatorNode::due`] then [`SimulatorNode::offer`]: a copy into a `watch` slot, the newest
-//! wins, nothing blocks); the node's own thread (`simnode-ros1`, a current-thread tokio runtime)
-//! publishes it:
+//! wins, nothing blocks); the node's own thread (`simnode-ros1` or `simnode-ros2`, a
+//! current-thread tokio runtime) publishes it:
 //!
 //! | topic | type | |
 //! |---|---|---|
@@ -14,8 +15,15 @@
 //! | `<ns>/robot_description` | `std_msgs/String`, latched | the URDF |
 //! | `<ns>/task_state` | `std_msgs/String`, latched | JSON: task, episode, step, success |
 //!
-//! Connecting waits for the ROS master (retrying every `retry_secs`); a master that goes away
-//! makes the node reconnect. Nothing received over ROS reaches this module.
+//! ROS 1: connecting waits for the ROS master (retrying every `retry_secs`); a master that goes
+//! away makes the node reconnect. ROS 2: a DDS participant on `domain_id` (loopback only unless
+//! `loopback_only = false`), the same names and types. Nothing received over ROS reaches this
+//! module.
+
+#[cfg(feature = "ros1")]
+mod ros1;
+#[cfg(feature = "ros2")]
+mod ros2;
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
@@ -23,14 +31,26 @@ use std::time::{Duration, Instant};
 
 use tokio::sync::watch;
 
-use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
-use crate::teleop::ros1::msgs::{geometry_msgs, sensor_msgs, std_msgs, tf2_msgs};
+use crate::spatial::Se3;
+
+/// Which ROS the node speaks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SimNodeBackend {
+    Ros1,
+    Ros2,
+}
 
 /// Where and how often the node publishes.
 #[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimNodeConfig {
+    pub backend: SimNodeBackend,
+    /// ROS 1: the master.
     pub master_uri: String,
+    /// ROS 2: the DDS domain, and whether discovery and data stay on 127.0.0.1.
+    pub domain_id: u16,
+    pub loopback_only: bool,
     pub node_name: String,
     /// Topic namespace (`/ds4d`: `/ds4d/joint_states`, ...); `/tf` is always global.
     pub namespace: String,
@@ -43,7 +63,10 @@ pub struct SimNodeConfig {
 impl Default for SimNodeConfig {
     fn default() -> Self {
         Self {
+            backend: SimNodeBackend::Ros1,
             master_uri: "http://localhost:11311".into(),
+            domain_id: 0,
+            loopback_only: true,
             node_name: "/ds4d_simulator".into(),
             namespace: "/ds4d".into(),
             rate_hz: 100.0,
@@ -59,6 +82,10 @@ pub enum SimNodeError {
     Invalid(String),
     #[error("i/o: {0}")]
     Io(#[from] std::io::Error),
+    #[error("{0} is not built in (enable the cargo feature of the same name)")]
+    NotBuilt(&'static str),
+    #[error("ros2: {0}")]
+    Ros2(String),
 }
 
 /// One moment of the simulation, as published.
@@ -105,14 +132,14 @@ impl std::fmt::Debug for SimulatorNode {
 }
 
 #[derive(Default)]
-struct Shared {
+pub(crate) struct Shared {
     connected: AtomicBool,
     published: AtomicU64,
     detail: Mutex<String>,
 }
 
 impl Shared {
-    fn set_detail(&self, detail: String) {
+    pub(crate) fn set_detail(&self, detail: String) {
         *self.detail.lock().unwrap_or_else(|e| e.into_inner()) = detail;
     }
 }
@@ -138,12 +165,38 @@ impl SimulatorNode {
         let (frames, frames_rx) = watch::channel(None);
         let (stop, stop_rx) = watch::channel(false);
         let shared = Arc::new(Shared::default());
-        let thread = std::thread::Builder::new()
-            .name("simnode-ros1".into())
-            .spawn({
-                let (config, shared) = (config.clone(), shared.clone());
-                move || runtime.block_on(run(config, robot_description, frames_rx, stop_rx, shared))
-            })?;
+        let thread = match config.backend {
+            #[cfg(feature = "ros1")]
+            SimNodeBackend::Ros1 => std::thread::Builder::new()
+                .name("simnode-ros1".into())
+                .spawn({
+                    let (config, shared) = (config.clone(), shared.clone());
+                    move || {
+                        runtime.block_on(ros1::run(
+                            config,
+                            robot_description,
+                            frames_rx,
+                            stop_rx,
+                            shared,
+                        ))
+                    }
+                })?,
+            #[cfg(not(feature = "ros1"))]
+            SimNodeBackend::Ros1 => return Err(SimNodeError::NotBuilt("ros1")),
+            #[cfg(feature = "ros2")]
+            SimNodeBackend::Ros2 => {
+                // the participant is made here, so a bad setting fails the call
+                let node = ros2::Ros2Node::open(config, &robot_description)?;
+                std::thread::Builder::new()
+                    .name("simnode-ros2".into())
+                    .spawn({
+                        let shared = shared.clone();
+                        move || runtime.block_on(node.run(frames_rx, stop_rx, shared))
+                    })?
+            }
+            #[cfg(not(feature = "ros2"))]
+            SimNodeBackend::Ros2 => return Err(SimNodeError::NotBuilt("ros2")),
+        };
         Ok(Self {
             frames,
             stop,
@@ -195,215 +248,15 @@ impl Drop for SimulatorNode {
     }
 }
 
-struct Publishers {
-    joint_states: roslibrust::ros1::Publisher<sensor_msgs::JointState>,
-    gripper_pose: roslibrust::ros1::Publisher<geometry_msgs::PoseStamped>,
-    tf: roslibrust::ros1::Publisher<tf2_msgs::TFMessage>,
-    task_state: roslibrust::ros1::Publisher<std_msgs::String>,
-    _robot_description: roslibrust::ros1::Publisher<std_msgs::String>,
-    last_task_state: String,
-}
-
-async fn connect(
-    config: &SimNodeConfig,
-    robot_description: &str,
-) -> Result<(roslibrust::ros1::NodeHandle, Publishers), String> {
-    let node = tokio::time::timeout(
-        Duration::from_secs(2),
-        roslibrust::ros1::NodeHandle::new(&config.master_uri, &config.node_name),
-    )
-    .await
-    .map_err(|_| "the master did not answer".to_string())?
-    .map_err(|e| e.to_string())?;
-    let ns = &config.namespace;
-    let e = |e: roslibrust::ros1::NodeError| e.to_string();
-    let robot_description_pub = node
-        .advertise::<std_msgs::String>(&format!("{ns}/robot_description"), 1, true)
-        .await
-        .map_err(e)?;
-    robot_description_pub
-        .publish(&std_msgs::String {
-            data: robot_description.to_string(),
-        })
-        .await
-        .map_err(|e| e.to_string())?;
-    let publishers = Publishers {
-        joint_states: node
-            .advertise(&format!("{ns}/joint_states"), 10, false)
-            .await
-            .map_err(e)?,
-        gripper_pose: node
-            .advertise(&format!("{ns}/gripper_pose"), 10, false)
-            .await
-            .map_err(e)?,
-        tf: node.advertise("/tf", 10, false).await.map_err(e)?,
-        task_state: node
-            .advertise(&format!("{ns}/task_state"), 1, true)
-            .await
-            .map_err(e)?,
-        _robot_description: robot_description_pub,
-        last_task_state: String::new(),
-    };
-    Ok((node, publishers))
-}
-
-fn stamp(secs: f64) -> roslibrust::codegen::integral_types::Time {
-    let secs = secs.max(0.0);
-    roslibrust::codegen::integral_types::Time {
-        secs: secs.floor() as i32,
-        nsecs: ((secs - secs.floor()) * 1e9) as i32,
-    }
-}
-
-fn header(secs: f64, frame_id: &str) -> std_msgs::Header {
-    std_msgs::Header {
-        seq: 0,
-        stamp: stamp(secs),
-        frame_id: frame_id.to_string(),
-    }
-}
-
-fn ros_quaternion(pose: &Se3) -> geometry_msgs::Quaternion {
-    let q = matrix_to_quaternion_wxyz(&pose.rotation);
-    geometry_msgs::Quaternion {
-        x: q[1],
-        y: q[2],
-        z: q[3],
-        w: q[0],
-    }
-}
-
-impl Publishers {
-    async fn publish(&mut self, frame: &SimFrame) -> Result<(), String> {
-        let t = frame.stamp_secs;
-        self.joint_states
-            .publish(&sensor_msgs::JointState {
-                header: header(t, ""),
-                name: frame.joint_names.clone(),
-                position: frame.joint_positions.clone(),
-                velocity: frame.joint_velocities.clone(),
-                effort: Vec::new(),
-            })
-            .await
-            .map_err(|e| e.to_string())?;
-        let g = &frame.world_from_gripper;
-        self.gripper_pose
-            .publish(&geometry_msgs::PoseStamped {
-                header: header(t, "world"),
-                pose: geometry_msgs::Pose {
-                    position: geometry_msgs::Point {
-                        x: g.translation.x,
-                        y: g.translation.y,
-                        z: g.translation.z,
-                    },
-                    orientation: ros_quaternion(g),
-                },
-            })
-            .await
-            .map_err(|e| e.to_string())?;
-        let transforms = frame
-            .transforms
-            .iter()
-            .map(|(child, pose)| geometry_msgs::TransformStamped {
-                header: header(t, "world"),
-                child_frame_id: child.clone(),
-                transform: geometry_msgs::Transform {
-                    translation: geometry_msgs::Vector3 {
-                        x: pose.translation.x,
-                        y: pose.translation.y,
-                        z: pose.translation.z,
-                    },
-                    rotation: ros_quaternion(pose),
-                },
-            })
-            .collect();
-        self.tf
-            .publish(&tf2_msgs::TFMessage { transforms })
-            .await
-            .map_err(|e| e.to_string())?;
-        let task_state = serde_json::json!({
-            "task": frame.task,
-            "episode": frame.episode,
-            "step": frame.step,
-            "success": frame.success,
-        })
-        .to_string();
-        // latched and published on change, as a state topic
-        if task_state != self.last_task_state {
-            self.task_state
-                .publish(&std_msgs::String {
-                    data: task_state.clone(),
-                })
-                .await
-                .map_err(|e| e.to_string())?;
-            self.last_task_state = task_state;
-        }
-        Ok(())
-    }
-}
-
-async fn run(
-    config: SimNodeConfig,
-    robot_description: String,
-    mut frames: watch::Receiver<Option<Arc<SimFrame>>>,
-    mut stop: watch::Receiver<bool>,
-    shared: Arc<Shared>,
-) {
-    let retry = Duration::from_secs_f64(config.retry_secs);
-    while !*stop.borrow() {
-        shared.connected.store(false, Ordering::Relaxed);
-        shared.set_detail(format!(
-            "connecting to the ROS master at {}",
-            config.master_uri
-        ));
-        let attempt = tokio::select! {
-            _ = stop.changed() => return,
-            attempt = connect(&config, &robot_description) => attempt,
-        };
-        let (node, mut publishers) = match attempt {
-            Ok(connected) => connected,
-            Err(why) => {
-                shared.set_detail(format!(
-                    "ROS master at {}: {why}; retrying",
-                    config.master_uri
-                ));
-                tokio::select! {
-                    _ = stop.changed() => return,
-                    _ = tokio::time::sleep(retry) => continue,
-                }
-            }
-        };
-        shared.connected.store(true, Ordering::Relaxed);
-        shared.set_detail(format!("publishing under {}", config.namespace));
-        loop {
-            tokio::select! {
-                _ = stop.changed() => return,
-                changed = frames.changed() => {
-                    if changed.is_err() {
-                        return;
-                    }
-                    let frame = frames.borrow_and_update().clone();
-                    if let Some(frame) = frame {
-                        if let Err(why) = publishers.publish(&frame).await {
-                            shared.set_detail(format!("publishing failed: {why}; reconnecting"));
-                            break;
-                        }
-                        shared.published.fetch_add(1, Ordering::Relaxed);
-                    }
-                }
-            }
-            if !node.is_ok() {
-                shared.set_detail("lost the ROS node; reconnecting".into());
-                break;
-            }
-        }
-        drop(publishers);
-        drop(node);
-        tokio::select! {
-            _ = stop.changed() => return,
-            _ = tokio::time::sleep(retry) => {}
-        }
-    }
+/// The task state as published (`<ns>/task_state`).
+pub(crate) fn task_state_json(frame: &SimFrame) -> String {
+    serde_json::json!({
+        "task": frame.task,
+        "episode": frame.episode,
+        "step": frame.step,
+        "success": frame.success,
+    })
+    .to_string()
 }
 
 /// Builds [`SimFrame`]s from an `Env`: the robot's joints and every URDF link, the task bodies.

@@ -124,6 +124,33 @@ pub mod msgs {
         pub header: Header,
         pub wrench: Wrench,
     }
+
+    /// geometry_msgs/Transform
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Transform {
+        pub translation: Vector3,
+        pub rotation: Quaternion,
+    }
+
+    /// geometry_msgs/TransformStamped
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct TransformStamped {
+        pub header: Header,
+        pub child_frame_id: String,
+        pub transform: Transform,
+    }
+
+    /// tf2_msgs/TFMessage
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct TFMessage {
+        pub transforms: Vec<TransformStamped>,
+    }
+
+    /// std_msgs/String
+    #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct StringMessage {
+        pub data: String,
+    }
 }
 
 /// A reader QoS every writer matches: best-effort, volatile, keep the last `depth`.

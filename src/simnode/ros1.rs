@@ -1,0 +1,216 @@
+//! The SimulatorNode over ROS 1 (roslibrust, native TCPROS).
+
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+use std::time::Duration;
+
+use tokio::sync::watch;
+
+use super::{Shared, SimFrame, SimNodeConfig, task_state_json};
+use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
+use crate::teleop::ros1::msgs::{geometry_msgs, sensor_msgs, std_msgs, tf2_msgs};
+
+struct Publishers {
+    joint_states: roslibrust::ros1::Publisher<sensor_msgs::JointState>,
+    gripper_pose: roslibrust::ros1::Publisher<geometry_msgs::PoseStamped>,
+    tf: roslibrust::ros1::Publisher<tf2_msgs::TFMessage>,
+    task_state: roslibrust::ros1::Publisher<std_msgs::String>,
+    _robot_description: roslibrust::ros1::Publisher<std_msgs::String>,
+    last_task_state: String,
+}
+
+async fn connect(
+    config: &SimNodeConfig,
+    robot_description: &str,
+) -> Result<(roslibrust::ros1::NodeHandle, Publishers), String> {
+    let node = tokio::time::timeout(
+        Duration::from_secs(2),
+        roslibrust::ros1::NodeHandle::new(&config.master_uri, &config.node_name),
+    )
+    .await
+    .map_err(|_| "the master did not answer".to_string())?
+    .map_err(|e| e.to_string())?;
+    let ns = &config.namespace;
+    let e = |e: roslibrust::ros1::NodeError| e.to_string();
+    let robot_description_pub = node
+        .advertise::<std_msgs::String>(&format!("{ns}/robot_description"), 1, true)
+        .await
+        .map_err(e)?;
+    robot_description_pub
+        .publish(&std_msgs::String {
+            data: robot_description.to_string(),
+        })
+        .await
+        .map_err(|e| e.to_string())?;
+    let publishers = Publishers {
+        joint_states: node
+            .advertise(&format!("{ns}/joint_states"), 10, false)
+            .await
+            .map_err(e)?,
+        gripper_pose: node
+            .advertise(&format!("{ns}/gripper_pose"), 10, false)
+            .await
+            .map_err(e)?,
+        tf: node.advertise("/tf", 10, false).await.map_err(e)?,
+        task_state: node
+            .advertise(&format!("{ns}/task_state"), 1, true)
+            .await
+            .map_err(e)?,
+        _robot_description: robot_description_pub,
+        last_task_state: String::new(),
+    };
+    Ok((node, publishers))
+}
+
+fn stamp(secs: f64) -> roslibrust::codegen::integral_types::Time {
+    let secs = secs.max(0.0);
+    roslibrust::codegen::integral_types::Time {
+        secs: secs.floor() as i32,
+        nsecs: ((secs - secs.floor()) * 1e9) as i32,
+    }
+}
+
+fn header(secs: f64, frame_id: &str) -> std_msgs::Header {
+    std_msgs::Header {
+        seq: 0,
+        stamp: stamp(secs),
+        frame_id: frame_id.to_string(),
+    }
+}
+
+fn ros_quaternion(pose: &Se3) -> geometry_msgs::Quaternion {
+    let q = matrix_to_quaternion_wxyz(&pose.rotation);
+    geometry_msgs::Quaternion {
+        x: q[1],
+        y: q[2],
+        z: q[3],
+        w: q[0],
+    }
+}
+
+impl Publishers {
+    async fn publish(&mut self, frame: &SimFrame) -> Result<(), String> {
+        let t = frame.stamp_secs;
+        self.joint_states
+            .publish(&sensor_msgs::JointState {
+                header: header(t, ""),
+                name: frame.joint_names.clone(),
+                position: frame.joint_positions.clone(),
+                velocity: frame.joint_velocities.clone(),
+                effort: Vec::new(),
+            })
+            .await
+            .map_err(|e| e.to_string())?;
+        let g = &frame.world_from_gripper;
+        self.gripper_pose
+            .publish(&geometry_msgs::PoseStamped {
+                header: header(t, "world"),
+                pose: geometry_msgs::Pose {
+                    position: geometry_msgs::Point {
+                        x: g.translation.x,
+                        y: g.translation.y,
+                        z: g.translation.z,
+                    },
+                    orientation: ros_quaternion(g),
+                },
+            })
+            .await
+            .map_err(|e| e.to_string())?;
+        let transforms = frame
+            .transforms
+            .iter()
+            .map(|(child, pose)| geometry_msgs::TransformStamped {
+                header: header(t, "world"),
+                child_frame_id: child.clone(),
+                transform: geometry_msgs::Transform {
+                    translation: geometry_msgs::Vector3 {
+                        x: pose.translation.x,
+                        y: pose.translation.y,
+                        z: pose.translation.z,
+                    },
+                    rotation: ros_quaternion(pose),
+                },
+            })
+            .collect();
+        self.tf
+            .publish(&tf2_msgs::TFMessage { transforms })
+            .await
+            .map_err(|e| e.to_string())?;
+        let task_state = task_state_json(frame);
+        // latched and published on change, as a state topic
+        if task_state != self.last_task_state {
+            self.task_state
+                .publish(&std_msgs::String {
+                    data: task_state.clone(),
+                })
+                .await
+                .map_err(|e| e.to_string())?;
+            self.last_task_state = task_state;
+        }
+        Ok(())
+    }
+}
+
+pub(super) async fn run(
+    config: SimNodeConfig,
+    robot_description: String,
+    mut frames: watch::Receiver<Option<Arc<SimFrame>>>,
+    mut stop: watch::Receiver<bool>,
+    shared: Arc<Shared>,
+) {
+    let retry = Duration::from_secs_f64(config.retry_secs);
+    while !*stop.borrow() {
+        shared.connected.store(false, Ordering::Relaxed);
+        shared.set_detail(format!(
+            "connecting to the ROS master at {}",
+            config.master_uri
+        ));
+        let attempt = tokio::select! {
+            _ = stop.changed() => return,
+            attempt = connect(&config, &robot_description) => attempt,
+        };
+        let (node, mut publishers) = match attempt {
+            Ok(connected) => connected,
+            Err(why) => {
+                shared.set_detail(format!(
+                    "ROS master at {}: {why}; retrying",
+                    config.master_uri
+                ));
+                tokio::select! {
+                    _ = stop.changed() => return,
+                    _ = tokio::time::sleep(retry) => continue,
+                }
+            }
+        };
+        shared.connected.store(true, Ordering::Relaxed);
+        shared.set_detail(format!("publishing under {}", config.namespace));
+        loop {
+            tokio::select! {
+                _ = stop.changed() => return,
+                changed = frames.changed() => {
+                    if changed.is_err() {
+                        return;
+                    }
+                    let frame = frames.borrow_and_update().clone();
+                    if let Some(frame) = frame {
+                        if let Err(why) = publishers.publish(&frame).await {
+                            shared.set_detail(format!("publishing failed: {why}; reconnecting"));
+                            break;
+                        }
+                        shared.published.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+            }
+            if !node.is_ok() {
+                shared.set_detail("lost the ROS node; reconnecting".into());
+                break;
+            }
+        }
+        drop(publishers);
+        drop(node);
+        tokio::select! {
+            _ = stop.changed() => return,
+            _ = tokio::time::sleep(retry) => {}
+        }
+    }
+}

@@ -1,0 +1,136 @@
+//! ds4d as the SimulatorNode over ROS 2, against a real DDS peer: a Cyclone DDS participant
+//! (tests/peers/ros2_sim_listener.py) with ROS 2's type names, inside a private network namespace
+//! (`unshare -n`, loopback only). The Lift session, driven by a delta stream, publishes at 100 Hz:
+//! the listener gets the joint states at that rate with the final positions, the gripper pose,
+//! `/tf` for every link and task body, the transient-local URDF and task state.
+
+#![cfg(feature = "ros2")]
+
+mod support;
+
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+use ds4d::operate::{OperateConfig, OperatorInput, Session};
+use ds4d::simnode::{SimNodeBackend, SimNodeConfig, SimulatorNode};
+use ds4d::teleop::delta::{DeltaAction, DeltaReplay};
+use support::GroupChild;
+
+const TEST_NAME: &str = "cyclonedds_reads_the_simulator_node_in_a_private_network_namespace";
+
+/// Cyclone DDS on loopback only, with 127.0.0.1 as a unicast discovery peer.
+const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
+    <NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>true</AllowMulticast></General>\
+    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
+    </Discovery></Domain></CycloneDDS>";
+
+#[test]
+fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
+    if std::env::var_os("DS4D_IN_NETNS").is_none() {
+        // re-run this test alone inside a new network namespace with only loopback up
+        let exe = std::env::current_exe().unwrap();
+        let script = "ip link set lo up && ip link set lo multicast on && \
+                      ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+        let status = Command::new("unshare")
+            .args(["-n", "--", "sh", "-c", script])
+            .arg(exe)
+            .args(["--exact", TEST_NAME, "--nocapture", "--test-threads=1"])
+            .env("DS4D_IN_NETNS", "1")
+            .status()
+            .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
+        assert!(status.success(), "the test failed inside the namespace");
+        return;
+    }
+    let python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run scripts/install-deps.sh",
+        python.display()
+    );
+
+    let env = ds4d::env::Env::new(
+        ds4d::tasks::load_builtin("lift").unwrap(),
+        ds4d::env::EnvConfig::default(),
+        0,
+    )
+    .unwrap();
+    let moving = DeltaAction {
+        arm: [0.0, 0.5, 0.0, 0.0, 0.0, 0.0],
+        gripper: -1.0,
+        reset: false,
+    };
+    let actions = (0..20).map(|k| (k as f64 * 0.05, moving)).collect();
+    let input = OperatorInput::Delta(Box::new(DeltaReplay::new(actions)));
+    let mut session = Session::new(env, input, &OperateConfig::default()).unwrap();
+    let node = SimulatorNode::open(
+        &SimNodeConfig {
+            backend: SimNodeBackend::Ros2,
+            rate_hz: 100.0,
+            ..SimNodeConfig::default()
+        },
+        ds4d::model::PANDA_URDF.to_string(),
+    )
+    .unwrap();
+    session.attach_sim_node(node);
+    let listener = GroupChild::spawn(
+        "ros2_sim_listener.py",
+        Command::new(python)
+            .arg(support::peers_dir().join("ros2_sim_listener.py"))
+            .arg("2.0")
+            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit()),
+    );
+    session
+        .run_for(Duration::from_secs(6), |_, _| false)
+        .unwrap();
+    let realtime = session.realtime();
+    let status = session.sim_node().unwrap().status();
+    let final_q = session.env().world().robot_q().to_vec();
+    let heard = support::peer_summary(listener);
+    println!(
+        "SimulatorNode (ROS 2) {status:?}, {}; listener {heard}",
+        realtime.describe()
+    );
+
+    let rate =
+        heard["joint_states_in_window"].as_f64().unwrap() / heard["window_s"].as_f64().unwrap();
+    assert!(
+        (90.0..=101.0).contains(&rate),
+        "{rate} joint states per second"
+    );
+    let names = heard["names"].as_array().unwrap();
+    assert_eq!(names.len(), 9);
+    assert_eq!(names[6], "panda_joint7");
+    let last_q: Vec<f64> = heard["last_q"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    for (got, want) in last_q.iter().zip(&final_q) {
+        assert!((got - want).abs() < 1e-3, "{last_q:?} vs {final_q:?}");
+    }
+    assert_eq!(heard["last_pose"][3], "world");
+    let frames: Vec<&str> = heard["tf_frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|n| n.as_str().unwrap())
+        .collect();
+    for frame in [
+        "panda_link0",
+        "panda_link7",
+        "panda_rightfinger",
+        "cube",
+        "table",
+    ] {
+        assert!(frames.contains(&frame), "{frame} not in {frames:?}");
+    }
+    assert!((heard["tf_cube"][2].as_f64().unwrap() - 0.82).abs() < 0.01);
+    assert_eq!(heard["description_is_panda"], true);
+    assert_eq!(heard["task_state"]["task"], "lift");
+    assert!(realtime.realtime_factor > 0.95, "{}", realtime.describe());
+    assert_eq!(realtime.dropped_substeps, 0, "{}", realtime.describe());
+}
