@@ -2,7 +2,7 @@
 
 datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
-table2 --out DIR [--datasets DIR] [--budget quick|paper|smoke] [--address RAY_ADDRESS]
+table2 --out DIR [--datasets DIR] [--budget quick|long|paper|smoke] [--address RAY_ADDRESS]
     [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
     runs every cell without a result (one Ray task each) and writes the report
 report --out DIR
@@ -119,8 +119,8 @@ def main(argv: list[str] | None = None) -> int:
         "--budget",
         choices=sorted(BUDGETS),
         default="quick",
-        help="quick (this 2-core machine, the default), paper (robomimic's epochs) "
-        "or smoke (a pipeline check)",
+        help="quick (this 2-core machine, the default), long (a background session here: "
+        "BC-RNN 300 epochs), paper (robomimic's epochs) or smoke (a pipeline check)",
     )
     p.add_argument("--address", help="an existing Ray cluster (default: a local Ray)")
     p.add_argument(
