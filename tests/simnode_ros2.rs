@@ -2,7 +2,8 @@
 //! (tests/peers/ros2_sim_listener.py) with ROS 2's type names, inside a private network namespace
 //! (`unshare -n`, loopback only). The Lift session, driven by a delta stream, publishes at 100 Hz:
 //! the listener gets the joint states at that rate with the final positions, the gripper pose,
-//! `/tf` for every link and task body, the transient-local URDF and task state.
+//! `/tf` for every link and task body, the transient-local URDF and task state. And a Cyclone
+//! DDS InterfaceNode drives the gripper through `--input ros2-goal`.
 
 #![cfg(feature = "ros2")]
 
@@ -25,29 +26,42 @@ const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
     <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
     </Discovery></Domain></CycloneDDS>";
 
-#[test]
-fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
-    if std::env::var_os("DS4D_IN_NETNS").is_none() {
-        // re-run this test alone inside a new network namespace with only loopback up
-        let exe = std::env::current_exe().unwrap();
-        let script = "ip link set lo up && ip link set lo multicast on && \
-                      ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
-        let status = Command::new("unshare")
-            .args(["-n", "--", "sh", "-c", script])
-            .arg(exe)
-            .args(["--exact", TEST_NAME, "--nocapture", "--test-threads=1"])
-            .env("DS4D_IN_NETNS", "1")
-            .status()
-            .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
-        assert!(status.success(), "the test failed inside the namespace");
-        return;
+/// Outside a namespace: re-runs `test` alone inside a new network namespace with only loopback
+/// up and returns true (the caller returns); inside it, false.
+fn rerun_in_private_namespace(test: &str) -> bool {
+    if std::env::var_os("DS4D_IN_NETNS").is_some() {
+        return false;
     }
+    let exe = std::env::current_exe().unwrap();
+    let script = "ip link set lo up && ip link set lo multicast on && \
+                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+    let status = Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", script])
+        .arg(exe)
+        .args(["--exact", test, "--nocapture", "--test-threads=1"])
+        .env("DS4D_IN_NETNS", "1")
+        .status()
+        .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
+    assert!(status.success(), "{test} failed inside the namespace");
+    true
+}
+
+fn dds_python() -> PathBuf {
     let python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
     assert!(
         python.exists(),
         "{} is missing: run scripts/install-deps.sh",
         python.display()
     );
+    python
+}
+
+#[test]
+fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
+    if rerun_in_private_namespace(TEST_NAME) {
+        return;
+    }
+    let python = dds_python();
 
     let env = ds4d::env::Env::new(
         ds4d::tasks::load_builtin("lift").unwrap(),
@@ -133,4 +147,98 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
     assert_eq!(heard["task_state"]["task"], "lift");
     assert!(realtime.realtime_factor > 0.95, "{}", realtime.describe());
     assert_eq!(realtime.dropped_substeps, 0, "{}", realtime.describe());
+}
+
+#[test]
+fn a_cyclonedds_interface_node_drives_the_gripper_along_its_goals() {
+    use ds4d::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState};
+    use std::time::Instant;
+    if rerun_in_private_namespace("a_cyclonedds_interface_node_drives_the_gripper_along_its_goals")
+    {
+        return;
+    }
+    let env = ds4d::env::Env::new(
+        ds4d::tasks::load_builtin("lift").unwrap(),
+        ds4d::env::EnvConfig::default(),
+        0,
+    )
+    .unwrap();
+    let start = env.world_from_gripper().translation;
+    let mut config = TeleopConfig::default();
+    config.backend.kind = BackendKind::Ros2Goal;
+    config.backend.ros.loopback_only = true;
+    let teleop = Teleop::open(&config).unwrap();
+    assert_eq!(teleop.device().name(), "ros2-goal");
+    let mut session = Session::new(
+        env,
+        OperatorInput::Master(teleop),
+        &OperateConfig::default(),
+    )
+    .unwrap();
+    let mut streamer = GroupChild::spawn(
+        "ros2_goal_streamer.py",
+        Command::new(dds_python())
+            .arg(support::peers_dir().join("ros2_goal_streamer.py"))
+            .args(["100", "4"])
+            .args(start.iter().map(|v| format!("{v:.9}")))
+            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit()),
+    );
+    let mut followed = Vec::new();
+    session
+        .run_for(Duration::from_secs(40), |session, report| {
+            if let Some(out) = report.teleop.filter(|o| o.state == TeleopState::Following) {
+                followed.push((
+                    out.sample_stamp_secs.unwrap_or(f64::NAN),
+                    report.world_from_gripper_goal,
+                    report.world_from_gripper_after,
+                    session.env().gripper_target_width_m(),
+                ));
+            }
+            matches!(streamer.child.try_wait(), Ok(Some(_)))
+        })
+        .unwrap();
+    let sent = support::peer_summary(streamer);
+    let counters = session.teleop().unwrap().device().link().counters();
+    let t0 = sent["t0"].as_f64().unwrap();
+    let (r, period) = (
+        sent["radius_m"].as_f64().unwrap(),
+        sent["period_s"].as_f64().unwrap(),
+    );
+    let circle = |stamp: f64| {
+        let a = 2.0 * std::f64::consts::PI * (stamp - t0) / period;
+        start + r * ds4d::spatial::Vector3::new(a.cos() - 1.0, a.sin(), 0.0)
+    };
+    let goal_error = followed
+        .iter()
+        .map(|(stamp, goal, _, _)| (goal.translation - circle(*stamp)).norm())
+        .fold(0.0f64, f64::max);
+    let mut tracking: Vec<f64> = followed
+        .iter()
+        .map(|(_, goal, after, _)| (after.translation - goal.translation).norm())
+        .collect();
+    tracking.sort_by(f64::total_cmp);
+    let median = tracking[tracking.len() / 2];
+    let widths: Vec<f64> = followed.iter().map(|f| f.3).collect();
+    println!(
+        "ros2-goal: {} control steps following; goal vs stream max {goal_error:.1e} m; gripper \
+         vs goal median {:.2} mm; counters {counters:?}; sent {sent}",
+        followed.len(),
+        median * 1e3,
+    );
+    assert!(followed.len() > 60, "{} steps following", followed.len());
+    assert!(goal_error < 1e-6, "goal vs stream {goal_error}");
+    assert!(median < 0.01, "tracking median {median} m");
+    assert_eq!(counters.poses_accepted, sent["goals"].as_u64().unwrap());
+    assert_eq!(counters.rejected_non_finite, 1);
+    assert_eq!(counters.rejected_jump, 1);
+    assert!(widths.iter().any(|w| *w < 0.025) && widths.iter().any(|w| *w > 0.055));
+    let mut teleop = match session.into_parts().1 {
+        OperatorInput::Master(t) => t,
+        OperatorInput::Delta(_) => unreachable!(),
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let out = teleop.update(Instant::now(), &ds4d::spatial::Se3::identity());
+    assert_eq!(out.state, TeleopState::InputStale);
 }

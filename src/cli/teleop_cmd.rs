@@ -310,6 +310,9 @@ pub enum MasterInputKind {
     /// finger opening (m) on /ds4d/goal_gripper_width.
     #[value(name = "ros1-goal")]
     Ros1Goal,
+    /// The same over ROS 2 (rt/ds4d/goal_pose, rt/ds4d/goal_gripper_width).
+    #[value(name = "ros2-goal")]
+    Ros2Goal,
 }
 
 /// Backend options of `ds4d teleop headless` (each overrides the settings file).
@@ -348,6 +351,7 @@ pub fn headless(
         MasterInputKind::Ros2 => BackendKind::Ros2,
         MasterInputKind::Replay => BackendKind::Replay,
         MasterInputKind::Ros1Goal => BackendKind::Ros1Goal,
+        MasterInputKind::Ros2Goal => BackendKind::Ros2Goal,
     };
     if let Some(bind) = &backend.bind {
         config.backend.udp.bind = bind.clone();

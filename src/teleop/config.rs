@@ -398,6 +398,8 @@ pub enum BackendKind {
     Replay,
     /// An external ROS 1 node's world-frame goals (the seed paper's InterfaceNode).
     Ros1Goal,
+    /// The same over ROS 2.
+    Ros2Goal,
 }
 
 /// The backend and its connection settings.
@@ -564,9 +566,9 @@ pub struct RosConfig {
     pub queue_depth: usize,
     /// How often the ROS 1 backend checks that the master still knows us (s).
     pub master_check_period_secs: f64,
-    /// `ros1-goal`: world-frame gripper goals (`geometry_msgs/PoseStamped`).
+    /// `ros1-goal` / `ros2-goal`: world-frame gripper goals (`geometry_msgs/PoseStamped`).
     pub goal_pose_topic: String,
-    /// `ros1-goal`: finger opening goals, m (`std_msgs/Float64`).
+    /// `ros1-goal` / `ros2-goal`: finger opening goals, m (`std_msgs/Float64`).
     pub goal_gripper_width_topic: String,
 }
 

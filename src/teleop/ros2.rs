@@ -151,6 +151,12 @@ pub mod msgs {
     pub struct StringMessage {
         pub data: String,
     }
+
+    /// std_msgs/Float64
+    #[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+    pub struct Float64 {
+        pub data: f64,
+    }
 }
 
 /// A reader QoS every writer matches: best-effort, volatile, keep the last `depth`.
@@ -539,6 +545,178 @@ impl WrenchSink for Ros2WrenchSink {
 }
 
 impl Drop for Ros2Master {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        if let Some(thread) = self.thread.take() {
+            let _ = thread.join();
+        }
+    }
+}
+
+/// An external ROS 2 node's world-frame goals (`ros2-goal`, the seed paper's InterfaceNode):
+/// `geometry_msgs/PoseStamped` on `backend.ros.goal_pose_topic` and `std_msgs/Float64` finger
+/// openings (m) on `backend.ros.goal_gripper_width_topic`, validated by the link like master
+/// samples; the mapping passes them through (`MasterDevice::world_goals`).
+pub struct Ros2GoalInput {
+    link: Arc<InputLink>,
+    stop: Arc<AtomicBool>,
+    thread: Option<std::thread::JoinHandle<()>>,
+}
+
+impl std::fmt::Debug for Ros2GoalInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Ros2GoalInput").finish()
+    }
+}
+
+impl Ros2GoalInput {
+    pub fn open(config: &RosConfig, link: Arc<InputLink>) -> Result<Self, DeviceError> {
+        let mut builder = DomainParticipantBuilder::new(config.domain_id);
+        if config.loopback_only {
+            builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+        }
+        let participant = builder.build().map_err(create_error)?;
+        let context = Context::from_domain_participant(participant).map_err(create_error)?;
+        let node_name = NodeName::new("/", &config.node_name).map_err(create_error)?;
+        let mut node: Node = context
+            .new_node(node_name, NodeOptions::new().enable_rosout(false))
+            .map_err(create_error)?;
+        let qos = accept_all_reader_qos(config.queue_depth);
+        let pose_topic = node
+            .create_topic(
+                &topic_name(&config.goal_pose_topic)?,
+                MessageTypeName::new("geometry_msgs", "PoseStamped"),
+                &qos,
+            )
+            .map_err(create_error)?;
+        let width_topic = node
+            .create_topic(
+                &topic_name(&config.goal_gripper_width_topic)?,
+                MessageTypeName::new("std_msgs", "Float64"),
+                &qos,
+            )
+            .map_err(create_error)?;
+        let pose: Subscription<msgs::PoseStamped> = node
+            .create_subscription(&pose_topic, Some(qos.clone()))
+            .map_err(create_error)?;
+        let width: Subscription<msgs::Float64> = node
+            .create_subscription(&width_topic, Some(qos))
+            .map_err(create_error)?;
+        link.set_detail(format!(
+            "DDS domain {}, reading goals on {}",
+            config.domain_id, config.goal_pose_topic
+        ));
+        let stop = Arc::new(AtomicBool::new(false));
+        let thread = std::thread::Builder::new()
+            .name("teleop-ros2-goal".into())
+            .spawn({
+                let (link, stop) = (link.clone(), stop.clone());
+                move || goal_loop(node, context, pose, width, &link, &stop)
+            })?;
+        Ok(Self {
+            link,
+            stop,
+            thread: Some(thread),
+        })
+    }
+}
+
+fn goal_loop(
+    node: Node,
+    context: Context,
+    mut pose: Subscription<msgs::PoseStamped>,
+    mut width: Subscription<msgs::Float64>,
+    link: &InputLink,
+    stop: &AtomicBool,
+) {
+    let _keep = (node, context);
+    let mut poll = match Poll::new() {
+        Ok(poll) => poll,
+        Err(e) => {
+            link.set_detail(format!("ros2: cannot poll: {e}"));
+            return;
+        }
+    };
+    if poll
+        .registry()
+        .register(&mut pose, POSE, Interest::READABLE)
+        .is_err()
+        || poll
+            .registry()
+            .register(&mut width, GRIPPER, Interest::READABLE)
+            .is_err()
+    {
+        link.set_detail("ros2: cannot register the readers");
+        return;
+    }
+    let mut events = Events::with_capacity(16);
+    let mut last_pose: Option<Instant> = None;
+    while !stop.load(Ordering::Relaxed) {
+        if poll
+            .poll(&mut events, Some(Duration::from_millis(50)))
+            .is_err()
+        {
+            std::thread::sleep(Duration::from_millis(5));
+            continue;
+        }
+        loop {
+            match pose.take() {
+                Ok(Some((m, _))) => {
+                    let received_at = Instant::now();
+                    last_pose = Some(received_at);
+                    link.set_connected(true);
+                    let p = &m.pose.position;
+                    let q = &m.pose.orientation;
+                    let _ = link.push(
+                        RawInput::pose_from_quaternion_xyzw(
+                            [p.x, p.y, p.z],
+                            [q.x, q.y, q.z, q.w],
+                            m.header.stamp.secs(),
+                        ),
+                        received_at,
+                    );
+                }
+                Ok(None) => break,
+                Err(_) => link.reject_malformed(),
+            }
+        }
+        loop {
+            match width.take() {
+                // the width (m) rides in the gripper sample; the link refuses a NaN
+                Ok(Some((m, _))) => {
+                    let _ = link.push(
+                        RawInput::Gripper {
+                            angle_rad: m.data,
+                            stamp_secs: super::input::wall_clock_secs(),
+                        },
+                        Instant::now(),
+                    );
+                }
+                Ok(None) => break,
+                Err(_) => link.reject_malformed(),
+            }
+        }
+        if last_pose.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
+            link.set_connected(false);
+        }
+    }
+}
+
+impl MasterDevice for Ros2GoalInput {
+    fn name(&self) -> &'static str {
+        "ros2-goal"
+    }
+
+    fn link(&self) -> &Arc<InputLink> {
+        &self.link
+    }
+
+    fn world_goals(&self) -> bool {
+        true
+    }
+}
+
+impl Drop for Ros2GoalInput {
     fn drop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
         if let Some(thread) = self.thread.take() {

@@ -247,5 +247,12 @@ pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, Devic
         )?)),
         #[cfg(not(feature = "ros2"))]
         BackendKind::Ros2 => Err(DeviceError::NotBuilt("ros2")),
+        #[cfg(feature = "ros2")]
+        BackendKind::Ros2Goal => Ok(Box::new(super::ros2::Ros2GoalInput::open(
+            &config.backend.ros,
+            link,
+        )?)),
+        #[cfg(not(feature = "ros2"))]
+        BackendKind::Ros2Goal => Err(DeviceError::NotBuilt("ros2")),
     }
 }
