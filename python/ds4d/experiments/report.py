@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import datetime
+import textwrap
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
@@ -290,7 +291,9 @@ def write_figures(out: Path, results: list[dict[str, Any]], budget: Budget) -> l
         ax.legend(loc="lower right", fontsize=8)
         title = f"{TASK_LABELS.get(task, task)} ({OBS_LABELS.get(obs, obs)}), "
         title += _source_label(source) + ("" if source == "scripted" else " (not people)")
-        ax.set_title(f"{title}\n{budget.label()}", fontsize=9)
+        # the budget's label is long: wrapped to the axes' width, so none of it is cut off
+        label = "\n".join(textwrap.wrap(budget.label(), 95))
+        ax.set_title(f"{title}\n{label}", fontsize=8)
         fig.tight_layout()
         for ext in ("png", "svg"):
             path = figures / f"{dataset}-{obs}.{ext}"
