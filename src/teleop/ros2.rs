@@ -159,6 +159,16 @@ pub mod msgs {
     }
 }
 
+/// A `PoseStamped` as the link's raw pose (an MTM's `measured_cp` or an external goal).
+fn pose_input(m: &msgs::PoseStamped) -> RawInput {
+    let (p, q) = (&m.pose.position, &m.pose.orientation);
+    RawInput::pose_from_quaternion_xyzw(
+        [p.x, p.y, p.z],
+        [q.x, q.y, q.z, q.w],
+        m.header.stamp.secs(),
+    )
+}
+
 /// A reader QoS every writer matches: best-effort, volatile, keep the last `depth`.
 pub fn accept_all_reader_qos(depth: usize) -> QosProfile {
     QosProfile::subscription_default()
@@ -413,16 +423,7 @@ fn read_loop(
                     if lost > 0 {
                         link.note_lost(lost);
                     }
-                    let p = &m.pose.position;
-                    let q = &m.pose.orientation;
-                    let _ = link.push(
-                        RawInput::pose_from_quaternion_xyzw(
-                            [p.x, p.y, p.z],
-                            [q.x, q.y, q.z, q.w],
-                            m.header.stamp.secs(),
-                        ),
-                        received_at,
-                    );
+                    let _ = link.push(pose_input(&m), received_at);
                 }
                 Ok(None) => break,
                 Err(_) => link.reject_malformed(),
@@ -665,16 +666,7 @@ fn goal_loop(
                     let received_at = Instant::now();
                     last_pose = Some(received_at);
                     link.set_connected(true);
-                    let p = &m.pose.position;
-                    let q = &m.pose.orientation;
-                    let _ = link.push(
-                        RawInput::pose_from_quaternion_xyzw(
-                            [p.x, p.y, p.z],
-                            [q.x, q.y, q.z, q.w],
-                            m.header.stamp.secs(),
-                        ),
-                        received_at,
-                    );
+                    let _ = link.push(pose_input(&m), received_at);
                 }
                 Ok(None) => break,
                 Err(_) => link.reject_malformed(),
