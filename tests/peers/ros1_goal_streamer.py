@@ -14,10 +14,9 @@ import sys
 import time
 
 import rospy
+import trajectory
 from geometry_msgs.msg import PoseStamped
 from std_msgs.msg import Float64
-
-import trajectory
 
 RADIUS_M = 0.05
 PERIOD_S = 8.0

@@ -13,11 +13,10 @@ import sys
 import time
 
 import rospy
+import trajectory
 from geometry_msgs.msg import PoseStamped, WrenchStamped
 from sensor_msgs.msg import JointState, Joy
 from std_msgs.msg import Bool
-
-import trajectory
 
 
 def main():
@@ -75,8 +74,12 @@ def main():
         p = trajectory.position_m(u)
         q = trajectory.quaternion_xyzw(u)
         msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = p
-        (msg.pose.orientation.x, msg.pose.orientation.y,
-         msg.pose.orientation.z, msg.pose.orientation.w) = q
+        (
+            msg.pose.orientation.x,
+            msg.pose.orientation.y,
+            msg.pose.orientation.z,
+            msg.pose.orientation.w,
+        ) = q
         pose_pub.publish(msg)
         sent += 1
         if k % 10 == 0:
@@ -86,10 +89,20 @@ def main():
     deadline = time.time() + 5.0
     while gravity["requests"] == 0 and time.time() < deadline:
         time.sleep(0.01)
-    print(json.dumps({"poses": sent, "gravity_requests": gravity["requests"],
-                      "gravity_value": gravity["value"], "wrenches": wrench["count"],
-                      "last_force_norm_n": wrench["norm"], "moves": move["count"],
-                      "last_move": move["last"]}), flush=True)
+    print(
+        json.dumps(
+            {
+                "poses": sent,
+                "gravity_requests": gravity["requests"],
+                "gravity_value": gravity["value"],
+                "wrenches": wrench["count"],
+                "last_force_norm_n": wrench["norm"],
+                "moves": move["count"],
+                "last_move": move["last"],
+            }
+        ),
+        flush=True,
+    )
     rospy.signal_shutdown("done")
     return 0
 

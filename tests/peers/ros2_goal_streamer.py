@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass
 
 import cyclonedds.idl.types as types
+import trajectory
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
@@ -20,8 +21,6 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
 from ros2_mtm import Header, Point, Pose, PoseStamped, Quaternion, Time
-
-import trajectory
 
 RADIUS_M = 0.05
 PERIOD_S = 8.0
@@ -36,8 +35,11 @@ def main():
     rate_hz, duration_s = float(sys.argv[1]), float(sys.argv[2])
     c = [float(v) for v in sys.argv[3:6]]
     dp = DomainParticipant(0)
-    reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
-                   Policy.Durability.Volatile, Policy.History.KeepLast(1000))
+    reliable = Qos(
+        Policy.Reliability.Reliable(duration(seconds=1)),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(1000),
+    )
     pose_w = DataWriter(dp, Topic(dp, "rt/ds4d/goal_pose", PoseStamped), qos=reliable)
     width_w = DataWriter(dp, Topic(dp, "rt/ds4d/goal_gripper_width", Float64), qos=reliable)
     deadline = time.time() + 30.0
@@ -67,9 +69,12 @@ def main():
             sent["goals"] += 1
         sec = int(now)
         stamp = Time(sec=sec, nanosec=int((now - sec) * 1e9))
-        pose_w.write(PoseStamped(header=Header(stamp=stamp, frame_id="world"),
-                                 pose=Pose(position=Point(*p),
-                                           orientation=Quaternion(1.0, 0.0, 0.0, 0.0))))
+        pose_w.write(
+            PoseStamped(
+                header=Header(stamp=stamp, frame_id="world"),
+                pose=Pose(position=Point(*p), orientation=Quaternion(1.0, 0.0, 0.0, 0.0)),
+            )
+        )
         if k % 5 == 0:
             width_w.write(Float64(data=0.04 + 0.02 * math.sin(2 * math.pi * u / 2.0)))
             sent["widths"] += 1

@@ -13,6 +13,7 @@ import time
 from dataclasses import dataclass, field
 
 import cyclonedds.idl.types as types
+import trajectory
 from cyclonedds.core import Policy, Qos
 from cyclonedds.domain import DomainParticipant
 from cyclonedds.idl import IdlStruct
@@ -20,8 +21,6 @@ from cyclonedds.pub import DataWriter
 from cyclonedds.sub import DataReader
 from cyclonedds.topic import Topic
 from cyclonedds.util import duration
-
-import trajectory
 
 
 @dataclass
@@ -106,17 +105,24 @@ class WrenchStamped(IdlStruct, typename="geometry_msgs::msg::dds_::WrenchStamped
 def main():
     rate_hz, duration_s = float(sys.argv[1]), float(sys.argv[2])
     dp = DomainParticipant(0)
-    reliable = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
-                   Policy.Durability.Volatile, Policy.History.KeepLast(1000))
-    latched = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
-                  Policy.Durability.TransientLocal, Policy.History.KeepLast(1))
+    reliable = Qos(
+        Policy.Reliability.Reliable(duration(seconds=1)),
+        Policy.Durability.Volatile,
+        Policy.History.KeepLast(1000),
+    )
+    latched = Qos(
+        Policy.Reliability.Reliable(duration(seconds=1)),
+        Policy.Durability.TransientLocal,
+        Policy.History.KeepLast(1),
+    )
     pose_w = DataWriter(dp, Topic(dp, "rt/MTML/measured_cp", PoseStamped), qos=reliable)
     grip_w = DataWriter(dp, Topic(dp, "rt/MTML/gripper/measured_js", JointState), qos=reliable)
     coag_w = DataWriter(dp, Topic(dp, "rt/footpedals/coag", Joy), qos=latched)
     clutch_w = DataWriter(dp, Topic(dp, "rt/footpedals/clutch", Joy), qos=latched)
     gravity_r = DataReader(dp, Topic(dp, "rt/MTML/use_gravity_compensation", Bool), qos=latched)
-    any_writer = Qos(Policy.Reliability.BestEffort, Policy.Durability.Volatile,
-                     Policy.History.KeepLast(100))
+    any_writer = Qos(
+        Policy.Reliability.BestEffort, Policy.Durability.Volatile, Policy.History.KeepLast(100)
+    )
     move_r = DataReader(dp, Topic(dp, "rt/MTML/move_cp", PoseStamped), qos=any_writer)
     wrench_r = DataReader(dp, Topic(dp, "rt/MTML/body/servo_cf", WrenchStamped), qos=any_writer)
     commands = {"moves": 0, "last_move": None, "wrenches": 0, "last_force": None}
@@ -130,10 +136,11 @@ def main():
             f = w.wrench.force
             commands["wrenches"] += 1
             commands["last_force"] = [f.x, f.y, f.z]
+
     coag_w.write(Joy(buttons=[1]))
     clutch_w.write(Joy(buttons=[0]))
     deadline = time.time() + 30.0
-    while (not pose_w.get_matched_subscriptions() or not grip_w.get_matched_subscriptions()):
+    while not pose_w.get_matched_subscriptions() or not grip_w.get_matched_subscriptions():
         if time.time() > deadline:
             print(json.dumps({"error": "no subscriber matched"}), flush=True)
             return 1
@@ -150,12 +157,21 @@ def main():
         p = trajectory.position_m(u)
         q = trajectory.quaternion_xyzw(u)
         stamp = Time(sec=sec, nanosec=nanosec)
-        pose_w.write(PoseStamped(header=Header(stamp=stamp, frame_id="MTML_base"),
-                                 pose=Pose(position=Point(*p), orientation=Quaternion(*q))))
+        pose_w.write(
+            PoseStamped(
+                header=Header(stamp=stamp, frame_id="MTML_base"),
+                pose=Pose(position=Point(*p), orientation=Quaternion(*q)),
+            )
+        )
         sent += 1
         if k % 10 == 0:
-            grip_w.write(JointState(header=Header(stamp=stamp), name=["gripper"],
-                                    position=[trajectory.gripper_rad(u)]))
+            grip_w.write(
+                JointState(
+                    header=Header(stamp=stamp),
+                    name=["gripper"],
+                    position=[trajectory.gripper_rad(u)],
+                )
+            )
             take_commands()
     gravity = []
     deadline = time.time() + 5.0
@@ -164,9 +180,17 @@ def main():
         time.sleep(0.01)
     pose_w.wait_for_acks(duration(seconds=2))
     take_commands()
-    print(json.dumps({"poses": sent, "gravity_requests": len(gravity),
-                      "gravity_value": gravity[-1] if gravity else None, **commands}),
-          flush=True)
+    print(
+        json.dumps(
+            {
+                "poses": sent,
+                "gravity_requests": len(gravity),
+                "gravity_value": gravity[-1] if gravity else None,
+                **commands,
+            }
+        ),
+        flush=True,
+    )
     return 0
 
 

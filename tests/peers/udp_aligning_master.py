@@ -52,9 +52,11 @@ def exp_so3(v):
         return [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     x, y, z = (c / angle for c in v)
     c, s, t = math.cos(angle), math.sin(angle), 1.0 - math.cos(angle)
-    return [[t * x * x + c, t * x * y - s * z, t * x * z + s * y],
-            [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
-            [t * x * z - s * y, t * y * z + s * x, t * z * z + c]]
+    return [
+        [t * x * x + c, t * x * y - s * z, t * x * z + s * y],
+        [t * x * y + s * z, t * y * y + c, t * y * z - s * x],
+        [t * x * z - s * y, t * y * z + s * x, t * z * z + c],
+    ]
 
 
 def main():
@@ -67,8 +69,14 @@ def main():
     sock.setblocking(False)
     target = ("127.0.0.1", port)
     goal, free = None, True
-    log = {"moves": 0, "first_move_at": None, "wrenches": 0, "released_at": None,
-           "malformed": 0, "angle_left_rad": None}
+    log = {
+        "moves": 0,
+        "first_move_at": None,
+        "wrenches": 0,
+        "released_at": None,
+        "malformed": 0,
+        "angle_left_rad": None,
+    }
     t0 = time.perf_counter()
     sock.sendto(b'{"coag":{"Type":"PRESSED"}}', target)
     sock.sendto(b'{"clutch":{"Type":"RELEASED"}}', target)
@@ -104,11 +112,22 @@ def main():
             if angle > 1e-12:
                 rotation = matmul(rotation, exp_so3([x * step / angle for x in left]))
         stamp = time.time()
-        sock.sendto(json.dumps({"measured_cp": {
-            "AutomaticTimestamp": False, "MovingFrame": "MTML",
-            "Position": {"Rotation": rotation, "Translation": position},
-            "ReferenceFrame": "MTML_base", "Timestamp": stamp, "Valid": True}},
-            separators=(",", ":")).encode(), target)
+        sock.sendto(
+            json.dumps(
+                {
+                    "measured_cp": {
+                        "AutomaticTimestamp": False,
+                        "MovingFrame": "MTML",
+                        "Position": {"Rotation": rotation, "Translation": position},
+                        "ReferenceFrame": "MTML_base",
+                        "Timestamp": stamp,
+                        "Valid": True,
+                    }
+                },
+                separators=(",", ":"),
+            ).encode(),
+            target,
+        )
     if goal is not None:
         left = log_so3(matmul(transpose(rotation), goal))
         log["angle_left_rad"] = math.sqrt(sum(x * x for x in left))

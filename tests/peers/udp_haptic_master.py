@@ -28,16 +28,32 @@ P0 = (0.0, 0.0, 0.0)
 
 
 def pose_datagram(stamp, position):
-    return json.dumps({"measured_cp": {
-        "AutomaticTimestamp": False, "MovingFrame": "MTML",
-        "Position": {"Rotation": IDENTITY, "Translation": list(position)},
-        "ReferenceFrame": "MTML_base", "Timestamp": stamp, "Valid": True}},
-        separators=(",", ":")).encode()
+    return json.dumps(
+        {
+            "measured_cp": {
+                "AutomaticTimestamp": False,
+                "MovingFrame": "MTML",
+                "Position": {"Rotation": IDENTITY, "Translation": list(position)},
+                "ReferenceFrame": "MTML_base",
+                "Timestamp": stamp,
+                "Valid": True,
+            }
+        },
+        separators=(",", ":"),
+    ).encode()
 
 
 def gripper_datagram(stamp):
-    return json.dumps({"gripper/measured_js": {
-        "Name": ["gripper"], "Position": [0.6], "Timestamp": stamp, "Valid": True}}).encode()
+    return json.dumps(
+        {
+            "gripper/measured_js": {
+                "Name": ["gripper"],
+                "Position": [0.6],
+                "Timestamp": stamp,
+                "Valid": True,
+            }
+        }
+    ).encode()
 
 
 def parse_wrench(data):
@@ -110,8 +126,18 @@ def main():
     time.sleep(0.05)
     drain()
     finite = all(all(math.isfinite(v) for v in w[1:]) for w in wrenches)
-    print(json.dumps({"poses": n, "wrenches": wrenches, "malformed": malformed,
-                      "all_finite": finite, "clutch": clutch}), flush=True)
+    print(
+        json.dumps(
+            {
+                "poses": n,
+                "wrenches": wrenches,
+                "malformed": malformed,
+                "all_finite": finite,
+                "clutch": clutch,
+            }
+        ),
+        flush=True,
+    )
 
 
 if __name__ == "__main__":

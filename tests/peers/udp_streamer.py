@@ -14,20 +14,37 @@ import trajectory
 
 def pose_datagram(stamp, rotation=None, translation=None, valid=True):
     u = stamp % 1000.0
-    return json.dumps({"measured_cp": {
-        "AutomaticTimestamp": False, "MovingFrame": "MTML",
-        "Position": {"Rotation": rotation or trajectory.rotation_rows(u),
-                     "Translation": translation or list(trajectory.position_m(u))},
-        "ReferenceFrame": "MTML_base", "Timestamp": stamp, "Valid": valid}},
-        separators=(",", ":")).encode()
+    return json.dumps(
+        {
+            "measured_cp": {
+                "AutomaticTimestamp": False,
+                "MovingFrame": "MTML",
+                "Position": {
+                    "Rotation": rotation or trajectory.rotation_rows(u),
+                    "Translation": translation or list(trajectory.position_m(u)),
+                },
+                "ReferenceFrame": "MTML_base",
+                "Timestamp": stamp,
+                "Valid": valid,
+            }
+        },
+        separators=(",", ":"),
+    ).encode()
 
 
 def main():
     port, rate_hz, duration_s = int(sys.argv[1]), float(sys.argv[2]), float(sys.argv[3])
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     target = ("127.0.0.1", port)
-    sent = {"poses": 0, "grippers": 0, "malformed": 0, "non_finite": 0,
-            "not_orthonormal": 0, "invalid": 0, "jump": 0}
+    sent = {
+        "poses": 0,
+        "grippers": 0,
+        "malformed": 0,
+        "non_finite": 0,
+        "not_orthonormal": 0,
+        "invalid": 0,
+        "jump": 0,
+    }
     sock.sendto(b'{"coag":{"Type":"PRESSED"}}', target)
     sock.sendto(b'{"clutch":{"Type":"RELEASED"}}', target)
     clock = trajectory.Clock(time, rate_hz)
@@ -38,9 +55,14 @@ def main():
         sock.sendto(pose_datagram(stamp), target)
         sent["poses"] += 1
         if k % 10 == 0:
-            js = {"gripper/measured_js": {"Name": ["gripper"],
-                                          "Position": [trajectory.gripper_rad(stamp % 1000.0)],
-                                          "Timestamp": stamp, "Valid": True}}
+            js = {
+                "gripper/measured_js": {
+                    "Name": ["gripper"],
+                    "Position": [trajectory.gripper_rad(stamp % 1000.0)],
+                    "Timestamp": stamp,
+                    "Valid": True,
+                }
+            }
             sock.sendto(json.dumps(js).encode(), target)
             sent["grippers"] += 1
         # every 100th tick, one bad datagram of each kind, between two good poses
