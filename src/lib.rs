@@ -15,7 +15,6 @@ pub mod record;
 #[cfg(feature = "gui")]
 pub mod render;
 pub mod sim;
-#[cfg(any(feature = "ros1", feature = "ros2"))]
 pub mod simnode;
 pub mod spatial;
 pub mod study;

@@ -2,8 +2,9 @@
 //! listener (tests/peers/ros1_sim_listener.py). The Lift session, driven by a delta stream and
 //! paced to the wall clock, publishes at 100 Hz: the listener gets joint states at that rate with
 //! the Panda's 9 joint names and the final joint positions, the gripper pose in `world`, `/tf`
-//! for every URDF link and task body, the latched URDF and task state; the simulation keeps up
-//! with real time while publishing.
+//! for every URDF link and task body, the latched URDF and task state, and both cameras' images
+//! at 10 Hz, each exactly the offscreen render of the state published with it; the simulation
+//! keeps up with real time while publishing and drawing.
 
 #![cfg(feature = "ros1")]
 
@@ -56,7 +57,14 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
         std::thread::sleep(Duration::from_millis(20));
     }
     session.attach_sim_node(node);
-    let listener = support::rospy_peer("ros1_sim_listener.py", &["2.0"], port, &ros_home);
+    let image_dir = ros_home.join("images");
+    std::fs::create_dir_all(&image_dir).unwrap();
+    let listener = support::rospy_peer(
+        "ros1_sim_listener.py",
+        &["2.0", image_dir.to_str().unwrap()],
+        port,
+        &ros_home,
+    );
     session
         .run_for(Duration::from_secs(5), |_, _| false)
         .unwrap();
@@ -123,6 +131,18 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
     assert_eq!(heard["task_state"]["task"], "lift");
     assert_eq!(heard["task_state"]["success"], false);
     assert!(status.frames_published >= 400, "{status:?}");
+    // both cameras at 10 Hz, each image the render of the state published with it
+    #[cfg(feature = "gui")]
+    {
+        let differences =
+            support::check_published_images(&heard, &image_dir, session.env(), 10.0, (256, 256));
+        println!(
+            "images: (camera, bytes differing from the render of the published state, mean abs \
+             difference from the final state's dataset render) {differences:?}"
+        );
+        assert!(status.images_published >= 40, "{status:?}");
+    }
+    let _ = std::fs::remove_dir_all(&ros_home);
     // publishing did not slow the simulation
     assert!(realtime.realtime_factor > 0.95, "{}", realtime.describe());
     assert_eq!(realtime.dropped_substeps, 0, "{}", realtime.describe());
@@ -228,4 +248,74 @@ fn a_rospy_interface_node_drives_the_gripper_along_its_goals() {
     std::thread::sleep(Duration::from_millis(200));
     let out = teleop.update(Instant::now(), &ds4d::spatial::Se3::identity());
     assert_eq!(out.state, TeleopState::InputStale);
+}
+
+#[test]
+fn teleop_headless_publishes_state_and_images_from_the_command_line() {
+    let port = support::free_port();
+    let ros_home = std::env::temp_dir().join(format!("ds4d-simnode-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&ros_home).unwrap();
+    let _core = support::roscore(port, &ros_home);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_ds4d"))
+        .args([
+            "teleop",
+            "headless",
+            "--input",
+            "udp",
+            "--task",
+            "lift",
+            "--duration-secs",
+            "4",
+            "--publish-ros1",
+            "--master-uri",
+            &format!("http://localhost:{port}"),
+            "--publish-rate-hz",
+            "50",
+            "--publish-camera-rate-hz",
+            "5",
+            "--publish-image-size",
+            "128x96",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let node = &summary["sim_node"];
+    println!("teleop headless --publish-ros1: {node}");
+    assert_eq!(node["connected"], true, "{node}");
+    // 4 s at 50 Hz, less the connection's start
+    let frames = node["frames_published"].as_u64().unwrap();
+    assert!((150..=201).contains(&frames), "{node}");
+    // 5 Hz, less the renderer's start
+    let images = node["images_published"].as_u64().unwrap();
+    assert!((8..=21).contains(&images), "{node}");
+    assert!(
+        node["cameras"].as_str().unwrap().contains("128x96, 5 Hz"),
+        "{node}"
+    );
+    // a bad setting is refused before anything runs
+    let bad = std::process::Command::new(env!("CARGO_BIN_EXE_ds4d"))
+        .args([
+            "teleop",
+            "headless",
+            "--input",
+            "udp",
+            "--task",
+            "lift",
+            "--publish-ros1",
+            "--publish-camera-rate-hz",
+            "NaN",
+        ])
+        .output()
+        .unwrap();
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("camera_rate_hz must be in [0, 100]"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&ros_home);
 }

@@ -2,14 +2,14 @@
 //! (tests/peers/ros2_sim_listener.py) with ROS 2's type names, inside a private network namespace
 //! (`unshare -n`, loopback only). The Lift session, driven by a delta stream, publishes at 100 Hz:
 //! the listener gets the joint states at that rate with the final positions, the gripper pose,
-//! `/tf` for every link and task body, the transient-local URDF and task state. And a Cyclone
-//! DDS InterfaceNode drives the gripper through `--input ros2-goal`.
+//! `/tf` for every link and task body, the transient-local URDF and task state, and both
+//! cameras' images at 10 Hz, each exactly the render of the state published with it. And a
+//! Cyclone DDS InterfaceNode drives the gripper through `--input ros2-goal`.
 
 #![cfg(feature = "ros2")]
 
 mod support;
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::Duration;
 
@@ -20,48 +20,12 @@ use support::GroupChild;
 
 const TEST_NAME: &str = "cyclonedds_reads_the_simulator_node_in_a_private_network_namespace";
 
-/// Cyclone DDS on loopback only, with 127.0.0.1 as a unicast discovery peer.
-const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>true</AllowMulticast></General>\
-    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
-    </Discovery></Domain></CycloneDDS>";
-
-/// Outside a namespace: re-runs `test` alone inside a new network namespace with only loopback
-/// up and returns true (the caller returns); inside it, false.
-fn rerun_in_private_namespace(test: &str) -> bool {
-    if std::env::var_os("DS4D_IN_NETNS").is_some() {
-        return false;
-    }
-    let exe = std::env::current_exe().unwrap();
-    let script = "ip link set lo up && ip link set lo multicast on && \
-                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
-    let status = Command::new("unshare")
-        .args(["-n", "--", "sh", "-c", script])
-        .arg(exe)
-        .args(["--exact", test, "--nocapture", "--test-threads=1"])
-        .env("DS4D_IN_NETNS", "1")
-        .status()
-        .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
-    assert!(status.success(), "{test} failed inside the namespace");
-    true
-}
-
-fn dds_python() -> PathBuf {
-    let python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
-    assert!(
-        python.exists(),
-        "{} is missing: run scripts/install-deps.sh",
-        python.display()
-    );
-    python
-}
-
 #[test]
 fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
-    if rerun_in_private_namespace(TEST_NAME) {
+    if support::rerun_in_private_namespace(TEST_NAME) {
         return;
     }
-    let python = dds_python();
+    let python = support::dds_python();
 
     let env = ds4d::env::Env::new(
         ds4d::tasks::load_builtin("lift").unwrap(),
@@ -87,12 +51,15 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
     )
     .unwrap();
     session.attach_sim_node(node);
+    let image_dir = std::env::temp_dir().join(format!("ds4d-simnode2-{}", std::process::id()));
+    std::fs::create_dir_all(&image_dir).unwrap();
     let listener = GroupChild::spawn(
         "ros2_sim_listener.py",
         Command::new(python)
             .arg(support::peers_dir().join("ros2_sim_listener.py"))
             .arg("2.0")
-            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .arg(&image_dir)
+            .env("CYCLONEDDS_URI", support::CYCLONE_CONFIG)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit()),
     );
@@ -145,6 +112,18 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
     assert!((heard["tf_cube"][2].as_f64().unwrap() - 0.82).abs() < 0.01);
     assert_eq!(heard["description_is_panda"], true);
     assert_eq!(heard["task_state"]["task"], "lift");
+    // both cameras at 10 Hz over DDS (196 kB a message), each the render of its state
+    #[cfg(feature = "gui")]
+    {
+        let differences =
+            support::check_published_images(&heard, &image_dir, session.env(), 10.0, (256, 256));
+        println!(
+            "images: (camera, bytes differing from the render of the published state, mean abs \
+             difference from the final state's dataset render) {differences:?}"
+        );
+        assert!(status.images_published >= 40, "{status:?}");
+    }
+    let _ = std::fs::remove_dir_all(&image_dir);
     assert!(realtime.realtime_factor > 0.95, "{}", realtime.describe());
     assert_eq!(realtime.dropped_substeps, 0, "{}", realtime.describe());
 }
@@ -153,8 +132,9 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
 fn a_cyclonedds_interface_node_drives_the_gripper_along_its_goals() {
     use ds4d::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState};
     use std::time::Instant;
-    if rerun_in_private_namespace("a_cyclonedds_interface_node_drives_the_gripper_along_its_goals")
-    {
+    if support::rerun_in_private_namespace(
+        "a_cyclonedds_interface_node_drives_the_gripper_along_its_goals",
+    ) {
         return;
     }
     let env = ds4d::env::Env::new(
@@ -177,11 +157,11 @@ fn a_cyclonedds_interface_node_drives_the_gripper_along_its_goals() {
     .unwrap();
     let mut streamer = GroupChild::spawn(
         "ros2_goal_streamer.py",
-        Command::new(dds_python())
+        Command::new(support::dds_python())
             .arg(support::peers_dir().join("ros2_goal_streamer.py"))
             .args(["100", "4"])
             .args(start.iter().map(|v| format!("{v:.9}")))
-            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .env("CYCLONEDDS_URI", support::CYCLONE_CONFIG)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit()),
     );

@@ -11,7 +11,6 @@
 
 mod support;
 
-use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -21,29 +20,13 @@ use support::GroupChild;
 
 const TEST_NAME: &str = "cyclonedds_mtm_at_1khz_in_a_private_network_namespace";
 
-fn venv_python() -> PathBuf {
-    let python = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
-    assert!(
-        python.exists(),
-        "{} is missing: run scripts/install-deps.sh",
-        python.display()
-    );
-    python
-}
-
-/// Cyclone DDS on loopback only, with 127.0.0.1 as a unicast discovery peer.
-const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
-    <NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>true</AllowMulticast></General>\
-    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
-    </Discovery></Domain></CycloneDDS>";
-
 fn mtm_stand_in(seconds: &str) -> GroupChild {
     GroupChild::spawn(
         "ros2_mtm.py",
-        Command::new(venv_python())
+        Command::new(support::dds_python())
             .arg(support::peers_dir().join("ros2_mtm.py"))
             .args(["1000", seconds])
-            .env("CYCLONEDDS_URI", CYCLONE_CONFIG)
+            .env("CYCLONEDDS_URI", support::CYCLONE_CONFIG)
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit()),
     )
@@ -51,19 +34,7 @@ fn mtm_stand_in(seconds: &str) -> GroupChild {
 
 #[test]
 fn cyclonedds_mtm_at_1khz_in_a_private_network_namespace() {
-    if std::env::var_os("DS4D_IN_NETNS").is_none() {
-        // re-run this test alone inside a new network namespace with only loopback up
-        let exe = std::env::current_exe().unwrap();
-        let script = "ip link set lo up && ip link set lo multicast on && \
-                      ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
-        let status = Command::new("unshare")
-            .args(["-n", "--", "sh", "-c", script])
-            .arg(exe)
-            .args(["--exact", TEST_NAME, "--nocapture", "--test-threads=1"])
-            .env("DS4D_IN_NETNS", "1")
-            .status()
-            .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
-        assert!(status.success(), "the test failed inside the namespace");
+    if support::rerun_in_private_namespace(TEST_NAME) {
         return;
     }
 

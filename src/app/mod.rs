@@ -76,9 +76,9 @@ pub struct SessionOptions {
     /// Walk the operator through a study's trials (the task, input and dataset are then the
     /// study's).
     pub study: Option<StudyOptions>,
-    /// Publish the simulation over ROS 1 (the SimulatorNode) at this rate, on
-    /// `teleop.backend.ros.master_uri`; None: off.
-    pub publish_ros1_rate_hz: Option<f64>,
+    /// Publish the simulation as the SimulatorNode (ROS 1 on `teleop.backend.ros.master_uri`
+    /// or ROS 2 on its domain); None: off.
+    pub publish: Option<crate::simnode::PublishOptions>,
 }
 
 /// A built-in task by name, or a task file by path.

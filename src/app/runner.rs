@@ -142,8 +142,10 @@ impl Runner {
         #[allow(unused_mut)]
         let mut session = OperateSession::new(env, input, &operate_config)
             .map_err(|e| SessionError::Input(e.to_string()))?;
-        if let Some(rate_hz) = options.publish_ros1_rate_hz {
-            attach_sim_node(&mut session, &options.teleop, rate_hz)?;
+        if let Some(publish) = &options.publish {
+            session
+                .publish(publish, &options.teleop.backend.ros)
+                .map_err(|e| SessionError::Input(e.to_string()))?;
         }
         let episode_start_gripper_m = position(&session.env().world_from_gripper());
         let mut runner = Runner {
@@ -1131,35 +1133,4 @@ fn next_rejected_name(path: &std::path::Path) -> Result<String, String> {
     let writer = crate::record::DatasetWriter::open_or_create(path, &serde_json::json!({}))
         .map_err(|e| format!("{}: {e}", path.display()))?;
     Ok(writer.next_rejected_name())
-}
-
-/// ds4d as the SimulatorNode (ROS 1) for the window's session.
-#[cfg(feature = "ros1")]
-fn attach_sim_node(
-    session: &mut OperateSession,
-    teleop: &crate::teleop::TeleopConfig,
-    rate_hz: f64,
-) -> Result<(), SessionError> {
-    let node = crate::simnode::SimulatorNode::open(
-        &crate::simnode::SimNodeConfig {
-            master_uri: teleop.backend.ros.master_uri.clone(),
-            rate_hz,
-            ..crate::simnode::SimNodeConfig::default()
-        },
-        crate::model::PANDA_URDF.to_string(),
-    )
-    .map_err(|e| SessionError::Input(e.to_string()))?;
-    session.attach_sim_node(node);
-    Ok(())
-}
-
-#[cfg(not(feature = "ros1"))]
-fn attach_sim_node(
-    _session: &mut OperateSession,
-    _teleop: &crate::teleop::TeleopConfig,
-    _rate_hz: f64,
-) -> Result<(), SessionError> {
-    Err(SessionError::Input(
-        "--publish-ros1 needs the ros1 feature".into(),
-    ))
 }

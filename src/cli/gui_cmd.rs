@@ -64,13 +64,8 @@ pub struct GuiArgs {
     /// Start with the pointing cue off (C switches it).
     #[arg(long)]
     no_pointing_cue: bool,
-    /// Publish the simulation over ROS 1 as the SimulatorNode (see `teleop headless
-    /// --publish-ros1`) on the settings' backend.ros.master_uri.
-    #[arg(long)]
-    publish_ros1: bool,
-    /// SimulatorNode frames per second.
-    #[arg(long, default_value_t = 100.0)]
-    publish_rate_hz: f64,
+    #[command(flatten)]
+    publish: super::PublishArgs,
     /// Close after this many frames (smoke runs, tests).
     #[arg(long)]
     frames: Option<u64>,
@@ -157,7 +152,7 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         mapping_camera: args.camera.clone(),
         teleop,
         sensitivity: Sensitivity::default(),
-        publish_ros1_rate_hz: args.publish_ros1.then_some(args.publish_rate_hz),
+        publish: args.publish.options()?,
     })?;
     // refuse an unknown camera before opening a window
     {

@@ -14,7 +14,77 @@ mod teleop_cmd;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
+use anyhow::{Context, bail};
 use clap::{Parser, Subcommand};
+
+/// "WxH" -> (width, height) for the image-size flag `flag`, each side in 1..=`max_side`.
+pub(crate) fn parse_image_size(
+    flag: &str,
+    size: &str,
+    max_side: u32,
+) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = size
+        .split_once(['x', 'X'])
+        .with_context(|| format!("{flag} '{size}': expected WIDTHxHEIGHT, e.g. 84x84"))?;
+    let parse = |s: &str| -> anyhow::Result<u32> {
+        let v: u32 = s
+            .trim()
+            .parse()
+            .with_context(|| format!("{flag} '{size}': '{s}' is not a whole number"))?;
+        if v == 0 || v > max_side {
+            bail!("{flag} '{size}': each side must lie in 1..={max_side} pixels");
+        }
+        Ok(v)
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+/// The SimulatorNode's flags (`teleop headless`, `gui`, `record`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct PublishArgs {
+    /// Publish the simulation over ROS 1 as the SimulatorNode (joint states, gripper pose, /tf,
+    /// robot_description, task state and camera images under /ds4d) on the ROS master of the
+    /// teleop settings' backend.ros.master_uri (teleop headless: --master-uri; record:
+    /// $ROS_MASTER_URI, else http://localhost:11311).
+    #[arg(long)]
+    pub publish_ros1: bool,
+    /// The same over ROS 2 (DDS domain backend.ros.domain_id, teleop headless: --domain-id,
+    /// record: $ROS_DOMAIN_ID; loopback only unless backend.ros.loopback_only = false).
+    #[arg(long, conflicts_with = "publish_ros1")]
+    pub publish_ros2: bool,
+    /// SimulatorNode state frames per second.
+    #[arg(long, default_value_t = 100.0)]
+    pub publish_rate_hz: f64,
+    /// Images per second of each camera (agentview, robot0_eye_in_hand: sensor_msgs/Image
+    /// rgb8 and CameraInfo); 0: no images.
+    #[arg(long, default_value_t = 10.0)]
+    pub publish_camera_rate_hz: f64,
+    /// The published images' size, WIDTHxHEIGHT.
+    #[arg(long, default_value = "256x256")]
+    pub publish_image_size: String,
+}
+
+impl PublishArgs {
+    /// The node these flags ask for (None: neither --publish-ros1 nor --publish-ros2).
+    pub fn options(&self) -> anyhow::Result<Option<crate::simnode::PublishOptions>> {
+        use crate::simnode::{PublishOptions, SimNodeBackend};
+        let backend = match (self.publish_ros1, self.publish_ros2) {
+            (false, false) => return Ok(None),
+            (true, true) => bail!("--publish-ros1 and --publish-ros2 exclude each other"),
+            (true, false) => SimNodeBackend::Ros1,
+            (false, true) => SimNodeBackend::Ros2,
+        };
+        let (camera_width, camera_height) =
+            parse_image_size("--publish-image-size", &self.publish_image_size, 4096)?;
+        Ok(Some(PublishOptions {
+            backend,
+            rate_hz: self.publish_rate_hz,
+            camera_rate_hz: self.publish_camera_rate_hz,
+            camera_width,
+            camera_height,
+        }))
+    }
+}
 
 #[derive(Debug, Parser)]
 #[command(
@@ -91,6 +161,8 @@ pub enum Command {
         /// Operator name stored with each episode.
         #[arg(long, default_value = "scripted")]
         operator: String,
+        #[command(flatten)]
+        publish: PublishArgs,
         #[arg(long)]
         json: bool,
     },
@@ -244,18 +316,8 @@ pub enum TeleopCommand {
         seed: u64,
         #[arg(long, visible_alias = "duration", default_value_t = 10.0)]
         duration_secs: f64,
-        /// Publish the simulation over ROS 1 as the SimulatorNode (joint states, gripper pose,
-        /// /tf, robot_description, task state under /ds4d) on the ROS master of --master-uri
-        /// (or the settings' backend.ros.master_uri).
-        #[arg(long)]
-        publish_ros1: bool,
-        /// The same over ROS 2 (DDS domain of --domain-id or backend.ros.domain_id; loopback only
-        /// unless backend.ros.loopback_only = false).
-        #[arg(long)]
-        publish_ros2: bool,
-        /// SimulatorNode frames per second.
-        #[arg(long, default_value_t = 100.0)]
-        publish_rate_hz: f64,
+        #[command(flatten)]
+        publish: PublishArgs,
         #[arg(long)]
         json: bool,
     },
@@ -472,6 +534,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             size,
             seed,
             operator,
+            publish,
             json,
         } => record_cmd::record(&record_cmd::RecordRequest {
             task: &task,
@@ -482,6 +545,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             size: &size,
             seed,
             operator: &operator,
+            publish: publish.options()?,
             json,
         }),
         Command::Dataset(DatasetCommand::Info { file, json }) => record_cmd::info(&file, json),
@@ -529,9 +593,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             camera,
             seed,
             duration_secs,
-            publish_ros1,
-            publish_ros2,
-            publish_rate_hz,
+            publish,
             json,
         }) => {
             let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
@@ -543,9 +605,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     master_uri,
                     domain_id,
                     replay_file,
-                    publish_ros1,
-                    publish_ros2,
-                    publish_rate_hz,
+                    publish: publish.options()?,
                 },
                 &task,
                 &camera,

@@ -60,22 +60,9 @@ impl Progress {
     }
 }
 
-/// "WxH" -> (width, height) for camera images.
+/// "WxH" -> (width, height) of `--size`.
 fn parse_size(size: &str) -> anyhow::Result<(u32, u32)> {
-    let (w, h) = size
-        .split_once(['x', 'X'])
-        .with_context(|| format!("--size '{size}': expected WIDTHxHEIGHT, e.g. 84x84"))?;
-    let parse = |s: &str| -> anyhow::Result<u32> {
-        let v: u32 = s
-            .trim()
-            .parse()
-            .with_context(|| format!("--size '{size}': '{s}' is not a whole number"))?;
-        if v == 0 || v > 1024 {
-            bail!("--size '{size}': each side must lie in 1..=1024 pixels");
-        }
-        Ok(v)
-    };
-    Ok((parse(w)?, parse(h)?))
+    super::parse_image_size("--size", size, 1024)
 }
 
 fn camera_list(cameras: &str) -> anyhow::Result<Vec<String>> {
@@ -101,7 +88,62 @@ pub struct RecordRequest<'a> {
     pub size: &'a str,
     pub seed: u64,
     pub operator: &'a str,
+    /// Publish the recording as the SimulatorNode (ROS 1 on $ROS_MASTER_URI or localhost:11311,
+    /// ROS 2 on $ROS_DOMAIN_ID or domain 0, loopback only).
+    pub publish: Option<crate::simnode::PublishOptions>,
     pub json: bool,
+}
+
+#[cfg(any(feature = "ros1", feature = "ros2"))]
+type Publisher = Option<crate::simnode::FramePublisher>;
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
+type Publisher = ();
+
+#[cfg(any(feature = "ros1", feature = "ros2"))]
+fn open_publisher(options: Option<&crate::simnode::PublishOptions>) -> anyhow::Result<Publisher> {
+    // ROS's own environment names the master and the domain (else localhost:11311, domain 0)
+    let mut ros = crate::teleop::config::RosConfig::default();
+    if let Ok(uri) = std::env::var("ROS_MASTER_URI") {
+        ros.master_uri = uri;
+    }
+    if let Ok(domain) = std::env::var("ROS_DOMAIN_ID") {
+        ros.domain_id = domain
+            .parse()
+            .with_context(|| format!("ROS_DOMAIN_ID '{domain}' is not a domain number"))?;
+    }
+    options
+        .map(|options| {
+            crate::simnode::FramePublisher::open(options, &ros).context("the SimulatorNode")
+        })
+        .transpose()
+}
+
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
+fn open_publisher(options: Option<&crate::simnode::PublishOptions>) -> anyhow::Result<Publisher> {
+    if options.is_some() {
+        bail!("--publish-ros1 / --publish-ros2 need the ros1 / ros2 feature");
+    }
+    Ok(())
+}
+
+#[cfg(any(feature = "ros1", feature = "ros2"))]
+fn publish_step(publisher: &mut Publisher, env: &mut Env, episode: usize) {
+    if let Some(publisher) = publisher {
+        publisher.offer_if_due(std::time::Instant::now(), env, episode as u64);
+    }
+}
+
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
+fn publish_step(_publisher: &mut Publisher, _env: &mut Env, _episode: usize) {}
+
+#[cfg(any(feature = "ros1", feature = "ros2"))]
+fn publisher_status(publisher: &Publisher) -> Option<crate::simnode::SimNodeStatus> {
+    publisher.as_ref().map(|p| p.node().status())
+}
+
+#[cfg(not(any(feature = "ros1", feature = "ros2")))]
+fn publisher_status(_publisher: &Publisher) -> Option<crate::simnode::SimNodeStatus> {
+    None
 }
 
 #[cfg(feature = "gui")]
@@ -160,6 +202,7 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     )?;
     let first_demo = recorder.next_demo_name().to_string();
     let mut expert = ScriptedExpert::new(plan);
+    let mut publisher = open_publisher(request.publish.as_ref())?;
     let mut bar = Progress::new(&format!("record {}", spec.name), request.episodes);
     let report = record_scripted(
         &mut env,
@@ -178,7 +221,14 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
                 ),
             )
         },
+        |env, episode| publish_step(&mut publisher, env, episode),
     )?;
+    if let Some(status) = publisher_status(&publisher) {
+        eprintln!(
+            "SimulatorNode: {} frames and {} camera frames published ({}); cameras: {}",
+            status.frames_published, status.images_published, status.detail, status.cameras
+        );
+    }
     let failed_writes: Vec<&str> = report
         .writes
         .iter()
@@ -556,6 +606,7 @@ pub fn bench_record(
             (sample * episodes) as u64,
             episodes,
             |_| {},
+            |_, _| {},
         )?;
         reports.push(report);
         let _ = std::fs::remove_file(&path);

@@ -3,8 +3,6 @@
 use std::path::Path;
 use std::process::ExitCode;
 
-use anyhow::{Context, bail};
-
 use crate::control::PANDA_REST_POSTURE;
 use crate::model::Model;
 use crate::render::{
@@ -24,22 +22,9 @@ pub fn load_task(task: &str) -> anyhow::Result<TaskSpec> {
     tasks::load_builtin(task).map_err(anyhow::Error::from)
 }
 
-/// "WxH" -> (width, height).
+/// "WxH" -> (width, height) of `--size`.
 pub fn parse_size(size: &str) -> anyhow::Result<(u32, u32)> {
-    let (w, h) = size
-        .split_once(['x', 'X'])
-        .with_context(|| format!("--size '{size}': expected WIDTHxHEIGHT, e.g. 84x84"))?;
-    let parse = |s: &str| -> anyhow::Result<u32> {
-        let v: u32 = s
-            .trim()
-            .parse()
-            .with_context(|| format!("--size '{size}': '{s}' is not a whole number"))?;
-        if v == 0 || v > 8192 {
-            bail!("--size '{size}': each side must lie in 1..=8192 pixels");
-        }
-        Ok(v)
-    };
-    Ok((parse(w)?, parse(h)?))
+    super::parse_image_size("--size", size, 8192)
 }
 
 /// The robot of a screenshot: robosuite's rest posture, fingers open.

@@ -322,11 +322,8 @@ pub struct BackendOptions {
     pub master_uri: Option<String>,
     pub domain_id: Option<u16>,
     pub replay_file: Option<std::path::PathBuf>,
-    /// Publish the simulation over ROS 1 (the SimulatorNode) at this rate.
-    pub publish_ros1: bool,
-    /// ... or over ROS 2 (DDS domain `backend.ros.domain_id`, loopback unless configured).
-    pub publish_ros2: bool,
-    pub publish_rate_hz: f64,
+    /// Publish the simulation as the SimulatorNode (on `backend.ros`'s master or domain).
+    pub publish: Option<crate::simnode::PublishOptions>,
 }
 
 /// `ds4d teleop headless`: the task's simulation follows a master, paced to the wall clock,
@@ -377,17 +374,8 @@ pub fn headless(
         ..OperateConfig::default()
     };
     let mut session = Session::new(env, OperatorInput::Master(teleop), &operate)?;
-    anyhow::ensure!(
-        !(backend.publish_ros1 && backend.publish_ros2),
-        "--publish-ros1 and --publish-ros2 exclude each other"
-    );
-    if backend.publish_ros1 || backend.publish_ros2 {
-        attach_sim_node(
-            &mut session,
-            &config,
-            backend.publish_ros2,
-            backend.publish_rate_hz,
-        )?;
+    if let Some(publish) = &backend.publish {
+        session.publish(publish, &config.backend.ros)?;
     }
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let started = Instant::now();
@@ -421,7 +409,7 @@ pub fn headless(
         false
     })?;
     let s = session.summary();
-    let sim_node = sim_node_status(&session);
+    let sim_node = session.sim_node_status();
     if json {
         let mut value = serde_json::to_value(&s)?;
         value["sim_node"] = serde_json::to_value(&sim_node)?;
@@ -430,8 +418,9 @@ pub fn headless(
     }
     if let Some(node) = &sim_node {
         println!(
-            "  SimulatorNode {} frames published ({}{})",
+            "  SimulatorNode {} frames and {} camera frames published ({}{}); cameras: {}",
             node.frames_published,
+            node.images_published,
             if node.connected {
                 "connected"
             } else {
@@ -441,7 +430,8 @@ pub fn headless(
                 String::new()
             } else {
                 format!(": {}", node.detail)
-            }
+            },
+            node.cameras
         );
     }
     let c = &s.samples.input;
@@ -526,66 +516,4 @@ fn force_feedback_text(status: Option<&crate::teleop::HapticStatus>) -> String {
             }
         )
     })
-}
-
-#[cfg(any(feature = "ros1", feature = "ros2"))]
-fn attach_sim_node(
-    session: &mut crate::operate::Session,
-    config: &TeleopConfig,
-    ros2: bool,
-    rate_hz: f64,
-) -> anyhow::Result<()> {
-    use crate::simnode::SimNodeBackend;
-    let node = crate::simnode::SimulatorNode::open(
-        &crate::simnode::SimNodeConfig {
-            backend: if ros2 {
-                SimNodeBackend::Ros2
-            } else {
-                SimNodeBackend::Ros1
-            },
-            master_uri: config.backend.ros.master_uri.clone(),
-            domain_id: config.backend.ros.domain_id,
-            loopback_only: config.backend.ros.loopback_only,
-            rate_hz,
-            ..crate::simnode::SimNodeConfig::default()
-        },
-        crate::model::PANDA_URDF.to_string(),
-    )?;
-    session.attach_sim_node(node);
-    Ok(())
-}
-
-#[cfg(not(any(feature = "ros1", feature = "ros2")))]
-fn attach_sim_node(
-    _session: &mut crate::operate::Session,
-    _config: &TeleopConfig,
-    _ros2: bool,
-    _rate_hz: f64,
-) -> anyhow::Result<()> {
-    anyhow::bail!("--publish-ros1 / --publish-ros2 need the ros1 / ros2 feature")
-}
-
-/// What the SimulatorNode did, for the summary.
-#[derive(Debug, serde::Serialize)]
-struct NodeReport {
-    connected: bool,
-    frames_published: u64,
-    detail: String,
-}
-
-#[cfg(any(feature = "ros1", feature = "ros2"))]
-fn sim_node_status(session: &crate::operate::Session) -> Option<NodeReport> {
-    session.sim_node().map(|node| {
-        let s = node.status();
-        NodeReport {
-            connected: s.connected,
-            frames_published: s.frames_published,
-            detail: s.detail,
-        }
-    })
-}
-
-#[cfg(not(any(feature = "ros1", feature = "ros2")))]
-fn sim_node_status(_session: &crate::operate::Session) -> Option<NodeReport> {
-    None
 }

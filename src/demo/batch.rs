@@ -52,7 +52,8 @@ fn clip(a: [f64; 7]) -> [f64; 7] {
 
 /// Records `episodes` episodes of `expert` from seeds `first_seed`, `first_seed + 1`, ...; each
 /// ends at success held (a demo) or the horizon (a rejected attempt). `progress` is called after
-/// every episode.
+/// every episode, `after_step` after every control step with the episode's index (a
+/// SimulatorNode publishes from it).
 pub fn record_scripted(
     env: &mut Env,
     expert: &mut ScriptedExpert,
@@ -60,6 +61,7 @@ pub fn record_scripted(
     first_seed: u64,
     episodes: usize,
     mut progress: impl FnMut(&BatchProgress),
+    mut after_step: impl FnMut(&mut Env, usize),
 ) -> Result<BatchReport, BatchError> {
     let clock = Instant::now();
     let mut steps = 0usize;
@@ -87,6 +89,7 @@ pub fn record_scripted(
             // the recorded action is the executed one
             let info = env.step(&Action::Delta(delta))?;
             env_s += t_env.elapsed().as_secs_f64();
+            after_step(env, k);
             steps += 1;
             let event = recorder.record_step(
                 env,

@@ -58,6 +58,8 @@ pub enum OperateError {
     MovingCamera(String, String),
     #[error("teleop: {0}")]
     Teleop(String),
+    #[error("simulator node: {0}")]
+    SimNode(String),
 }
 
 /// Which clock the session follows.
@@ -359,7 +361,7 @@ pub struct Session {
     last_rate_reading: Option<Instant>,
     /// ds4d as a ROS SimulatorNode: frames offered at its rate from the physics substeps.
     #[cfg(any(feature = "ros1", feature = "ros2"))]
-    sim_node: Option<(crate::simnode::SimulatorNode, crate::simnode::FrameBuilder)>,
+    sim_node: Option<crate::simnode::FramePublisher>,
     /// Episodes started since the first (`reset_episode` calls).
     episodes: u64,
 }
@@ -462,18 +464,53 @@ impl Session {
     /// node's.
     #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn attach_sim_node(&mut self, node: crate::simnode::SimulatorNode) {
-        self.sim_node = Some((node, crate::simnode::FrameBuilder::default()));
+        self.sim_node = Some(crate::simnode::FramePublisher::new(node));
     }
 
     /// Detaches the SimulatorNode (to attach it to the session that replaces this one).
     #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn take_sim_node(&mut self) -> Option<crate::simnode::SimulatorNode> {
-        self.sim_node.take().map(|(node, _)| node)
+        self.sim_node
+            .take()
+            .map(crate::simnode::FramePublisher::into_node)
     }
 
     #[cfg(any(feature = "ros1", feature = "ros2"))]
     pub fn sim_node(&self) -> Option<&crate::simnode::SimulatorNode> {
-        self.sim_node.as_ref().map(|(node, _)| node)
+        self.sim_node
+            .as_ref()
+            .map(crate::simnode::FramePublisher::node)
+    }
+
+    /// Starts the SimulatorNode that `options` ask for, on `ros`'s master or DDS domain, and
+    /// attaches it ([`Session::attach_sim_node`]).
+    pub fn publish(
+        &mut self,
+        options: &crate::simnode::PublishOptions,
+        ros: &crate::teleop::config::RosConfig,
+    ) -> Result<(), OperateError> {
+        #[cfg(any(feature = "ros1", feature = "ros2"))]
+        {
+            let publisher = crate::simnode::FramePublisher::open(options, ros)
+                .map_err(|e| OperateError::SimNode(e.to_string()))?;
+            self.sim_node = Some(publisher);
+            Ok(())
+        }
+        #[cfg(not(any(feature = "ros1", feature = "ros2")))]
+        {
+            let _ = (options, ros);
+            Err(OperateError::SimNode(
+                "publishing needs the ros1 or ros2 feature".into(),
+            ))
+        }
+    }
+
+    /// What the SimulatorNode has done (None: not publishing).
+    pub fn sim_node_status(&self) -> Option<crate::simnode::SimNodeStatus> {
+        #[cfg(any(feature = "ros1", feature = "ros2"))]
+        return self.sim_node().map(|node| node.status());
+        #[cfg(not(any(feature = "ros1", feature = "ros2")))]
+        None
     }
 
     pub fn env(&self) -> &Env {
@@ -720,10 +757,8 @@ impl Session {
             teleop.feed_force(due, &self.env.gripper_feedback_force_world());
         }
         #[cfg(any(feature = "ros1", feature = "ros2"))]
-        if let Some((node, builder)) = &self.sim_node
-            && node.due(due)
-        {
-            node.offer(builder.frame(&mut self.env, self.episodes));
+        if let Some(publisher) = &mut self.sim_node {
+            publisher.offer_if_due(due, &mut self.env, self.episodes);
         }
         if !ran || self.env.substeps_in_control_step() >= SUBSTEPS_PER_CONTROL_STEP {
             return self.end_step(due).map(Some);

@@ -6,7 +6,10 @@ use std::time::Duration;
 
 use tokio::sync::watch;
 
-use super::{Shared, SimFrame, SimNodeConfig, task_state_json};
+use super::{
+    CameraFrame, Shared, SimFrame, SimNodeConfig, camera_topics, changed_or_pending,
+    task_state_json,
+};
 use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
 use crate::teleop::ros1::msgs::{geometry_msgs, sensor_msgs, std_msgs, tf2_msgs};
 
@@ -17,11 +20,17 @@ struct Publishers {
     task_state: roslibrust::ros1::Publisher<std_msgs::String>,
     _robot_description: roslibrust::ros1::Publisher<std_msgs::String>,
     last_task_state: String,
+    /// Per camera: image_raw, camera_info.
+    cameras: Vec<(
+        roslibrust::ros1::Publisher<sensor_msgs::Image>,
+        roslibrust::ros1::Publisher<sensor_msgs::CameraInfo>,
+    )>,
 }
 
 async fn connect(
     config: &SimNodeConfig,
     robot_description: &str,
+    with_images: bool,
 ) -> Result<(roslibrust::ros1::NodeHandle, Publishers), String> {
     let node = tokio::time::timeout(
         Duration::from_secs(2),
@@ -42,6 +51,16 @@ async fn connect(
         })
         .await
         .map_err(|e| e.to_string())?;
+    let mut cameras = Vec::new();
+    if with_images {
+        for camera in &config.cameras {
+            let (image_topic, info_topic) = camera_topics(ns, camera);
+            cameras.push((
+                node.advertise(&image_topic, 2, false).await.map_err(e)?,
+                node.advertise(&info_topic, 2, false).await.map_err(e)?,
+            ));
+        }
+    }
     let publishers = Publishers {
         joint_states: node
             .advertise(&format!("{ns}/joint_states"), 10, false)
@@ -58,6 +77,7 @@ async fn connect(
             .map_err(e)?,
         _robot_description: robot_description_pub,
         last_task_state: String::new(),
+        cameras,
     };
     Ok((node, publishers))
 }
@@ -75,6 +95,21 @@ fn header(secs: f64, frame_id: &str) -> std_msgs::Header {
         seq: 0,
         stamp: stamp(secs),
         frame_id: frame_id.to_string(),
+    }
+}
+
+fn transform_stamped(t: f64, child: &str, pose: &Se3) -> geometry_msgs::TransformStamped {
+    geometry_msgs::TransformStamped {
+        header: header(t, "world"),
+        child_frame_id: child.to_string(),
+        transform: geometry_msgs::Transform {
+            translation: geometry_msgs::Vector3 {
+                x: pose.translation.x,
+                y: pose.translation.y,
+                z: pose.translation.z,
+            },
+            rotation: ros_quaternion(pose),
+        },
     }
 }
 
@@ -119,18 +154,7 @@ impl Publishers {
         let transforms = frame
             .transforms
             .iter()
-            .map(|(child, pose)| geometry_msgs::TransformStamped {
-                header: header(t, "world"),
-                child_frame_id: child.clone(),
-                transform: geometry_msgs::Transform {
-                    translation: geometry_msgs::Vector3 {
-                        x: pose.translation.x,
-                        y: pose.translation.y,
-                        z: pose.translation.z,
-                    },
-                    rotation: ros_quaternion(pose),
-                },
-            })
+            .map(|(child, pose)| transform_stamped(t, child, pose))
             .collect();
         self.tf
             .publish(&tf2_msgs::TFMessage { transforms })
@@ -149,15 +173,63 @@ impl Publishers {
         }
         Ok(())
     }
+
+    /// Every camera's image and info, and their optical frames on `/tf`.
+    async fn publish_images(&mut self, drawn: &CameraFrame) -> Result<(), String> {
+        let t = drawn.stamp_secs;
+        let mut transforms = Vec::with_capacity(drawn.cameras.len());
+        for (k, (image, info)) in self.cameras.iter().enumerate().take(drawn.cameras.len()) {
+            let frame_id = drawn.optical_frame(k);
+            image
+                .publish(&sensor_msgs::Image {
+                    header: header(t, &frame_id),
+                    height: drawn.height,
+                    width: drawn.width,
+                    encoding: "rgb8".into(),
+                    is_bigendian: 0,
+                    step: drawn.width * 3,
+                    data: drawn.image(k).to_vec(),
+                })
+                .await
+                .map_err(|e| e.to_string())?;
+            let (k_matrix, r_matrix, p_matrix) = drawn.camera_matrices(k);
+            info.publish(&sensor_msgs::CameraInfo {
+                header: header(t, &frame_id),
+                height: drawn.height,
+                width: drawn.width,
+                distortion_model: "plumb_bob".into(),
+                D: vec![0.0; 5],
+                K: k_matrix,
+                R: r_matrix,
+                P: p_matrix,
+                binning_x: 0,
+                binning_y: 0,
+                roi: sensor_msgs::RegionOfInterest::default(),
+            })
+            .await
+            .map_err(|e| e.to_string())?;
+            transforms.push(transform_stamped(
+                t,
+                &frame_id,
+                &drawn.cameras[k].world_from_optical,
+            ));
+        }
+        self.tf
+            .publish(&tf2_msgs::TFMessage { transforms })
+            .await
+            .map_err(|e| e.to_string())
+    }
 }
 
 pub(super) async fn run(
     config: SimNodeConfig,
     robot_description: String,
     mut frames: watch::Receiver<Option<Arc<SimFrame>>>,
+    mut images: Option<watch::Receiver<Option<Arc<CameraFrame>>>>,
     mut stop: watch::Receiver<bool>,
     shared: Arc<Shared>,
 ) {
+    let with_images = images.is_some();
     let retry = Duration::from_secs_f64(config.retry_secs);
     while !*stop.borrow() {
         shared.connected.store(false, Ordering::Relaxed);
@@ -167,7 +239,7 @@ pub(super) async fn run(
         ));
         let attempt = tokio::select! {
             _ = stop.changed() => return,
-            attempt = connect(&config, &robot_description) => attempt,
+            attempt = connect(&config, &robot_description, with_images) => attempt,
         };
         let (node, mut publishers) = match attempt {
             Ok(connected) => connected,
@@ -198,6 +270,15 @@ pub(super) async fn run(
                             break;
                         }
                         shared.published.fetch_add(1, Ordering::Relaxed);
+                    }
+                }
+                drawn = changed_or_pending(&mut images) => {
+                    if let Some(Some(drawn)) = drawn {
+                        if let Err(why) = publishers.publish_images(&drawn).await {
+                            shared.set_detail(format!("publishing images failed: {why}; reconnecting"));
+                            break;
+                        }
+                        shared.count_images();
                     }
                 }
             }

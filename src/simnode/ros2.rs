@@ -10,7 +10,10 @@ use ros2_client::qos::{Durability, History, Reliability, WhenFull};
 use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
 use tokio::sync::watch;
 
-use super::{Shared, SimFrame, SimNodeConfig, SimNodeError, task_state_json};
+use super::{
+    CameraFrame, Shared, SimFrame, SimNodeConfig, SimNodeError, camera_topics, changed_or_pending,
+    task_state_json,
+};
 use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
 use crate::teleop::ros2::msgs;
 
@@ -27,6 +30,8 @@ pub(super) struct Ros2Node {
     tf: Publisher<msgs::TFMessage>,
     task_state: Publisher<msgs::StringMessage>,
     _robot_description: Publisher<msgs::StringMessage>,
+    /// Per camera: image_raw, camera_info.
+    cameras: Vec<(Publisher<msgs::Image>, Publisher<msgs::CameraInfo>)>,
     detail: String,
 }
 
@@ -49,6 +54,21 @@ fn header(secs: f64, frame_id: &str) -> msgs::Header {
     }
 }
 
+fn transform_stamped(t: f64, child: &str, pose: &Se3) -> msgs::TransformStamped {
+    msgs::TransformStamped {
+        header: header(t, "world"),
+        child_frame_id: child.to_string(),
+        transform: msgs::Transform {
+            translation: msgs::Point {
+                x: pose.translation.x,
+                y: pose.translation.y,
+                z: pose.translation.z,
+            },
+            rotation: quaternion(pose),
+        },
+    }
+}
+
 fn quaternion(pose: &Se3) -> msgs::Quaternion {
     let q = matrix_to_quaternion_wxyz(&pose.rotation);
     msgs::Quaternion {
@@ -63,6 +83,7 @@ impl Ros2Node {
     pub(super) fn open(
         config: &SimNodeConfig,
         robot_description: &str,
+        with_images: bool,
     ) -> Result<Self, SimNodeError> {
         let mut builder = DomainParticipantBuilder::new(config.domain_id);
         if config.loopback_only {
@@ -109,6 +130,25 @@ impl Ros2Node {
             "String",
             &latched,
         )?;
+        let mut camera_topics_made = Vec::new();
+        if with_images {
+            for camera in &config.cameras {
+                let (image_name, info_name) = camera_topics(ns, camera);
+                camera_topics_made.push((
+                    topic(&image_name, "sensor_msgs", "Image", &data)?,
+                    topic(&info_name, "sensor_msgs", "CameraInfo", &data)?,
+                ));
+            }
+        }
+        let mut cameras = Vec::new();
+        for (image_topic, info_topic) in &camera_topics_made {
+            cameras.push((
+                node.create_publisher(image_topic, Some(data.clone()))
+                    .map_err(error)?,
+                node.create_publisher(info_topic, Some(data.clone()))
+                    .map_err(error)?,
+            ));
+        }
         let robot_description_pub: Publisher<msgs::StringMessage> = node
             .create_publisher(&urdf_topic, Some(latched.clone()))
             .map_err(error)?;
@@ -118,6 +158,7 @@ impl Ros2Node {
             })
             .map_err(error)?;
         Ok(Self {
+            cameras,
             joint_states: node
                 .create_publisher(&joint_topic, Some(data.clone()))
                 .map_err(error)?,
@@ -173,18 +214,7 @@ impl Ros2Node {
         let transforms = frame
             .transforms
             .iter()
-            .map(|(child, pose)| msgs::TransformStamped {
-                header: header(t, "world"),
-                child_frame_id: child.clone(),
-                transform: msgs::Transform {
-                    translation: msgs::Point {
-                        x: pose.translation.x,
-                        y: pose.translation.y,
-                        z: pose.translation.z,
-                    },
-                    rotation: quaternion(pose),
-                },
-            })
+            .map(|(child, pose)| transform_stamped(t, child, pose))
             .collect();
         self.tf
             .publish(msgs::TFMessage { transforms })
@@ -201,9 +231,53 @@ impl Ros2Node {
         Ok(())
     }
 
+    /// Every camera's image and info, and their optical frames on `/tf`.
+    fn publish_images(&self, drawn: &CameraFrame) -> Result<(), SimNodeError> {
+        let t = drawn.stamp_secs;
+        let mut transforms = Vec::with_capacity(drawn.cameras.len());
+        for (k, (image, info)) in self.cameras.iter().enumerate().take(drawn.cameras.len()) {
+            let frame_id = drawn.optical_frame(k);
+            image
+                .publish(msgs::Image {
+                    header: header(t, &frame_id),
+                    height: drawn.height,
+                    width: drawn.width,
+                    encoding: "rgb8".into(),
+                    is_bigendian: 0,
+                    step: drawn.width * 3,
+                    data: drawn.image(k).to_vec(),
+                })
+                .map_err(error)?;
+            let (k_matrix, r_matrix, p_matrix) = drawn.camera_matrices(k);
+            info.publish(msgs::CameraInfo {
+                header: header(t, &frame_id),
+                height: drawn.height,
+                width: drawn.width,
+                distortion_model: "plumb_bob".into(),
+                d: vec![0.0; 5],
+                k: k_matrix,
+                r: r_matrix,
+                p: p_matrix,
+                binning_x: 0,
+                binning_y: 0,
+                roi: msgs::RegionOfInterest::default(),
+            })
+            .map_err(error)?;
+            transforms.push(transform_stamped(
+                t,
+                &frame_id,
+                &drawn.cameras[k].world_from_optical,
+            ));
+        }
+        self.tf
+            .publish(msgs::TFMessage { transforms })
+            .map_err(error)
+    }
+
     pub(super) async fn run(
         self,
         mut frames: watch::Receiver<Option<Arc<SimFrame>>>,
+        mut images: Option<watch::Receiver<Option<Arc<CameraFrame>>>>,
         mut stop: watch::Receiver<bool>,
         shared: Arc<Shared>,
     ) {
@@ -224,6 +298,14 @@ impl Ros2Node {
                                 shared.published.fetch_add(1, Ordering::Relaxed);
                             }
                             Err(why) => shared.set_detail(format!("publishing failed: {why}")),
+                        }
+                    }
+                }
+                drawn = changed_or_pending(&mut images) => {
+                    if let Some(Some(drawn)) = drawn {
+                        match self.publish_images(&drawn) {
+                            Ok(()) => shared.count_images(),
+                            Err(why) => shared.set_detail(format!("publishing images failed: {why}")),
                         }
                     }
                 }

@@ -504,3 +504,158 @@ pub fn peer_summary(mut peer: GroupChild) -> serde_json::Value {
     assert!(status.success(), "{} failed: {text}", peer.name);
     serde_json::from_str(text.trim()).unwrap_or_else(|e| panic!("summary '{text}': {e}"))
 }
+
+/// The SimulatorNode's camera topics as a listener saw them (`heard["images"]`,
+/// `heard["camera_info"]`, the last image of each camera in `image_dir/<camera>.rgb` with the
+/// joint positions and cube pose published at its stamp): at `rate_hz` within 15%, rgb8 at
+/// `width` x `height`, the pinhole info, and each image exactly the offscreen render of the
+/// state published with it. `final_env` is the session's env at the end (still for the last
+/// seconds): its dataset render (`EnvCameras`) must match the last images closely too.
+/// Returns (camera, bytes differing from the published state's render, mean abs difference vs
+/// the final env's render) for the report.
+#[cfg(all(feature = "gui", any(feature = "ros1", feature = "ros2")))]
+#[allow(dead_code)]
+pub fn check_published_images(
+    heard: &serde_json::Value,
+    image_dir: &Path,
+    final_env: &ds4d::env::Env,
+    rate_hz: f64,
+    (width, height): (u32, u32),
+) -> Vec<(String, usize, f64)> {
+    let cameras = ["agentview", "robot0_eye_in_hand"];
+    let names: Vec<String> = cameras.iter().map(|c| c.to_string()).collect();
+    let mut drawer = ds4d::simnode::cameras::FrameCameras::new(&names, width, height).unwrap();
+    let mut final_cameras =
+        ds4d::demo::cameras::EnvCameras::new(final_env, &cameras, width, height).unwrap();
+    let final_pixels = final_cameras.render(final_env).unwrap().to_vec();
+    let bytes = (width * height * 3) as usize;
+    let window_s = heard["window_s"].as_f64().unwrap();
+    let mut differences = Vec::new();
+    for (k, camera) in cameras.iter().enumerate() {
+        let entry = &heard["images"][camera];
+        let rate = entry["in_window"].as_f64().unwrap() / window_s;
+        assert!(
+            (0.85 * rate_hz..=1.05 * rate_hz).contains(&rate),
+            "{camera}: {rate} images per second, configured {rate_hz}: {entry}"
+        );
+        assert_eq!(entry["encoding"], "rgb8", "{entry}");
+        assert_eq!(entry["width"], width, "{entry}");
+        assert_eq!(entry["height"], height, "{entry}");
+        assert_eq!(entry["step"], width * 3, "{entry}");
+        assert_eq!(entry["is_bigendian"], 0, "{entry}");
+        assert_eq!(entry["frame_id"], format!("{camera}_optical_frame"));
+        let info = &heard["camera_info"][camera];
+        assert_eq!(info["frame_id"], format!("{camera}_optical_frame"));
+        let k_matrix: Vec<f64> = info["K"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert_eq!(k_matrix.len(), 9);
+        assert!((k_matrix[2] - 0.5 * (width as f64 - 1.0)).abs() < 1e-9);
+        assert!((k_matrix[5] - 0.5 * (height as f64 - 1.0)).abs() < 1e-9);
+        assert!(k_matrix[0] > 0.0 && (k_matrix[0] - k_matrix[4]).abs() < 1e-9);
+        let got = std::fs::read(image_dir.join(format!("{camera}.rgb"))).unwrap();
+        assert_eq!(got.len(), bytes);
+        // the state published at the image's stamp, drawn again here
+        let mut env = ds4d::env::Env::new(
+            ds4d::tasks::load_builtin("lift").unwrap(),
+            ds4d::env::EnvConfig::default(),
+            final_env.seed(),
+        )
+        .unwrap();
+        let mut frame = ds4d::simnode::FrameBuilder::default().frame(&mut env, 0);
+        frame.joint_positions = entry["q"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let cube: Vec<f64> = entry["cube"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        let cube_index = env
+            .spec()
+            .bodies
+            .iter()
+            .position(|b| b.name == "cube")
+            .unwrap();
+        frame.world_from_task_body[cube_index] = Se3::new(
+            ds4d::spatial::quaternion_wxyz_to_matrix([cube[3], cube[4], cube[5], cube[6]]),
+            Vector3::new(cube[0], cube[1], cube[2]),
+        );
+        let drawn = drawer.render(&frame).unwrap().unwrap();
+        let want = drawn.image(k);
+        let differing = got.iter().zip(want).filter(|(a, b)| a != b).count();
+        let max_diff = got
+            .iter()
+            .zip(want)
+            .map(|(a, b)| a.abs_diff(*b))
+            .max()
+            .unwrap();
+        // the cube's pose went through a quaternion: a few edge pixels may round otherwise
+        assert!(
+            differing * 1000 <= bytes,
+            "{camera}: {differing} of {bytes} bytes differ from the render of the published \
+             state (max {max_diff})"
+        );
+        let final_image = &final_pixels[k * bytes..(k + 1) * bytes];
+        let mean_diff = got
+            .iter()
+            .zip(final_image)
+            .map(|(a, b)| f64::from(a.abs_diff(*b)))
+            .sum::<f64>()
+            / bytes as f64;
+        assert!(
+            mean_diff < 1.0,
+            "{camera}: mean difference {mean_diff} from the final state's dataset render"
+        );
+        // not a blank image: the scene has contrast
+        let (lo, hi) = got
+            .iter()
+            .fold((255u8, 0u8), |(lo, hi), v| (lo.min(*v), hi.max(*v)));
+        assert!(hi - lo > 100, "{camera}: values {lo}..{hi}");
+        differences.push((camera.to_string(), differing, mean_diff));
+    }
+    differences
+}
+
+/// Cyclone DDS on loopback only, with 127.0.0.1 as a unicast discovery peer.
+pub const CYCLONE_CONFIG: &str = "<CycloneDDS><Domain><General><Interfaces>\
+    <NetworkInterface name=\"lo\"/></Interfaces><AllowMulticast>true</AllowMulticast></General>\
+    <Discovery><Peers><Peer address=\"127.0.0.1\"/></Peers><ParticipantIndex>auto</ParticipantIndex>\
+    </Discovery></Domain></CycloneDDS>";
+
+/// Outside a namespace: re-runs `test` alone inside a new network namespace with only loopback
+/// up and returns true (the caller returns); inside it, false.
+pub fn rerun_in_private_namespace(test: &str) -> bool {
+    if std::env::var_os("DS4D_IN_NETNS").is_some() {
+        return false;
+    }
+    let exe = std::env::current_exe().unwrap();
+    let script = "ip link set lo up && ip link set lo multicast on && \
+                  ip route add 224.0.0.0/4 dev lo && exec \"$0\" \"$@\"";
+    let status = std::process::Command::new("unshare")
+        .args(["-n", "--", "sh", "-c", script])
+        .arg(exe)
+        .args(["--exact", test, "--nocapture", "--test-threads=1"])
+        .env("DS4D_IN_NETNS", "1")
+        .status()
+        .expect("unshare (util-linux) and ip (iproute2) run; see scripts/install-deps.sh");
+    assert!(status.success(), "{test} failed inside the namespace");
+    true
+}
+
+pub fn dds_python() -> std::path::PathBuf {
+    let python = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(".venv-dds/bin/python");
+    assert!(
+        python.exists(),
+        "{} is missing: run scripts/install-deps.sh",
+        python.display()
+    );
+    python
+}
