@@ -316,6 +316,9 @@ fn teleop_headless_publishes_state_and_images_from_the_command_line() {
         .unwrap();
     assert!(!bad.status.success());
     let stderr = String::from_utf8_lossy(&bad.stderr);
-    assert!(stderr.contains("camera_rate_hz must be in [0, 100]"), "{stderr}");
+    assert!(
+        stderr.contains("camera_rate_hz must be in [0, 100]"),
+        "{stderr}"
+    );
     let _ = std::fs::remove_dir_all(&ros_home);
 }
