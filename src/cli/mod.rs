@@ -39,6 +39,13 @@ pub(crate) fn parse_image_size(
     Ok((parse(w)?, parse(h)?))
 }
 
+/// What `dataset export` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportFormat {
+    /// LeRobot v3.0 (LeRobot 0.4's `LeRobotDataset`).
+    Lerobot,
+}
+
 /// The SimulatorNode's flags (`teleop headless`, `gui`, `record`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct PublishArgs {
@@ -220,6 +227,29 @@ pub enum DatasetCommand {
         /// Task file, when the dataset's task is not a built-in one.
         #[arg(long)]
         task: Option<String>,
+        #[arg(long)]
+        json: bool,
+    },
+    /// Write a dataset in another format: a LeRobot v3.0 dataset (parquet data and metadata,
+    /// images as PNG) that LeRobot's LeRobotDataset opens, demos in order. Written to a hidden
+    /// folder and renamed into place at the end; an existing dataset is refused without
+    /// --overwrite.
+    Export {
+        file: PathBuf,
+        #[arg(long, value_enum, default_value_t = ExportFormat::Lerobot)]
+        format: ExportFormat,
+        /// The dataset's folder.
+        #[arg(long)]
+        out: PathBuf,
+        /// Frames per second (ds4d's control rate).
+        #[arg(long, default_value_t = 20)]
+        fps: u32,
+        /// The task string of every episode (default: the task's description).
+        #[arg(long)]
+        task_description: Option<String>,
+        /// Replace a dataset already at --out.
+        #[arg(long)]
+        overwrite: bool,
         #[arg(long)]
         json: bool,
     },
@@ -549,6 +579,22 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             json,
         }),
         Command::Dataset(DatasetCommand::Info { file, json }) => record_cmd::info(&file, json),
+        Command::Dataset(DatasetCommand::Export {
+            file,
+            format: ExportFormat::Lerobot,
+            out,
+            fps,
+            task_description,
+            overwrite,
+            json,
+        }) => record_cmd::export_lerobot(
+            &file,
+            &out,
+            fps,
+            task_description.as_deref(),
+            overwrite,
+            json,
+        ),
         Command::Dataset(DatasetCommand::Replay {
             file,
             verify,

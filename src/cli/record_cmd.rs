@@ -292,6 +292,57 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `ds4d dataset export --format lerobot`.
+pub fn export_lerobot(
+    path: &Path,
+    out: &Path,
+    fps: u32,
+    task_description: Option<&str>,
+    overwrite: bool,
+    json: bool,
+) -> anyhow::Result<ExitCode> {
+    use crate::record::lerobot::{ExportOptions, export};
+    let names = crate::record::demo_names(path)?;
+    let first = names
+        .first()
+        .with_context(|| format!("{} has no demonstrations", path.display()))?;
+    let task = crate::record::read_demo(path, first)?.task;
+    let description = match task_description {
+        Some(text) => text.to_string(),
+        None => crate::tasks::load_builtin(&task)
+            .map(|spec| spec.description)
+            .ok()
+            .filter(|d| !d.is_empty())
+            .unwrap_or_else(|| task.clone()),
+    };
+    let options = ExportOptions {
+        fps,
+        task_description: description,
+        robot_type: "panda".into(),
+        overwrite,
+    };
+    let mut bar = Progress::new("export lerobot", names.len());
+    let report = export(path, out, &options, |done, _| bar.update(done, ""))?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        println!(
+            "{} -> {} (LeRobot v3.0): {} episodes, {} frames in {} data file(s), {:.1} MB, \
+             {:.2} s ({:.0} frames/s); task \"{}\"",
+            path.display(),
+            report.out.display(),
+            report.episodes,
+            report.frames,
+            report.data_files,
+            report.bytes as f64 / 1e6,
+            report.wall_s,
+            report.frames_per_s,
+            options.task_description
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
 pub fn info(path: &Path, json: bool) -> anyhow::Result<ExitCode> {
     let summary = read_summary(path)?;
     let lengths: Vec<i64> = summary.demos.iter().map(|d| d.num_samples).collect();

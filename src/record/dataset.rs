@@ -948,6 +948,65 @@ fn read_low_dim(
     Ok(out)
 }
 
+/// The image observations of one demonstration (`obs/<key>` datasets of shape (N, H, W, C),
+/// uint8) and its `dones` (all false but the last when the file has none).
+pub fn read_demo_images_and_dones(
+    path: &Path,
+    name: &str,
+) -> Result<(BTreeMap<String, Column>, Vec<bool>), DatasetError> {
+    let file = h5(path, "opening", hdf5::File::open(path))?;
+    let g = h5(
+        path,
+        &format!("opening {name}"),
+        file.group(&format!("data/{name}")),
+    )?;
+    let mut images = BTreeMap::new();
+    if let Ok(obs) = g.group("obs") {
+        for key in h5(path, "listing observations", obs.member_names())? {
+            let dataset = h5(path, &format!("opening {key}"), obs.dataset(&key))?;
+            let shape = dataset.shape();
+            if shape.len() != 4 {
+                continue;
+            }
+            let pixels: Vec<u8> = h5(path, &format!("reading {key}"), dataset.read_raw())?;
+            images.insert(
+                key,
+                Column::Image {
+                    height: shape[1],
+                    width: shape[2],
+                    channels: shape[3],
+                    pixels,
+                },
+            );
+        }
+    }
+    let steps = h5(
+        path,
+        "reading actions",
+        g.dataset("actions").map(|d| d.shape()),
+    )?
+    .first()
+    .copied()
+    .unwrap_or(0);
+    let dones: Vec<bool> = if g.link_exists("dones") {
+        let raw: Vec<u8> = h5(
+            path,
+            "reading dones",
+            g.dataset("dones").and_then(|d| d.read_raw()),
+        )?;
+        raw.into_iter().map(|d| d != 0).collect()
+    } else {
+        (0..steps).map(|k| k + 1 == steps).collect()
+    };
+    if dones.len() != steps {
+        return Err(DatasetError::Format {
+            path: path.to_path_buf(),
+            message: format!("{name}: {} dones for {steps} actions", dones.len()),
+        });
+    }
+    Ok((images, dones))
+}
+
 /// Reads one demonstration (`demo_N` under `/data`).
 pub fn read_demo(path: &Path, name: &str) -> Result<StoredDemo, DatasetError> {
     let file = h5(path, "opening", hdf5::File::open(path))?;

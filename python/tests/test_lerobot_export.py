@@ -1,0 +1,186 @@
+"""`ds4d dataset export --format lerobot` against LeRobot itself (lerobot 0.4, offline): the
+exported dataset opens with `LeRobotDataset`, every frame equals the HDF5 file's, images
+exactly (PNG is lossless), timestamps pass LeRobot's own check, episodes keep their lengths and
+boundaries, the statistics load and match the data, and a DataLoader pass runs to the end."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+from conftest import ds4d_bin
+
+os.environ.setdefault("HF_HUB_OFFLINE", "1")
+lerobot_dataset = pytest.importorskip("lerobot.datasets.lerobot_dataset")
+
+
+def export(src: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
+    args = [str(ds4d_bin()), "dataset", "export", str(src), "--format", "lerobot"]
+    args += ["--out", str(out), "--json", *extra]
+    return subprocess.run(args, capture_output=True, text=True)
+
+
+def demos(path: Path) -> list[dict[str, np.ndarray]]:
+    """Each demo's arrays, in robomimic's order."""
+    with h5py.File(path) as f:
+        names = sorted(f["data"], key=lambda n: int(n.split("_")[1]))
+        out = []
+        for name in names:
+            g = f["data"][name]
+            obs = g["obs"]
+            out.append(
+                {
+                    "actions": g["actions"][()],
+                    "states": g["states"][()],
+                    "rewards": g["rewards"][()],
+                    "dones": g["dones"][()],
+                    "state": np.concatenate(
+                        [
+                            obs["robot0_eef_pos"][()],
+                            obs["robot0_eef_quat"][()],
+                            obs["robot0_gripper_qpos"][()],
+                        ],
+                        axis=1,
+                    ),
+                    "object": obs["object"][()],
+                    "agentview": obs["agentview_image"][()],
+                    "eye_in_hand": obs["robot0_eye_in_hand_image"][()],
+                }
+            )
+        return out
+
+
+@pytest.fixture(scope="module")
+def exported(lift_images, tmp_path_factory):
+    out = tmp_path_factory.mktemp("lerobot") / "lift"
+    done = export(lift_images, out)
+    assert done.returncode == 0, done.stderr
+    return out, json.loads(done.stdout)
+
+
+def test_lerobot_opens_the_export_and_every_frame_equals_the_hdf5(lift_images, exported):
+    root, report = exported
+    dataset = lerobot_dataset.LeRobotDataset(repo_id="ds4d/lift", root=root)
+    source = demos(lift_images)
+    lengths = [len(d["actions"]) for d in source]
+    assert dataset.meta.total_episodes == len(source) == report["episodes"]
+    assert dataset.meta.total_frames == sum(lengths) == len(dataset)
+    assert dataset.fps == 20
+    info = dataset.meta.info
+    assert info["codebase_version"] == "v3.0" and info["robot_type"] == "panda"
+    for key, feature in info["features"].items():
+        assert feature["names"], f"{key} has no names"
+    # episode boundaries and lengths
+    episodes = dataset.meta.episodes
+    assert list(episodes["length"]) == lengths
+    assert list(episodes["dataset_from_index"]) == list(np.cumsum([0] + lengths[:-1]))
+    index = 0
+    for e, demo in enumerate(source):
+        for k in range(lengths[e]):
+            item = dataset[index]
+            assert int(item["episode_index"]) == e
+            assert int(item["frame_index"]) == k
+            assert int(item["index"]) == index
+            assert int(item["task_index"]) == 0
+            assert item["task"] == "Lift the red cube off the table."
+            np.testing.assert_array_equal(
+                item["action"].numpy(), demo["actions"][k].astype(np.float32)
+            )
+            np.testing.assert_array_equal(
+                item["observation.state"].numpy(), demo["state"][k].astype(np.float32)
+            )
+            np.testing.assert_array_equal(
+                item["observation.environment_state"].numpy(),
+                demo["object"][k].astype(np.float32),
+            )
+            assert float(item["next.reward"]) == np.float32(demo["rewards"][k])
+            assert bool(item["next.done"]) == bool(demo["dones"][k])
+            assert bool(item["next.success"]) == bool(demo["rewards"][k] >= 1.0)
+            assert float(item["timestamp"]) == np.float32(k / 20)
+            # images: LeRobot gives (C, H, W) floats in [0, 1]; PNG kept every byte
+            for camera in ("agentview", "eye_in_hand"):
+                image = item[f"observation.images.{camera}"].numpy()
+                assert image.shape == (3, 84, 84)
+                restored = np.rint(image * 255).astype(np.uint8).transpose(1, 2, 0)
+                np.testing.assert_array_equal(restored, demo[camera][k])
+            index += 1
+    # the exact simulator state: float64 in the data files (LeRobot's own loader hands out
+    # float32 tensors)
+    import pyarrow.parquet as pq
+
+    tables = [pq.read_table(p) for p in sorted((root / "data").glob("*/*.parquet"))]
+    states = np.concatenate(
+        [np.stack(t.column("observation.sim_state").to_numpy(zero_copy_only=False)) for t in tables]
+    )
+    assert states.dtype == np.float64
+    np.testing.assert_array_equal(states, np.concatenate([d["states"] for d in source]))
+
+
+def test_the_statistics_load_and_match_the_data(lift_images, exported):
+    root, _ = exported
+    meta = lerobot_dataset.LeRobotDatasetMetadata(repo_id="ds4d/lift", root=root)
+    source = demos(lift_images)
+    stats = meta.stats
+    for key in ("observation.state", "action", "observation.images.agentview", "next.done"):
+        assert {"min", "max", "mean", "std", "count", "q01", "q10", "q50", "q90", "q99"} <= set(
+            stats[key]
+        )
+    state = np.concatenate([d["state"] for d in source]).astype(np.float32).astype(np.float64)
+    np.testing.assert_allclose(stats["observation.state"]["mean"], state.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(stats["observation.state"]["std"], state.std(axis=0), atol=1e-12)
+    np.testing.assert_allclose(
+        stats["observation.state"]["q99"], np.quantile(state, 0.99, axis=0), atol=1e-12
+    )
+    assert stats["observation.state"]["count"][0] == len(state)
+    pixels = np.concatenate([d["agentview"] for d in source]).reshape(-1, 3) / 255.0
+    image = stats["observation.images.agentview"]
+    assert image["mean"].shape == (3, 1, 1)
+    np.testing.assert_allclose(image["mean"].ravel(), pixels.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(image["q50"].ravel(), np.quantile(pixels, 0.5, axis=0), atol=1e-12)
+    assert 0.0 <= image["min"].min() and image["max"].max() <= 1.0
+
+
+def test_a_dataloader_pass_runs_over_the_whole_dataset(exported):
+    import torch
+
+    root, report = exported
+    dataset = lerobot_dataset.LeRobotDataset(repo_id="ds4d/lift", root=root)
+    loader = torch.utils.data.DataLoader(dataset, batch_size=64, num_workers=2, shuffle=True)
+    frames = 0
+    for batch in loader:
+        assert batch["observation.images.agentview"].shape[1:] == (3, 84, 84)
+        frames += len(batch["index"])
+    assert frames == report["frames"]
+
+
+def test_an_existing_dataset_is_refused_unless_overwrite(lift_images, exported, tmp_path):
+    root, _ = exported
+    info_before = (root / "meta" / "info.json").read_text()
+    refused = export(lift_images, root)
+    assert refused.returncode != 0
+    assert "already exists" in refused.stderr
+    assert (root / "meta" / "info.json").read_text() == info_before
+    replaced = export(lift_images, root, "--overwrite", "--task-description", "pick it up")
+    assert replaced.returncode == 0, replaced.stderr
+    meta = lerobot_dataset.LeRobotDatasetMetadata(repo_id="ds4d/lift", root=root)
+    assert list(meta.tasks.index) == ["pick it up"]
+    # nothing of the staging folders is left beside it
+    assert sorted(p.name for p in root.parent.iterdir()) == ["lift"]
+
+
+def test_a_failed_export_leaves_no_dataset(lift_images, tmp_path):
+    broken = tmp_path / "broken.hdf5"
+    broken.write_bytes(Path(lift_images).read_bytes())
+    with h5py.File(broken, "a") as f:
+        del f["data/demo_2/obs/object"]
+    out = tmp_path / "never"
+    failed = export(broken, out)
+    assert failed.returncode != 0
+    assert "demo_2" in failed.stderr and "object" in failed.stderr
+    assert not out.exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["broken.hdf5"]

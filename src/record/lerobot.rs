@@ -1,0 +1,1187 @@
+//! LeRobot v3.0 datasets from ds4d's robomimic files (`ds4d dataset export --format lerobot`),
+//! written with the Apache Arrow `parquet` crate and read back by LeRobot's own
+//! `LeRobotDataset` (tests/python/test_lerobot_export.py).
+//!
+//! Layout (LeRobot 0.4's): `meta/info.json` (`codebase_version` v3.0, fps, features with dtype,
+//! shape and names, totals, splits, paths), `meta/stats.json` (min, max, mean, std, count and the
+//! quantiles q01/q10/q50/q90/q99 of every feature over every frame, exact; images per channel,
+//! shape (3, 1, 1), in [0, 1]), `meta/tasks.parquet` (indexed by the task string, as pandas
+//! writes it), `meta/episodes/chunk-000/file-000.parquet` (one row an episode: its length, its
+//! data file, its global index range, its own stats) and `data/chunk-CCC/file-FFF.parquet` (one
+//! row a frame; a new file past 100 MB, episodes never split). Images are PNG (lossless) in the
+//! data files (`dtype` "image", LeRobot's `--video none` form).
+//!
+//! Features: `observation.state` (eef position, eef quaternion xyzw, the two finger joints),
+//! `observation.environment_state` (the task's `object` vector), `observation.images.<camera>`
+//! (`agentview`, `eye_in_hand`, when the file has images), `observation.sim_state` (the exact
+//! simulator state, float64, so a LeRobot dataset can still be replayed in ds4d), `action` (the
+//! normalised delta, 7), `next.reward`, `next.done`, `next.success` (the sparse reward reached 1)
+//! and LeRobot's `timestamp` (`frame_index / fps`, computed from integers), `frame_index`,
+//! `episode_index`, `index`, `task_index`.
+//!
+//! The dataset is written into a hidden sibling folder and renamed into place at the end, so a
+//! crash mid-export leaves no folder that claims to be a complete dataset; an existing dataset
+//! is refused unless `overwrite`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use arrow_array::{
+    ArrayRef, BinaryArray, BooleanArray, FixedSizeListArray, Float32Array, Float64Array,
+    Int64Array, LargeStringArray, ListArray, RecordBatch, StringArray, StructArray,
+};
+use arrow_buffer::OffsetBuffer;
+use arrow_schema::{DataType, Field, Fields, Schema, SchemaRef};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+use super::dataset::{self, DatasetError, StoredDemo};
+use super::episode::Column;
+
+pub const CODEBASE_VERSION: &str = "v3.0";
+/// Files per chunk folder, data file size before a new file starts (LeRobot's defaults).
+const CHUNKS_SIZE: usize = 1000;
+const DATA_FILE_SIZE_IN_MB: usize = 100;
+const VIDEO_FILE_SIZE_IN_MB: usize = 200;
+const QUANTILES: [(f64, &str); 5] = [
+    (0.01, "q01"),
+    (0.10, "q10"),
+    (0.50, "q50"),
+    (0.90, "q90"),
+    (0.99, "q99"),
+];
+
+#[derive(Debug, thiserror::Error)]
+pub enum ExportError {
+    #[error(transparent)]
+    Dataset(#[from] DatasetError),
+    #[error("{path}: {message}")]
+    Io { path: PathBuf, message: String },
+    #[error("writing parquet {path}: {message}")]
+    Parquet { path: PathBuf, message: String },
+    #[error("{0}")]
+    Invalid(String),
+    #[error("{0} already exists (--overwrite replaces it)")]
+    Exists(PathBuf),
+}
+
+fn io_error(path: &Path, e: impl std::fmt::Display) -> ExportError {
+    ExportError::Io {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+fn parquet_error(path: &Path, e: impl std::fmt::Display) -> ExportError {
+    ExportError::Parquet {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    }
+}
+
+/// What the export writes besides the frames.
+#[derive(Clone, Debug)]
+pub struct ExportOptions {
+    /// Frames per second (the control rate: 20 for ds4d's datasets).
+    pub fps: u32,
+    /// The task string every episode gets (`meta/tasks.parquet`, LeRobot's language prompt).
+    pub task_description: String,
+    pub robot_type: String,
+    /// Replace a dataset at the destination.
+    pub overwrite: bool,
+}
+
+/// What an export did.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct ExportReport {
+    pub out: PathBuf,
+    pub episodes: usize,
+    pub frames: usize,
+    pub data_files: usize,
+    pub features: Vec<String>,
+    pub bytes: u64,
+    pub wall_s: f64,
+    pub frames_per_s: f64,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Kind {
+    F32,
+    F64,
+    Bool,
+    I64,
+    Image {
+        height: usize,
+        width: usize,
+        channels: usize,
+    },
+}
+
+impl Kind {
+    fn dtype(self) -> &'static str {
+        match self {
+            Kind::F32 => "float32",
+            Kind::F64 => "float64",
+            Kind::Bool => "bool",
+            Kind::I64 => "int64",
+            Kind::Image { .. } => "image",
+        }
+    }
+}
+
+/// One LeRobot feature: its key, element type, width (values per frame) and names.
+#[derive(Clone, Debug)]
+struct Feature {
+    key: String,
+    kind: Kind,
+    width: usize,
+    names: Vec<String>,
+    /// Shape (1,): a plain column, not a fixed-size list.
+    scalar: bool,
+}
+
+impl Feature {
+    fn vector(key: &str, kind: Kind, names: Vec<String>) -> Self {
+        Self {
+            key: key.into(),
+            kind,
+            width: names.len(),
+            names,
+            scalar: false,
+        }
+    }
+
+    fn scalar(key: &str, kind: Kind, name: &str) -> Self {
+        Self {
+            key: key.into(),
+            kind,
+            width: 1,
+            names: vec![name.into()],
+            scalar: true,
+        }
+    }
+
+    fn shape(&self) -> Vec<usize> {
+        match self.kind {
+            Kind::Image {
+                height,
+                width,
+                channels,
+            } => vec![height, width, channels],
+            _ => vec![self.width],
+        }
+    }
+
+    fn info_json(&self) -> serde_json::Value {
+        serde_json::json!({"dtype": self.kind.dtype(), "shape": self.shape(), "names": self.names})
+    }
+
+    /// The Hugging Face `datasets` feature (the data files' `huggingface` schema metadata).
+    fn hf_json(&self) -> serde_json::Value {
+        match self.kind {
+            Kind::Image { .. } => serde_json::json!({"_type": "Image"}),
+            _ if self.scalar => serde_json::json!({"dtype": self.kind.dtype(), "_type": "Value"}),
+            _ => serde_json::json!({
+                "feature": {"dtype": self.kind.dtype(), "_type": "Value"},
+                "length": self.width,
+                "_type": "List",
+            }),
+        }
+    }
+
+    fn arrow_type(&self) -> DataType {
+        let element = match self.kind {
+            Kind::F32 => DataType::Float32,
+            Kind::F64 => DataType::Float64,
+            Kind::Bool => DataType::Boolean,
+            Kind::I64 => DataType::Int64,
+            Kind::Image { .. } => return DataType::Struct(image_fields()),
+        };
+        if self.scalar {
+            element
+        } else {
+            DataType::FixedSizeList(
+                Arc::new(Field::new("element", element, true)),
+                self.width as i32,
+            )
+        }
+    }
+}
+
+fn image_fields() -> Fields {
+    Fields::from(vec![
+        Field::new("bytes", DataType::Binary, true),
+        Field::new("path", DataType::Utf8, true),
+    ])
+}
+
+/// One episode's frames, feature by feature (`features` order).
+enum Values {
+    /// F32, F64, Bool (0/1) and I64 values as f64, `width` per frame.
+    Numbers(Vec<f64>),
+    /// Raw pixels, `height * width * channels` per frame, rows top to bottom.
+    Pixels(Vec<u8>),
+}
+
+/// A feature's statistics (over frames; images per channel in [0, 1]).
+#[derive(Clone, Debug)]
+struct Stats {
+    min: Vec<f64>,
+    max: Vec<f64>,
+    mean: Vec<f64>,
+    std: Vec<f64>,
+    count: usize,
+    quantiles: Vec<Vec<f64>>,
+}
+
+/// numpy's default (linear) quantile of sorted values.
+fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+    let position = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (position.floor() as usize, position.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (position - lo as f64)
+}
+
+fn number_stats(values: &[f64], width: usize) -> Stats {
+    let n = values.len() / width;
+    let mut stats = Stats {
+        min: Vec::with_capacity(width),
+        max: Vec::with_capacity(width),
+        mean: Vec::with_capacity(width),
+        std: Vec::with_capacity(width),
+        count: n,
+        quantiles: vec![Vec::with_capacity(width); QUANTILES.len()],
+    };
+    let mut column = Vec::with_capacity(n);
+    for d in 0..width {
+        column.clear();
+        column.extend((0..n).map(|k| values[k * width + d]));
+        column.sort_by(f64::total_cmp);
+        let mean = column.iter().sum::<f64>() / n as f64;
+        let variance = column.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n as f64;
+        stats.min.push(column[0]);
+        stats.max.push(column[n - 1]);
+        stats.mean.push(mean);
+        stats.std.push(variance.sqrt());
+        for (slot, (q, _)) in stats.quantiles.iter_mut().zip(QUANTILES) {
+            slot.push(quantile_sorted(&column, q));
+        }
+    }
+    stats
+}
+
+/// Per-channel value counts of 8-bit pixels.
+fn histogram(pixels: &[u8], channels: usize, into: &mut [[u64; 256]]) {
+    for pixel in pixels.chunks_exact(channels) {
+        for (c, v) in pixel.iter().enumerate() {
+            into[c][*v as usize] += 1;
+        }
+    }
+}
+
+/// Exact statistics of 8-bit values from their histogram, scaled to [0, 1].
+fn histogram_stats(histograms: &[[u64; 256]], frames: usize) -> Stats {
+    let mut stats = Stats {
+        min: Vec::new(),
+        max: Vec::new(),
+        mean: Vec::new(),
+        std: Vec::new(),
+        count: frames,
+        quantiles: vec![Vec::new(); QUANTILES.len()],
+    };
+    for h in histograms {
+        let total: u64 = h.iter().sum();
+        let value = |v: usize| v as f64 / 255.0;
+        let nonzero = |v: &usize| h[*v] > 0;
+        let min = (0..256).find(nonzero).unwrap_or(0);
+        let max = (0..256).rev().find(nonzero).unwrap_or(0);
+        let mean = (0..256).map(|v| h[v] as f64 * value(v)).sum::<f64>() / total as f64;
+        let variance = (0..256)
+            .map(|v| h[v] as f64 * (value(v) - mean).powi(2))
+            .sum::<f64>()
+            / total as f64;
+        // the k-th smallest value (0-based) from the cumulative counts
+        let order = |k: u64| {
+            let mut seen = 0;
+            for (v, count) in h.iter().enumerate() {
+                seen += count;
+                if seen > k {
+                    return value(v);
+                }
+            }
+            value(max)
+        };
+        stats.min.push(value(min));
+        stats.max.push(value(max));
+        stats.mean.push(mean);
+        stats.std.push(variance.sqrt());
+        for (slot, (q, _)) in stats.quantiles.iter_mut().zip(QUANTILES) {
+            let position = q * (total - 1) as f64;
+            let (lo, hi) = (position.floor() as u64, position.ceil() as u64);
+            let (a, b) = (order(lo), order(hi));
+            slot.push(a + (b - a) * (position - lo as f64));
+        }
+    }
+    stats
+}
+
+impl Stats {
+    /// `meta/stats.json`'s form: images nested (C, 1, 1), booleans' and integers' min and max
+    /// in their own type.
+    fn to_json(&self, kind: Kind) -> serde_json::Value {
+        let list = |v: &[f64]| -> serde_json::Value {
+            match kind {
+                Kind::Image { .. } => v.iter().map(|x| serde_json::json!([[x]])).collect(),
+                _ => serde_json::json!(v),
+            }
+        };
+        let extreme = |v: &[f64]| -> serde_json::Value {
+            match kind {
+                Kind::Bool => serde_json::json!(v.iter().map(|x| *x != 0.0).collect::<Vec<_>>()),
+                Kind::I64 => serde_json::json!(v.iter().map(|x| *x as i64).collect::<Vec<_>>()),
+                _ => list(v),
+            }
+        };
+        let mut out = serde_json::json!({
+            "min": extreme(&self.min),
+            "max": extreme(&self.max),
+            "mean": list(&self.mean),
+            "std": list(&self.std),
+            "count": [self.count],
+        });
+        for (values, (_, name)) in self.quantiles.iter().zip(QUANTILES) {
+            out[name] = list(values);
+        }
+        out
+    }
+}
+
+/// ds4d's robomimic observation keys and LeRobot's image feature names.
+fn image_feature_key(obs_key: &str) -> Option<String> {
+    let camera = obs_key.strip_suffix("_image")?;
+    let camera = camera.strip_prefix("robot0_").unwrap_or(camera);
+    Some(format!("observation.images.{camera}"))
+}
+
+fn low_dim<'a>(demo: &'a StoredDemo, key: &str, width: usize) -> Result<&'a [f64], ExportError> {
+    match demo.obs.get(key) {
+        Some(Column::LowDim { width: w, values }) if *w == width => Ok(values),
+        Some(Column::LowDim { width: w, .. }) => Err(ExportError::Invalid(format!(
+            "{}: obs/{key} has {w} columns, not {width}",
+            demo.name
+        ))),
+        _ => Err(ExportError::Invalid(format!(
+            "{}: obs/{key} is missing (a ds4d low-dim observation)",
+            demo.name
+        ))),
+    }
+}
+
+fn indexed_names(prefix: &str, n: usize) -> Vec<String> {
+    (0..n).map(|i| format!("{prefix}_{i}")).collect()
+}
+
+/// The features of a file, from its first demo (every demo must have the same).
+fn features_of(
+    demo: &StoredDemo,
+    images: &BTreeMap<String, Column>,
+) -> Result<Vec<Feature>, ExportError> {
+    let mut features = vec![Feature::vector(
+        "observation.state",
+        Kind::F32,
+        [
+            "eef_pos_x",
+            "eef_pos_y",
+            "eef_pos_z",
+            "eef_quat_x",
+            "eef_quat_y",
+            "eef_quat_z",
+            "eef_quat_w",
+            "gripper_qpos_left",
+            "gripper_qpos_right",
+        ]
+        .map(String::from)
+        .to_vec(),
+    )];
+    if let Some(Column::LowDim { width, .. }) = demo.obs.get("object") {
+        features.push(Feature::vector(
+            "observation.environment_state",
+            Kind::F32,
+            indexed_names("object", *width),
+        ));
+    }
+    for (obs_key, column) in images {
+        if let (
+            Some(key),
+            Column::Image {
+                height,
+                width,
+                channels,
+                ..
+            },
+        ) = (image_feature_key(obs_key), column)
+        {
+            if *channels != 3 {
+                return Err(ExportError::Invalid(format!(
+                    "obs/{obs_key} has {channels} channels; LeRobot images are RGB"
+                )));
+            }
+            features.push(Feature {
+                key,
+                kind: Kind::Image {
+                    height: *height,
+                    width: *width,
+                    channels: *channels,
+                },
+                width: height * width * channels,
+                names: ["height", "width", "channels"].map(String::from).to_vec(),
+                scalar: false,
+            });
+        }
+    }
+    let state_width = demo.states.first().map_or(0, Vec::len);
+    features.push(Feature::vector(
+        "observation.sim_state",
+        Kind::F64,
+        indexed_names("state", state_width),
+    ));
+    features.push(Feature::vector(
+        "action",
+        Kind::F32,
+        ["dx", "dy", "dz", "droll", "dpitch", "dyaw", "gripper"]
+            .map(String::from)
+            .to_vec(),
+    ));
+    features.push(Feature::scalar("next.reward", Kind::F32, "reward"));
+    features.push(Feature::scalar("next.done", Kind::Bool, "done"));
+    features.push(Feature::scalar("next.success", Kind::Bool, "success"));
+    features.push(Feature::scalar("timestamp", Kind::F32, "timestamp"));
+    for key in ["frame_index", "episode_index", "index", "task_index"] {
+        features.push(Feature::scalar(key, Kind::I64, key));
+    }
+    Ok(features)
+}
+
+/// One episode's values in `features` order.
+fn episode_values(
+    features: &[Feature],
+    demo: &StoredDemo,
+    mut images: BTreeMap<String, Column>,
+    dones: &[bool],
+    episode_index: usize,
+    first_index: usize,
+    fps: u32,
+) -> Result<Vec<Values>, ExportError> {
+    let n = demo.actions.len();
+    let mut out = Vec::with_capacity(features.len());
+    for feature in features {
+        let numbers: Vec<f64> = match feature.key.as_str() {
+            "observation.state" => {
+                let (pos, quat, fingers) = (
+                    low_dim(demo, "robot0_eef_pos", 3)?,
+                    low_dim(demo, "robot0_eef_quat", 4)?,
+                    low_dim(demo, "robot0_gripper_qpos", 2)?,
+                );
+                (0..n)
+                    .flat_map(|k| {
+                        pos[3 * k..3 * k + 3]
+                            .iter()
+                            .chain(&quat[4 * k..4 * k + 4])
+                            .chain(&fingers[2 * k..2 * k + 2])
+                            .copied()
+                    })
+                    .collect()
+            }
+            "observation.environment_state" => low_dim(demo, "object", feature.width)?.to_vec(),
+            "observation.sim_state" => {
+                if demo.states.iter().any(|s| s.len() != feature.width) {
+                    return Err(ExportError::Invalid(format!(
+                        "{}: states are not {} wide like the first demo's",
+                        demo.name, feature.width
+                    )));
+                }
+                demo.states.concat()
+            }
+            "action" => demo.actions.iter().flatten().copied().collect(),
+            "next.reward" => demo.rewards.clone(),
+            "next.done" => dones.iter().map(|d| f64::from(u8::from(*d))).collect(),
+            "next.success" => demo
+                .rewards
+                .iter()
+                .map(|r| f64::from(u8::from(*r >= 1.0)))
+                .collect(),
+            // integers, so no rounding accumulates (LeRobot issues 3177, 3580)
+            "timestamp" => (0..n).map(|k| k as f64 / f64::from(fps)).collect(),
+            "frame_index" => (0..n).map(|k| k as f64).collect(),
+            "episode_index" => vec![episode_index as f64; n],
+            "index" => (first_index..first_index + n).map(|k| k as f64).collect(),
+            "task_index" => vec![0.0; n],
+            key => {
+                let obs_key = images
+                    .keys()
+                    .find(|k| image_feature_key(k).as_deref() == Some(key))
+                    .cloned();
+                let Some(Column::Image { pixels, .. }) = obs_key.and_then(|k| images.remove(&k))
+                else {
+                    return Err(ExportError::Invalid(format!(
+                        "{}: no image for {key} (every demo must have the first demo's cameras)",
+                        demo.name
+                    )));
+                };
+                if pixels.len() != n * feature.width {
+                    return Err(ExportError::Invalid(format!(
+                        "{}: {key} has {} bytes for {n} frames of {}",
+                        demo.name,
+                        pixels.len(),
+                        feature.width
+                    )));
+                }
+                out.push(Values::Pixels(pixels));
+                continue;
+            }
+        };
+        if numbers.len() != n * feature.width {
+            return Err(ExportError::Invalid(format!(
+                "{}: {} has {} values for {n} frames of {}",
+                demo.name,
+                feature.key,
+                numbers.len(),
+                feature.width
+            )));
+        }
+        if let Some(bad) = numbers.iter().find(|v| !v.is_finite()) {
+            return Err(ExportError::Invalid(format!(
+                "{}: {} holds {bad}",
+                demo.name, feature.key
+            )));
+        }
+        out.push(Values::Numbers(numbers));
+    }
+    Ok(out)
+}
+
+fn png_bytes(pixels: &[u8], width: usize, height: usize) -> Result<Vec<u8>, String> {
+    let mut out = Vec::with_capacity(pixels.len() / 2);
+    {
+        let mut encoder = png::Encoder::new(&mut out, width as u32, height as u32);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_compression(png::Compression::Fast);
+        let mut writer = encoder.write_header().map_err(|e| e.to_string())?;
+        writer.write_image_data(pixels).map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+fn element_array(kind: Kind, values: &[f64]) -> ArrayRef {
+    match kind {
+        Kind::F32 => Arc::new(Float32Array::from_iter_values(
+            values.iter().map(|v| *v as f32),
+        )),
+        Kind::F64 => Arc::new(Float64Array::from_iter_values(values.iter().copied())),
+        Kind::Bool => Arc::new(BooleanArray::from(
+            values.iter().map(|v| *v != 0.0).collect::<Vec<_>>(),
+        )),
+        Kind::I64 => Arc::new(Int64Array::from_iter_values(
+            values.iter().map(|v| *v as i64),
+        )),
+        Kind::Image { .. } => unreachable!("images are not numbers"),
+    }
+}
+
+fn column_array(feature: &Feature, values: &Values, frames: usize) -> Result<ArrayRef, String> {
+    match (values, feature.kind) {
+        (
+            Values::Pixels(pixels),
+            Kind::Image {
+                height,
+                width,
+                channels,
+            },
+        ) => {
+            let bytes = height * width * channels;
+            let encoded = (0..frames)
+                .map(|k| png_bytes(&pixels[k * bytes..(k + 1) * bytes], width, height))
+                .collect::<Result<Vec<_>, _>>()?;
+            let images: ArrayRef = Arc::new(BinaryArray::from_iter_values(encoded.iter()));
+            let paths: ArrayRef = Arc::new(StringArray::from(vec![None::<&str>; frames]));
+            Ok(Arc::new(
+                StructArray::try_new(image_fields(), vec![images, paths], None)
+                    .map_err(|e| e.to_string())?,
+            ))
+        }
+        (Values::Numbers(numbers), kind) => {
+            let elements = element_array(kind, numbers);
+            if feature.scalar {
+                return Ok(elements);
+            }
+            let DataType::FixedSizeList(field, size) = feature.arrow_type() else {
+                return Err(format!("{}: not a list feature", feature.key));
+            };
+            Ok(Arc::new(
+                FixedSizeListArray::try_new(field, size, elements, None)
+                    .map_err(|e| e.to_string())?,
+            ))
+        }
+        _ => Err(format!("{}: values of the wrong kind", feature.key)),
+    }
+}
+
+fn data_schema(features: &[Feature]) -> SchemaRef {
+    let fields: Vec<Field> = features
+        .iter()
+        .map(|f| Field::new(&f.key, f.arrow_type(), true))
+        .collect();
+    let hf: serde_json::Map<String, serde_json::Value> = features
+        .iter()
+        .map(|f| (f.key.clone(), f.hf_json()))
+        .collect();
+    let metadata = std::collections::HashMap::from([(
+        "huggingface".to_string(),
+        serde_json::json!({"info": {"features": hf}}).to_string(),
+    )]);
+    Arc::new(Schema::new_with_metadata(fields, metadata))
+}
+
+fn writer_properties() -> WriterProperties {
+    WriterProperties::builder()
+        .set_compression(Compression::SNAPPY)
+        .build()
+}
+
+fn create_file(path: &Path) -> Result<std::fs::File, ExportError> {
+    if let Some(parent) = path.parent() {
+        std::fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
+    }
+    std::fs::File::create(path).map_err(|e| io_error(path, e))
+}
+
+/// Writes one record batch as a whole parquet file, fsynced.
+fn write_parquet(path: &Path, batch: &RecordBatch) -> Result<(), ExportError> {
+    let file = create_file(path)?;
+    let mut writer = ArrowWriter::try_new(file, batch.schema(), Some(writer_properties()))
+        .map_err(|e| parquet_error(path, e))?;
+    writer.write(batch).map_err(|e| parquet_error(path, e))?;
+    let file = writer.into_inner().map_err(|e| parquet_error(path, e))?;
+    file.sync_all().map_err(|e| io_error(path, e))
+}
+
+fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), ExportError> {
+    use std::io::Write;
+    let mut file = create_file(path)?;
+    let text = serde_json::to_string_pretty(value).map_err(|e| io_error(path, e))?;
+    file.write_all(text.as_bytes())
+        .and_then(|()| file.sync_all())
+        .map_err(|e| io_error(path, e))
+}
+
+fn chunk_file(kind: &str, file_number: usize) -> String {
+    format!(
+        "{kind}/chunk-{:03}/file-{:03}.parquet",
+        file_number / CHUNKS_SIZE,
+        file_number % CHUNKS_SIZE
+    )
+}
+
+/// The data files, one after another: a new one past `DATA_FILE_SIZE_IN_MB`.
+struct DataFiles {
+    root: PathBuf,
+    schema: SchemaRef,
+    current: Option<(PathBuf, ArrowWriter<std::fs::File>)>,
+    file_number: usize,
+    files: usize,
+}
+
+impl DataFiles {
+    /// Appends an episode; returns its (chunk, file) index.
+    fn write(&mut self, batch: &RecordBatch) -> Result<(usize, usize), ExportError> {
+        if self.current.is_none() {
+            let path = self.root.join(chunk_file("data", self.file_number));
+            let file = create_file(&path)?;
+            let writer = ArrowWriter::try_new(file, self.schema.clone(), Some(writer_properties()))
+                .map_err(|e| parquet_error(&path, e))?;
+            self.current = Some((path, writer));
+            self.files += 1;
+        }
+        let Some((path, writer)) = self.current.as_mut() else {
+            return Err(ExportError::Invalid("no data file open".into()));
+        };
+        writer.write(batch).map_err(|e| parquet_error(path, e))?;
+        // one row group an episode
+        writer.flush().map_err(|e| parquet_error(path, e))?;
+        let at = (
+            self.file_number / CHUNKS_SIZE,
+            self.file_number % CHUNKS_SIZE,
+        );
+        if writer.bytes_written() >= DATA_FILE_SIZE_IN_MB << 20 {
+            self.close()?;
+            self.file_number += 1;
+        }
+        Ok(at)
+    }
+
+    fn close(&mut self) -> Result<(), ExportError> {
+        if let Some((path, writer)) = self.current.take() {
+            let file = writer.into_inner().map_err(|e| parquet_error(&path, e))?;
+            file.sync_all().map_err(|e| io_error(&path, e))?;
+        }
+        Ok(())
+    }
+}
+
+/// One exported episode's row of `meta/episodes`.
+struct EpisodeRow {
+    length: usize,
+    data_at: (usize, usize),
+    from_index: usize,
+    stats: Vec<Stats>,
+}
+
+/// A list column of per-episode values (`list<T>`), `rows[e]` the values of episode e.
+fn list_column(kind: Kind, rows: &[Vec<f64>]) -> ArrayRef {
+    let values: Vec<f64> = rows.iter().flatten().copied().collect();
+    let element = match kind {
+        Kind::Image { .. } => Kind::F64,
+        other => other,
+    };
+    let field = Arc::new(Field::new(
+        "element",
+        element_array(element, &[]).data_type().clone(),
+        true,
+    ));
+    Arc::new(ListArray::new(
+        field,
+        OffsetBuffer::from_lengths(rows.iter().map(Vec::len)),
+        element_array(element, &values),
+        None,
+    ))
+}
+
+/// An image statistic per episode: `list<list<list<double>>>` of shape (C, 1, 1).
+fn nested_image_column(rows: &[Vec<f64>]) -> ArrayRef {
+    let values: Vec<f64> = rows.iter().flatten().copied().collect();
+    let n = values.len();
+    let inner_field = Arc::new(Field::new("element", DataType::Float64, true));
+    let inner: ArrayRef = Arc::new(ListArray::new(
+        inner_field.clone(),
+        OffsetBuffer::from_lengths(std::iter::repeat_n(1, n)),
+        Arc::new(Float64Array::from(values)),
+        None,
+    ));
+    let middle_field = Arc::new(Field::new("element", inner.data_type().clone(), true));
+    let middle: ArrayRef = Arc::new(ListArray::new(
+        middle_field.clone(),
+        OffsetBuffer::from_lengths(std::iter::repeat_n(1, n)),
+        inner,
+        None,
+    ));
+    let outer_field = Arc::new(Field::new("element", middle.data_type().clone(), true));
+    Arc::new(ListArray::new(
+        outer_field,
+        OffsetBuffer::from_lengths(rows.iter().map(Vec::len)),
+        middle,
+        None,
+    ))
+}
+
+fn episodes_batch(
+    features: &[Feature],
+    rows: &[EpisodeRow],
+    task: &str,
+) -> Result<RecordBatch, String> {
+    let ints = |f: &dyn Fn(usize, &EpisodeRow) -> usize| -> ArrayRef {
+        Arc::new(Int64Array::from_iter_values(
+            rows.iter().enumerate().map(|(e, r)| f(e, r) as i64),
+        ))
+    };
+    let mut columns: Vec<(String, ArrayRef)> = vec![
+        ("episode_index".into(), ints(&|e, _| e)),
+        (
+            "tasks".into(),
+            Arc::new(ListArray::new(
+                Arc::new(Field::new("element", DataType::Utf8, true)),
+                OffsetBuffer::from_lengths(std::iter::repeat_n(1, rows.len())),
+                Arc::new(StringArray::from(vec![task; rows.len()])),
+                None,
+            )),
+        ),
+        ("length".into(), ints(&|_, r| r.length)),
+        ("data/chunk_index".into(), ints(&|_, r| r.data_at.0)),
+        ("data/file_index".into(), ints(&|_, r| r.data_at.1)),
+        ("dataset_from_index".into(), ints(&|_, r| r.from_index)),
+        (
+            "dataset_to_index".into(),
+            ints(&|_, r| r.from_index + r.length),
+        ),
+    ];
+    for (k, feature) in features.iter().enumerate() {
+        let per_episode = |pick: &dyn Fn(&Stats) -> Vec<f64>| -> Vec<Vec<f64>> {
+            rows.iter().map(|r| pick(&r.stats[k])).collect()
+        };
+        let column = |values: Vec<Vec<f64>>, kind: Kind| match feature.kind {
+            Kind::Image { .. } => nested_image_column(&values),
+            _ => list_column(kind, &values),
+        };
+        let extreme_kind = match feature.kind {
+            Kind::Bool | Kind::I64 => feature.kind,
+            _ => Kind::F64,
+        };
+        let name = |stat: &str| format!("stats/{}/{stat}", feature.key);
+        columns.push((
+            name("min"),
+            column(per_episode(&|s| s.min.clone()), extreme_kind),
+        ));
+        columns.push((
+            name("max"),
+            column(per_episode(&|s| s.max.clone()), extreme_kind),
+        ));
+        columns.push((
+            name("mean"),
+            column(per_episode(&|s| s.mean.clone()), Kind::F64),
+        ));
+        columns.push((
+            name("std"),
+            column(per_episode(&|s| s.std.clone()), Kind::F64),
+        ));
+        columns.push((
+            name("count"),
+            list_column(Kind::I64, &per_episode(&|s| vec![s.count as f64])),
+        ));
+        for (q, (_, qname)) in QUANTILES.iter().enumerate() {
+            columns.push((
+                name(qname),
+                column(per_episode(&|s| s.quantiles[q].clone()), Kind::F64),
+            ));
+        }
+    }
+    columns.push(("meta/episodes/chunk_index".into(), ints(&|_, _| 0)));
+    columns.push(("meta/episodes/file_index".into(), ints(&|_, _| 0)));
+    let fields: Vec<Field> = columns
+        .iter()
+        .map(|(name, array)| Field::new(name, array.data_type().clone(), true))
+        .collect();
+    RecordBatch::try_new(
+        Arc::new(Schema::new(fields)),
+        columns.into_iter().map(|(_, a)| a).collect(),
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// `meta/tasks.parquet` as pandas writes a frame indexed by the task string.
+fn tasks_batch(task: &str) -> Result<RecordBatch, String> {
+    let pandas = serde_json::json!({
+        "index_columns": ["__index_level_0__"],
+        "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode",
+                            "numpy_type": "object", "metadata": {"encoding": "UTF-8"}}],
+        "columns": [
+            {"name": "task_index", "field_name": "task_index", "pandas_type": "int64",
+             "numpy_type": "int64", "metadata": null},
+            {"name": null, "field_name": "__index_level_0__", "pandas_type": "unicode",
+             "numpy_type": "object", "metadata": null},
+        ],
+        "attributes": {},
+        "creator": {"library": "ds4d", "version": env!("CARGO_PKG_VERSION")},
+        "pandas_version": "2.2.0",
+    });
+    let schema = Schema::new_with_metadata(
+        vec![
+            Field::new("task_index", DataType::Int64, true),
+            Field::new("__index_level_0__", DataType::LargeUtf8, true),
+        ],
+        std::collections::HashMap::from([("pandas".to_string(), pandas.to_string())]),
+    );
+    RecordBatch::try_new(
+        Arc::new(schema),
+        vec![
+            Arc::new(Int64Array::from(vec![0i64])),
+            Arc::new(LargeStringArray::from(vec![task])),
+        ],
+    )
+    .map_err(|e| e.to_string())
+}
+
+/// Statistics of one feature's values (an episode's or, concatenated, the dataset's).
+fn feature_stats(feature: &Feature, values: &Values, frames: usize) -> Stats {
+    match (values, feature.kind) {
+        (Values::Pixels(pixels), Kind::Image { channels, .. }) => {
+            let mut h = vec![[0u64; 256]; channels];
+            histogram(pixels, channels, &mut h);
+            histogram_stats(&h, frames)
+        }
+        (Values::Numbers(numbers), _) => number_stats(numbers, feature.width),
+        _ => number_stats(&[], 1),
+    }
+}
+
+/// Exports `src` (a ds4d robomimic HDF5 file) as a LeRobot v3.0 dataset at `out`;
+/// `progress(done, total)` after each episode.
+pub fn export(
+    src: &Path,
+    out: &Path,
+    options: &ExportOptions,
+    mut progress: impl FnMut(usize, usize),
+) -> Result<ExportReport, ExportError> {
+    let started = Instant::now();
+    if options.fps == 0 {
+        return Err(ExportError::Invalid("fps must be at least 1".into()));
+    }
+    if out.exists() && !options.overwrite {
+        return Err(ExportError::Exists(out.to_path_buf()));
+    }
+    let names = dataset::demo_names(src)?;
+    if names.is_empty() {
+        return Err(ExportError::Invalid(format!(
+            "{} has no demonstrations",
+            src.display()
+        )));
+    }
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| io_error(parent, e))?;
+    let leaf = out
+        .file_name()
+        .ok_or_else(|| ExportError::Invalid(format!("{} names no folder", out.display())))?
+        .to_string_lossy()
+        .to_string();
+    let staging = parent.join(format!(".{leaf}.partial-{}", std::process::id()));
+    if staging.exists() {
+        std::fs::remove_dir_all(&staging).map_err(|e| io_error(&staging, e))?;
+    }
+    let result = write_all(src, &staging, &names, options, &mut progress);
+    let report = match result {
+        Ok(report) => report,
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&staging);
+            return Err(e);
+        }
+    };
+    // into place: the old dataset (with --overwrite) aside first, removed after
+    let old = parent.join(format!(".{leaf}.old-{}", std::process::id()));
+    if out.exists() {
+        std::fs::rename(out, &old).map_err(|e| io_error(out, e))?;
+    }
+    std::fs::rename(&staging, out).map_err(|e| io_error(out, e))?;
+    if let Ok(dir) = std::fs::File::open(parent) {
+        let _ = dir.sync_all();
+    }
+    if old.exists() {
+        std::fs::remove_dir_all(&old).map_err(|e| io_error(&old, e))?;
+    }
+    let bytes = folder_bytes(out);
+    let wall_s = started.elapsed().as_secs_f64();
+    Ok(ExportReport {
+        out: out.to_path_buf(),
+        bytes,
+        wall_s,
+        frames_per_s: report.frames as f64 / wall_s.max(1e-9),
+        ..report
+    })
+}
+
+fn folder_bytes(dir: &Path) -> u64 {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|entry| match entry.file_type() {
+            Ok(t) if t.is_dir() => folder_bytes(&entry.path()),
+            _ => entry.metadata().map_or(0, |m| m.len()),
+        })
+        .sum()
+}
+
+fn write_all(
+    src: &Path,
+    root: &Path,
+    names: &[String],
+    options: &ExportOptions,
+    progress: &mut impl FnMut(usize, usize),
+) -> Result<ExportReport, ExportError> {
+    let mut features: Option<Vec<Feature>> = None;
+    let mut data: Option<DataFiles> = None;
+    let mut rows: Vec<EpisodeRow> = Vec::with_capacity(names.len());
+    // every frame's numbers per feature, and the image histograms, for meta/stats.json
+    let mut all_numbers: Vec<Vec<f64>> = Vec::new();
+    let mut all_histograms: Vec<Vec<[u64; 256]>> = Vec::new();
+    let mut frames = 0usize;
+    for (episode_index, name) in names.iter().enumerate() {
+        let demo = dataset::read_demo(src, name)?;
+        let (images, dones) = dataset::read_demo_images_and_dones(src, name)?;
+        let n = demo.actions.len();
+        if n == 0 {
+            return Err(ExportError::Invalid(format!("{name} has no steps")));
+        }
+        let features = match &features {
+            Some(f) => f,
+            None => {
+                let f = features_of(&demo, &images)?;
+                all_numbers = vec![Vec::new(); f.len()];
+                all_histograms = f
+                    .iter()
+                    .map(|feature| match feature.kind {
+                        Kind::Image { channels, .. } => vec![[0u64; 256]; channels],
+                        _ => Vec::new(),
+                    })
+                    .collect();
+                data = Some(DataFiles {
+                    root: root.to_path_buf(),
+                    schema: data_schema(&f),
+                    current: None,
+                    file_number: 0,
+                    files: 0,
+                });
+                features.insert(f)
+            }
+        };
+        let values = episode_values(
+            features,
+            &demo,
+            images,
+            &dones,
+            episode_index,
+            frames,
+            options.fps,
+        )?;
+        let columns = features
+            .iter()
+            .zip(&values)
+            .map(|(f, v)| column_array(f, v, n))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(ExportError::Invalid)?;
+        let Some(files) = data.as_mut() else {
+            return Err(ExportError::Invalid("no data files".into()));
+        };
+        let batch = RecordBatch::try_new(files.schema.clone(), columns)
+            .map_err(|e| ExportError::Invalid(format!("{name}: {e}")))?;
+        let data_at = files.write(&batch)?;
+        let stats = features
+            .iter()
+            .zip(&values)
+            .map(|(f, v)| feature_stats(f, v, n))
+            .collect();
+        for (k, (feature, v)) in features.iter().zip(&values).enumerate() {
+            match (v, feature.kind) {
+                (Values::Pixels(pixels), Kind::Image { channels, .. }) => {
+                    histogram(pixels, channels, &mut all_histograms[k])
+                }
+                (Values::Numbers(numbers), _) => all_numbers[k].extend_from_slice(numbers),
+                _ => {}
+            }
+        }
+        rows.push(EpisodeRow {
+            length: n,
+            data_at,
+            from_index: frames,
+            stats,
+        });
+        frames += n;
+        progress(episode_index + 1, names.len());
+    }
+    let (Some(features), Some(mut files)) = (features, data) else {
+        return Err(ExportError::Invalid("nothing to export".into()));
+    };
+    files.close()?;
+    let task = options.task_description.as_str();
+    let episodes = episodes_batch(&features, &rows, task).map_err(ExportError::Invalid)?;
+    write_parquet(&root.join(chunk_file("meta/episodes", 0)), &episodes)?;
+    write_parquet(
+        &root.join("meta/tasks.parquet"),
+        &tasks_batch(task).map_err(ExportError::Invalid)?,
+    )?;
+    let stats: serde_json::Map<String, serde_json::Value> = features
+        .iter()
+        .enumerate()
+        .map(|(k, feature)| {
+            let stats = match feature.kind {
+                Kind::Image { .. } => histogram_stats(&all_histograms[k], frames),
+                _ => number_stats(&all_numbers[k], feature.width),
+            };
+            (feature.key.clone(), stats.to_json(feature.kind))
+        })
+        .collect();
+    write_json(
+        &root.join("meta/stats.json"),
+        &serde_json::Value::Object(stats),
+    )?;
+    let info_features: serde_json::Map<String, serde_json::Value> = features
+        .iter()
+        .map(|f| (f.key.clone(), f.info_json()))
+        .collect();
+    let info = serde_json::json!({
+        "codebase_version": CODEBASE_VERSION,
+        "robot_type": options.robot_type,
+        "total_episodes": rows.len(),
+        "total_frames": frames,
+        "total_tasks": 1,
+        "chunks_size": CHUNKS_SIZE,
+        "data_files_size_in_mb": DATA_FILE_SIZE_IN_MB,
+        "video_files_size_in_mb": VIDEO_FILE_SIZE_IN_MB,
+        "fps": options.fps,
+        "splits": {"train": format!("0:{}", rows.len())},
+        "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
+        "video_path": null,
+        "features": info_features,
+    });
+    write_json(&root.join("meta/info.json"), &info)?;
+    Ok(ExportReport {
+        out: root.to_path_buf(),
+        episodes: rows.len(),
+        frames,
+        data_files: files.files,
+        features: features.iter().map(|f| f.key.clone()).collect(),
+        bytes: 0,
+        wall_s: 0.0,
+        frames_per_s: 0.0,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_are_numpys_linear_ones() {
+        let sorted: Vec<f64> = (0..=10).map(f64::from).collect();
+        assert_eq!(quantile_sorted(&sorted, 0.5), 5.0);
+        assert!((quantile_sorted(&sorted, 0.01) - 0.1).abs() < 1e-12);
+        assert!((quantile_sorted(&sorted, 0.99) - 9.9).abs() < 1e-12);
+    }
+
+    #[test]
+    fn histogram_stats_equal_the_stats_of_the_values() {
+        let pixels: Vec<u8> = (0..300u32).map(|v| (v * 37 % 256) as u8).collect();
+        let mut h = vec![[0u64; 256]; 3];
+        histogram(&pixels, 3, &mut h);
+        let from_histogram = histogram_stats(&h, 100);
+        let values: Vec<f64> = pixels.iter().map(|v| f64::from(*v) / 255.0).collect();
+        let direct = number_stats(&values, 3);
+        for c in 0..3 {
+            assert!((from_histogram.mean[c] - direct.mean[c]).abs() < 1e-12);
+            assert!((from_histogram.std[c] - direct.std[c]).abs() < 1e-12);
+            assert_eq!(from_histogram.min[c], direct.min[c]);
+            for q in 0..QUANTILES.len() {
+                assert!(
+                    (from_histogram.quantiles[q][c] - direct.quantiles[q][c]).abs() < 1e-12,
+                    "channel {c} quantile {q}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn camera_keys_become_lerobot_image_features() {
+        assert_eq!(
+            image_feature_key("agentview_image").as_deref(),
+            Some("observation.images.agentview")
+        );
+        assert_eq!(
+            image_feature_key("robot0_eye_in_hand_image").as_deref(),
+            Some("observation.images.eye_in_hand")
+        );
+        assert_eq!(image_feature_key("object"), None);
+    }
+}
