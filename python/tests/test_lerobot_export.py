@@ -63,12 +63,30 @@ def exported(lift_images, tmp_path_factory):
     return out, json.loads(done.stdout)
 
 
-def test_lerobot_opens_the_export_and_every_frame_equals_the_hdf5(lift_images, exported):
-    root, report = exported
+@pytest.fixture(scope="module")
+def appended(lift_images, tmp_path_factory):
+    """The export of lift_images with two more demos (seeds 50-51) appended under another task
+    string."""
+    tmp = tmp_path_factory.mktemp("lerobot_append")
+    second = tmp / "second.hdf5"
+    args = [str(ds4d_bin()), "record", "--task", "lift", "--episodes", "2", "--seed", "50"]
+    subprocess.run([*args, "--images", "--out", str(second)], check=True, capture_output=True)
+    out = tmp / "lift"
+    first = export(lift_images, out)
+    assert first.returncode == 0, first.stderr
+    done = export(second, out, "--append", "--task-description", "lift it again")
+    assert done.returncode == 0, done.stderr
+    return out, [lift_images, second], json.loads(done.stdout)
+
+
+def check_frames(root: Path, sources: list[Path], tasks: list[str]) -> None:
+    """Every frame of the LeRobot dataset at root equals the HDF5 files', in order."""
     dataset = lerobot_dataset.LeRobotDataset(repo_id="ds4d/lift", root=root)
-    source = demos(lift_images)
+    source = [d for path in sources for d in demos(path)]
+    per_file = [len(demos(path)) for path in sources]
+    task_of = [t for t, n in zip(tasks, per_file, strict=True) for _ in range(n)]
     lengths = [len(d["actions"]) for d in source]
-    assert dataset.meta.total_episodes == len(source) == report["episodes"]
+    assert dataset.meta.total_episodes == len(source)
     assert dataset.meta.total_frames == sum(lengths) == len(dataset)
     assert dataset.fps == 20
     info = dataset.meta.info
@@ -86,8 +104,8 @@ def test_lerobot_opens_the_export_and_every_frame_equals_the_hdf5(lift_images, e
             assert int(item["episode_index"]) == e
             assert int(item["frame_index"]) == k
             assert int(item["index"]) == index
-            assert int(item["task_index"]) == 0
-            assert item["task"] == "Lift the red cube off the table."
+            assert item["task"] == task_of[e]
+            assert int(item["task_index"]) == tasks.index(task_of[e])
             np.testing.assert_array_equal(
                 item["action"].numpy(), demo["actions"][k].astype(np.float32)
             )
@@ -119,6 +137,39 @@ def test_lerobot_opens_the_export_and_every_frame_equals_the_hdf5(lift_images, e
     )
     assert states.dtype == np.float64
     np.testing.assert_array_equal(states, np.concatenate([d["states"] for d in source]))
+    assert list(dataset.meta.tasks.index) == tasks
+
+
+LIFT = "Lift the red cube off the table."
+
+
+def test_lerobot_opens_the_export_and_every_frame_equals_the_hdf5(lift_images, exported):
+    root, report = exported
+    assert report["episodes"] == len(demos(lift_images))
+    check_frames(root, [lift_images], [LIFT])
+
+
+def test_after_append_every_frame_still_equals_the_hdf5_files(appended):
+    root, sources, report = appended
+    assert report["episodes"] == 5
+    check_frames(root, sources, [LIFT, "lift it again"])
+    # the statistics cover both files
+    meta = lerobot_dataset.LeRobotDatasetMetadata(repo_id="ds4d/lift", root=root)
+    actions = np.concatenate([d["actions"] for p in sources for d in demos(p)])
+    actions = actions.astype(np.float32).astype(np.float64)
+    assert meta.stats["action"]["count"][0] == len(actions)
+    np.testing.assert_allclose(meta.stats["action"]["mean"], actions.mean(axis=0), atol=1e-12)
+    np.testing.assert_allclose(
+        meta.stats["action"]["q10"], np.quantile(actions, 0.1, axis=0), atol=1e-12
+    )
+    # a file with other features is refused, and the dataset is left as it was
+    info = (root / "meta" / "info.json").read_text()
+    low_dim = root.parent / "low_dim.hdf5"
+    args = [str(ds4d_bin()), "record", "--task", "lift", "--episodes", "1", "--out", str(low_dim)]
+    subprocess.run(args, check=True, capture_output=True)
+    refused = export(low_dim, root, "--append")
+    assert refused.returncode != 0 and "features" in refused.stderr
+    assert (root / "meta" / "info.json").read_text() == info
 
 
 def test_the_statistics_load_and_match_the_data(lift_images, exported):

@@ -3,6 +3,7 @@
 
 pub mod dynamics;
 pub mod env;
+pub mod export;
 #[cfg(feature = "gui")]
 pub mod render;
 mod timing;

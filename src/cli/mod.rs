@@ -233,7 +233,7 @@ pub enum DatasetCommand {
     /// Write a dataset in another format: a LeRobot v3.0 dataset (parquet data and metadata,
     /// images as PNG) that LeRobot's LeRobotDataset opens, demos in order. Written to a hidden
     /// folder and renamed into place at the end; an existing dataset is refused without
-    /// --overwrite.
+    /// --overwrite or --append.
     Export {
         file: PathBuf,
         #[arg(long, value_enum, default_value_t = ExportFormat::Lerobot)]
@@ -248,8 +248,13 @@ pub enum DatasetCommand {
         #[arg(long)]
         task_description: Option<String>,
         /// Replace a dataset already at --out.
-        #[arg(long)]
+        #[arg(long, conflicts_with = "append")]
         overwrite: bool,
+        /// Add the file's demos to the dataset ds4d exported at --out (episode and frame
+        /// indices continue; a new task description becomes a new task; the statistics cover
+        /// every frame).
+        #[arg(long)]
+        append: bool,
         #[arg(long)]
         json: bool,
     },
@@ -471,6 +476,24 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// `dataset export --format lerobot` speed: frames per second against LeRobot's own writer
+    /// fed the same frames, timed in the same run (samples alternate), target 5x.
+    Export {
+        /// A ds4d dataset with images (default: record --demos scripted Lift demos with two
+        /// 84x84 cameras first, untimed).
+        #[arg(long)]
+        file: Option<PathBuf>,
+        #[arg(long, default_value_t = 200)]
+        demos: usize,
+        #[arg(long, default_value_t = 3)]
+        samples: usize,
+        /// A Python interpreter with lerobot 0.4 (e.g. .venv/bin/python; or
+        /// $DS4D_LEROBOT_PYTHON). Without it only ds4d is timed.
+        #[arg(long, value_name = "PYTHON")]
+        lerobot_python: Option<PathBuf>,
+        #[arg(long)]
+        json: bool,
+    },
     /// `ds4d record` speed: median control steps/s and real-time factor of scripted collection
     /// (with --images: two 84x84 cameras), against the 10x real-time target; per-step recording
     /// and camera costs, background episode write times.
@@ -534,6 +557,17 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             samples,
             json,
         }) => record_cmd::bench_record(&task, images, episodes, samples, json),
+        Command::Bench(BenchCommand::Export {
+            file,
+            demos,
+            samples,
+            lerobot_python,
+            json,
+        }) => {
+            let python =
+                lerobot_python.or_else(|| std::env::var_os("DS4D_LEROBOT_PYTHON").map(Into::into));
+            bench_cmd::export(file.as_deref(), demos, samples, python.as_deref(), json)
+        }
         Command::Bench(BenchCommand::Env {
             task,
             steps,
@@ -586,6 +620,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             fps,
             task_description,
             overwrite,
+            append,
             json,
         }) => record_cmd::export_lerobot(
             &file,
@@ -593,6 +628,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             fps,
             task_description.as_deref(),
             overwrite,
+            append,
             json,
         ),
         Command::Dataset(DatasetCommand::Replay {

@@ -299,6 +299,7 @@ pub fn export_lerobot(
     fps: u32,
     task_description: Option<&str>,
     overwrite: bool,
+    append: bool,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     use crate::record::lerobot::{ExportOptions, export};
@@ -320,6 +321,7 @@ pub fn export_lerobot(
         task_description: description,
         robot_type: "panda".into(),
         overwrite,
+        append,
     };
     let mut bar = Progress::new("export lerobot", names.len());
     let report = export(path, out, &options, |done, _| bar.update(done, ""))?;

@@ -21,7 +21,9 @@
 //!
 //! The dataset is written into a hidden sibling folder and renamed into place at the end, so a
 //! crash mid-export leaves no folder that claims to be a complete dataset; an existing dataset
-//! is refused unless `overwrite`.
+//! is refused unless `overwrite` (replaced) or `append`: a copy gets the new episodes in new
+//! data files (indices continuing, a new task string added to the tasks), the episode table
+//! extended, the statistics recomputed over every frame, old and new, and replaces it.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -64,7 +66,7 @@ pub enum ExportError {
     Parquet { path: PathBuf, message: String },
     #[error("{0}")]
     Invalid(String),
-    #[error("{0} already exists (--overwrite replaces it)")]
+    #[error("{0} already exists (--overwrite replaces it, --append adds to it)")]
     Exists(PathBuf),
 }
 
@@ -92,6 +94,8 @@ pub struct ExportOptions {
     pub robot_type: String,
     /// Replace a dataset at the destination.
     pub overwrite: bool,
+    /// Add the episodes to a dataset ds4d exported there (episode and frame indices continue).
+    pub append: bool,
 }
 
 /// What an export did.
@@ -472,6 +476,7 @@ fn episode_values(
     dones: &[bool],
     episode_index: usize,
     first_index: usize,
+    task_index: usize,
     fps: u32,
 ) -> Result<Vec<Values>, ExportError> {
     let n = demo.actions.len();
@@ -517,7 +522,7 @@ fn episode_values(
             "frame_index" => (0..n).map(|k| k as f64).collect(),
             "episode_index" => vec![episode_index as f64; n],
             "index" => (first_index..first_index + n).map(|k| k as f64).collect(),
-            "task_index" => vec![0.0; n],
+            "task_index" => vec![task_index as f64; n],
             key => {
                 let obs_key = images
                     .keys()
@@ -789,11 +794,14 @@ fn nested_image_column(rows: &[Vec<f64>]) -> ArrayRef {
 fn episodes_batch(
     features: &[Feature],
     rows: &[EpisodeRow],
+    first_episode: usize,
     task: &str,
 ) -> Result<RecordBatch, String> {
     let ints = |f: &dyn Fn(usize, &EpisodeRow) -> usize| -> ArrayRef {
         Arc::new(Int64Array::from_iter_values(
-            rows.iter().enumerate().map(|(e, r)| f(e, r) as i64),
+            rows.iter()
+                .enumerate()
+                .map(|(e, r)| f(first_episode + e, r) as i64),
         ))
     };
     let mut columns: Vec<(String, ArrayRef)> = vec![
@@ -870,7 +878,7 @@ fn episodes_batch(
 }
 
 /// `meta/tasks.parquet` as pandas writes a frame indexed by the task string.
-fn tasks_batch(task: &str) -> Result<RecordBatch, String> {
+fn tasks_batch(tasks: &[String]) -> Result<RecordBatch, String> {
     let pandas = serde_json::json!({
         "index_columns": ["__index_level_0__"],
         "column_indexes": [{"name": null, "field_name": null, "pandas_type": "unicode",
@@ -895,8 +903,8 @@ fn tasks_batch(task: &str) -> Result<RecordBatch, String> {
     RecordBatch::try_new(
         Arc::new(schema),
         vec![
-            Arc::new(Int64Array::from(vec![0i64])),
-            Arc::new(LargeStringArray::from(vec![task])),
+            Arc::new(Int64Array::from_iter_values(0..tasks.len() as i64)),
+            Arc::new(LargeStringArray::from_iter_values(tasks.iter())),
         ],
     )
     .map_err(|e| e.to_string())
@@ -915,6 +923,221 @@ fn feature_stats(feature: &Feature, values: &Values, frames: usize) -> Stats {
     }
 }
 
+/// A dataset ds4d exported before, read for `append`.
+struct Existing {
+    fps: u32,
+    episodes: usize,
+    frames: usize,
+    data_files: usize,
+    tasks: Vec<String>,
+    features: serde_json::Value,
+    episode_batches: Vec<RecordBatch>,
+}
+
+fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, ExportError> {
+    let file = std::fs::File::open(path).map_err(|e| io_error(path, e))?;
+    let reader = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file)
+        .and_then(|b| b.build())
+        .map_err(|e| parquet_error(path, e))?;
+    reader
+        .collect::<Result<Vec<_>, _>>()
+        .map_err(|e| parquet_error(path, e))
+}
+
+fn parquet_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    let mut files = Vec::new();
+    for chunk in std::fs::read_dir(dir).map_err(|e| io_error(dir, e))? {
+        let chunk = chunk.map_err(|e| io_error(dir, e))?.path();
+        if chunk.is_dir() {
+            for file in std::fs::read_dir(&chunk).map_err(|e| io_error(&chunk, e))? {
+                let file = file.map_err(|e| io_error(&chunk, e))?.path();
+                if file.extension().is_some_and(|x| x == "parquet") {
+                    files.push(file);
+                }
+            }
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+fn copy_tree(from: &Path, to: &Path) -> Result<(), ExportError> {
+    std::fs::create_dir_all(to).map_err(|e| io_error(to, e))?;
+    for entry in std::fs::read_dir(from).map_err(|e| io_error(from, e))? {
+        let entry = entry.map_err(|e| io_error(from, e))?;
+        let target = to.join(entry.file_name());
+        if entry.file_type().map_err(|e| io_error(from, e))?.is_dir() {
+            copy_tree(&entry.path(), &target)?;
+        } else {
+            std::fs::copy(entry.path(), &target).map_err(|e| io_error(&target, e))?;
+        }
+    }
+    Ok(())
+}
+
+impl Existing {
+    fn read(root: &Path) -> Result<Self, ExportError> {
+        let info_path = root.join("meta/info.json");
+        let info: serde_json::Value = std::fs::read_to_string(&info_path)
+            .map_err(|e| io_error(&info_path, e))
+            .and_then(|text| serde_json::from_str(&text).map_err(|e| io_error(&info_path, e)))?;
+        if info["codebase_version"] != CODEBASE_VERSION || !info["video_path"].is_null() {
+            return Err(ExportError::Invalid(format!(
+                "{} is not a LeRobot {CODEBASE_VERSION} dataset without video (what ds4d \
+                 appends to)",
+                root.display()
+            )));
+        }
+        let number = |key: &str| info[key].as_u64().map(|v| v as usize);
+        let (Some(episodes), Some(frames), Some(fps)) = (
+            number("total_episodes"),
+            number("total_frames"),
+            number("fps"),
+        ) else {
+            return Err(ExportError::Invalid(format!(
+                "{}: no totals or fps",
+                info_path.display()
+            )));
+        };
+        let mut tasks = Vec::new();
+        for batch in read_parquet(&root.join("meta/tasks.parquet"))? {
+            let column = batch
+                .column_by_name("__index_level_0__")
+                .and_then(|c| c.as_any().downcast_ref::<LargeStringArray>())
+                .ok_or_else(|| {
+                    ExportError::Invalid("meta/tasks.parquet has no task strings".into())
+                })?;
+            tasks.extend(column.iter().map(|t| t.unwrap_or_default().to_string()));
+        }
+        let episode_batches = read_parquet(&root.join(chunk_file("meta/episodes", 0)))?;
+        let rows: usize = episode_batches.iter().map(RecordBatch::num_rows).sum();
+        if rows != episodes {
+            return Err(ExportError::Invalid(format!(
+                "meta/episodes has {rows} rows, info.json says {episodes} episodes"
+            )));
+        }
+        Ok(Self {
+            fps: fps as u32,
+            episodes,
+            frames,
+            data_files: parquet_files(&root.join("data"))?.len(),
+            tasks,
+            features: info["features"].clone(),
+            episode_batches,
+        })
+    }
+
+    fn check_features(&self, features: &[Feature]) -> Result<(), ExportError> {
+        let ours: serde_json::Map<String, serde_json::Value> = features
+            .iter()
+            .map(|f| (f.key.clone(), f.info_json()))
+            .collect();
+        if serde_json::Value::Object(ours.clone()) != self.features {
+            let theirs: Vec<&String> = self
+                .features
+                .as_object()
+                .map(|m| m.keys().collect())
+                .unwrap_or_default();
+            return Err(ExportError::Invalid(format!(
+                "the file's features ({:?}) are not the dataset's ({theirs:?}): other cameras, \
+                 image size or task",
+                ours.keys().collect::<Vec<_>>()
+            )));
+        }
+        Ok(())
+    }
+
+    /// Adds every frame already in the dataset's data files to the statistics' inputs.
+    fn add_values(
+        &self,
+        root: &Path,
+        features: &[Feature],
+        numbers: &mut [Vec<f64>],
+        histograms: &mut [Vec<[u64; 256]>],
+    ) -> Result<(), ExportError> {
+        use arrow_array::Array;
+        use arrow_array::cast::AsArray;
+        use arrow_array::types::{Float32Type, Float64Type, Int64Type};
+        fn push_numbers(array: &dyn Array, into: &mut Vec<f64>) -> Result<(), String> {
+            match array.data_type() {
+                DataType::Float32 => into.extend(
+                    array
+                        .as_primitive::<Float32Type>()
+                        .values()
+                        .iter()
+                        .map(|v| f64::from(*v)),
+                ),
+                DataType::Float64 => {
+                    into.extend(array.as_primitive::<Float64Type>().values().iter().copied())
+                }
+                DataType::Int64 => into.extend(
+                    array
+                        .as_primitive::<Int64Type>()
+                        .values()
+                        .iter()
+                        .map(|v| *v as f64),
+                ),
+                DataType::Boolean => into.extend(
+                    array
+                        .as_boolean()
+                        .iter()
+                        .map(|v| f64::from(u8::from(v == Some(true)))),
+                ),
+                DataType::FixedSizeList(..) => {
+                    push_numbers(array.as_fixed_size_list().values().as_ref(), into)?
+                }
+                other => return Err(format!("unexpected column type {other}")),
+            }
+            Ok(())
+        }
+        for path in parquet_files(&root.join("data"))? {
+            for batch in read_parquet(&path)? {
+                for (k, feature) in features.iter().enumerate() {
+                    let column = batch.column_by_name(&feature.key).ok_or_else(|| {
+                        ExportError::Invalid(format!(
+                            "{}: no column {}",
+                            path.display(),
+                            feature.key
+                        ))
+                    })?;
+                    match feature.kind {
+                        Kind::Image { channels, .. } => {
+                            let bytes = column.as_struct().column(0).as_binary::<i32>();
+                            for png in bytes.iter().flatten() {
+                                let pixels = decode_png(png).map_err(|e| {
+                                    ExportError::Invalid(format!(
+                                        "{}: {}: {e}",
+                                        path.display(),
+                                        feature.key
+                                    ))
+                                })?;
+                                histogram(&pixels, channels, &mut histograms[k]);
+                            }
+                        }
+                        _ => push_numbers(column.as_ref(), &mut numbers[k]).map_err(|e| {
+                            ExportError::Invalid(format!(
+                                "{}: {}: {e}",
+                                path.display(),
+                                feature.key
+                            ))
+                        })?,
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn decode_png(bytes: &[u8]) -> Result<Vec<u8>, String> {
+    let decoder = png::Decoder::new(std::io::Cursor::new(bytes));
+    let mut reader = decoder.read_info().map_err(|e| e.to_string())?;
+    let mut pixels = vec![0; reader.output_buffer_size().ok_or("image too large")?];
+    let info = reader.next_frame(&mut pixels).map_err(|e| e.to_string())?;
+    pixels.truncate(info.buffer_size());
+    Ok(pixels)
+}
+
 /// Exports `src` (a ds4d robomimic HDF5 file) as a LeRobot v3.0 dataset at `out`;
 /// `progress(done, total)` after each episode.
 pub fn export(
@@ -927,7 +1150,13 @@ pub fn export(
     if options.fps == 0 {
         return Err(ExportError::Invalid("fps must be at least 1".into()));
     }
-    if out.exists() && !options.overwrite {
+    if options.overwrite && options.append {
+        return Err(ExportError::Invalid(
+            "--overwrite and --append exclude each other".into(),
+        ));
+    }
+    let appending = options.append && out.exists();
+    if out.exists() && !options.overwrite && !options.append {
         return Err(ExportError::Exists(out.to_path_buf()));
     }
     let names = dataset::demo_names(src)?;
@@ -951,7 +1180,16 @@ pub fn export(
     if staging.exists() {
         std::fs::remove_dir_all(&staging).map_err(|e| io_error(&staging, e))?;
     }
-    let result = write_all(src, &staging, &names, options, &mut progress);
+    let result = (|| {
+        let existing = if appending {
+            let existing = Existing::read(out)?;
+            copy_tree(out, &staging)?;
+            Some(existing)
+        } else {
+            None
+        };
+        write_all(src, &staging, &names, options, existing, &mut progress)
+    })();
     let report = match result {
         Ok(report) => report,
         Err(e) => {
@@ -999,6 +1237,7 @@ fn write_all(
     root: &Path,
     names: &[String],
     options: &ExportOptions,
+    existing: Option<Existing>,
     progress: &mut impl FnMut(usize, usize),
 ) -> Result<ExportReport, ExportError> {
     let mut features: Option<Vec<Feature>> = None;
@@ -1007,8 +1246,28 @@ fn write_all(
     // every frame's numbers per feature, and the image histograms, for meta/stats.json
     let mut all_numbers: Vec<Vec<f64>> = Vec::new();
     let mut all_histograms: Vec<Vec<[u64; 256]>> = Vec::new();
-    let mut frames = 0usize;
-    for (episode_index, name) in names.iter().enumerate() {
+    let (first_episode, first_frame, first_file) = existing
+        .as_ref()
+        .map_or((0, 0, 0), |e| (e.episodes, e.frames, e.data_files));
+    let mut tasks = existing.as_ref().map_or_else(Vec::new, |e| e.tasks.clone());
+    let task_index = match tasks.iter().position(|t| *t == options.task_description) {
+        Some(k) => k,
+        None => {
+            tasks.push(options.task_description.clone());
+            tasks.len() - 1
+        }
+    };
+    if let Some(existing) = &existing
+        && existing.fps != options.fps
+    {
+        return Err(ExportError::Invalid(format!(
+            "the dataset is at {} fps, this export at {}",
+            existing.fps, options.fps
+        )));
+    }
+    let mut frames = first_frame;
+    for (k, name) in names.iter().enumerate() {
+        let episode_index = first_episode + k;
         let demo = dataset::read_demo(src, name)?;
         let (images, dones) = dataset::read_demo_images_and_dones(src, name)?;
         let n = demo.actions.len();
@@ -1019,6 +1278,9 @@ fn write_all(
             Some(f) => f,
             None => {
                 let f = features_of(&demo, &images)?;
+                if let Some(existing) = &existing {
+                    existing.check_features(&f)?;
+                }
                 all_numbers = vec![Vec::new(); f.len()];
                 all_histograms = f
                     .iter()
@@ -1027,12 +1289,15 @@ fn write_all(
                         _ => Vec::new(),
                     })
                     .collect();
+                if let Some(existing) = &existing {
+                    existing.add_values(root, &f, &mut all_numbers, &mut all_histograms)?;
+                }
                 data = Some(DataFiles {
                     root: root.to_path_buf(),
                     schema: data_schema(&f),
                     current: None,
-                    file_number: 0,
-                    files: 0,
+                    file_number: first_file,
+                    files: first_file,
                 });
                 features.insert(f)
             }
@@ -1044,6 +1309,7 @@ fn write_all(
             &dones,
             episode_index,
             frames,
+            task_index,
             options.fps,
         )?;
         let columns = features
@@ -1079,19 +1345,31 @@ fn write_all(
             stats,
         });
         frames += n;
-        progress(episode_index + 1, names.len());
+        progress(k + 1, names.len());
     }
     let (Some(features), Some(mut files)) = (features, data) else {
         return Err(ExportError::Invalid("nothing to export".into()));
     };
     files.close()?;
     let task = options.task_description.as_str();
-    let episodes = episodes_batch(&features, &rows, task).map_err(ExportError::Invalid)?;
+    let mut episodes =
+        episodes_batch(&features, &rows, first_episode, task).map_err(ExportError::Invalid)?;
+    if let Some(existing) = &existing {
+        let mut batches = existing.episode_batches.clone();
+        batches.push(episodes);
+        episodes =
+            arrow_select::concat::concat_batches(&batches[0].schema(), &batches).map_err(|e| {
+                ExportError::Invalid(format!(
+                    "the dataset's episode table is not the one ds4d writes: {e}"
+                ))
+            })?;
+    }
     write_parquet(&root.join(chunk_file("meta/episodes", 0)), &episodes)?;
     write_parquet(
         &root.join("meta/tasks.parquet"),
-        &tasks_batch(task).map_err(ExportError::Invalid)?,
+        &tasks_batch(&tasks).map_err(ExportError::Invalid)?,
     )?;
+    let total_episodes = first_episode + rows.len();
     let stats: serde_json::Map<String, serde_json::Value> = features
         .iter()
         .enumerate()
@@ -1114,14 +1392,14 @@ fn write_all(
     let info = serde_json::json!({
         "codebase_version": CODEBASE_VERSION,
         "robot_type": options.robot_type,
-        "total_episodes": rows.len(),
+        "total_episodes": total_episodes,
         "total_frames": frames,
-        "total_tasks": 1,
+        "total_tasks": tasks.len(),
         "chunks_size": CHUNKS_SIZE,
         "data_files_size_in_mb": DATA_FILE_SIZE_IN_MB,
         "video_files_size_in_mb": VIDEO_FILE_SIZE_IN_MB,
         "fps": options.fps,
-        "splits": {"train": format!("0:{}", rows.len())},
+        "splits": {"train": format!("0:{total_episodes}")},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
         "video_path": null,
         "features": info_features,
@@ -1129,7 +1407,7 @@ fn write_all(
     write_json(&root.join("meta/info.json"), &info)?;
     Ok(ExportReport {
         out: root.to_path_buf(),
-        episodes: rows.len(),
+        episodes: total_episodes,
         frames,
         data_files: files.files,
         features: features.iter().map(|f| f.key.clone()).collect(),
