@@ -150,7 +150,7 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
 
 #[test]
 fn a_rospy_interface_node_drives_the_gripper_along_its_goals() {
-    use ds4d::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState};
+    use ds4d::teleop::{BackendKind, Teleop, TeleopConfig};
     let port = support::free_port();
     let ros_home = std::env::temp_dir().join(format!("ds4d-goal-test-{}", std::process::id()));
     std::fs::create_dir_all(&ros_home).unwrap();
@@ -183,71 +183,10 @@ fn a_rospy_interface_node_drives_the_gripper_along_its_goals() {
     let mut args = vec!["100", "4"];
     args.extend(centre.iter().map(String::as_str));
     let mut streamer = support::rospy_peer("ros1_goal_streamer.py", &args, port, &ros_home);
-    let mut followed = Vec::new();
-    session
-        .run_for(Duration::from_secs(30), |session, report| {
-            if let Some(out) = report.teleop.filter(|o| o.state == TeleopState::Following) {
-                followed.push((
-                    out.sample_stamp_secs.unwrap_or(f64::NAN),
-                    report.world_from_gripper_goal,
-                    report.world_from_gripper_after,
-                    session.env().gripper_target_width_m(),
-                ));
-            }
-            matches!(streamer.child.try_wait(), Ok(Some(_)))
-        })
-        .unwrap();
+    let followed =
+        support::follow_goal_stream(&mut session, &mut streamer, Duration::from_secs(30));
     let sent = support::peer_summary(streamer);
-    let teleop = session.teleop().unwrap();
-    let counters = teleop.device().link().counters();
-    let t0 = sent["t0"].as_f64().unwrap();
-    let (r, period) = (
-        sent["radius_m"].as_f64().unwrap(),
-        sent["period_s"].as_f64().unwrap(),
-    );
-    let circle = |stamp: f64| {
-        let a = 2.0 * std::f64::consts::PI * (stamp - t0) / period;
-        start + r * ds4d::spatial::Vector3::new(a.cos() - 1.0, a.sin(), 0.0)
-    };
-    // every goal is the sample it came from, exactly; the gripper tracks it
-    let goal_error = followed
-        .iter()
-        .map(|(stamp, goal, _, _)| (goal.translation - circle(*stamp)).norm())
-        .fold(0.0f64, f64::max);
-    let mut tracking: Vec<f64> = followed
-        .iter()
-        .map(|(_, goal, after, _)| (after.translation - goal.translation).norm())
-        .collect();
-    tracking.sort_by(f64::total_cmp);
-    let median = tracking[tracking.len() / 2];
-    let widths: Vec<f64> = followed.iter().map(|f| f.3).collect();
-    println!(
-        "ros1-goal: {} control steps following; goal vs stream max {goal_error:.1e} m; gripper \
-         vs goal median {:.2} mm, max {:.2} mm; widths {:.3}..{:.3} m; counters {counters:?}; \
-         sent {sent}",
-        followed.len(),
-        median * 1e3,
-        tracking.last().unwrap() * 1e3,
-        widths.iter().copied().fold(f64::INFINITY, f64::min),
-        widths.iter().copied().fold(0.0, f64::max),
-    );
-    assert!(followed.len() > 60, "{} steps following", followed.len());
-    assert!(goal_error < 1e-6, "goal vs stream {goal_error}");
-    assert!(median < 0.01, "tracking median {median} m");
-    assert_eq!(counters.poses_accepted, sent["goals"].as_u64().unwrap());
-    assert_eq!(counters.rejected_non_finite, 1);
-    assert_eq!(counters.rejected_jump, 1);
-    assert!(counters.grippers_accepted >= 70);
-    // the finger opening follows the stream's 0.02..0.06 m
-    assert!(widths.iter().any(|w| *w < 0.025) && widths.iter().any(|w| *w > 0.055));
-    // the stream ended: the robot holds
-    let mut teleop = match session.into_parts().1 {
-        OperatorInput::Master(t) => t,
-        OperatorInput::Delta(_) => unreachable!(),
-    };
-    std::thread::sleep(Duration::from_millis(200));
-    let out = teleop.update(Instant::now(), &ds4d::spatial::Se3::identity());
-    assert_eq!(out.state, TeleopState::InputStale);
+    support::check_goal_circle("ros1-goal", start, &followed, &sent, session);
 }
 
 #[test]

@@ -130,8 +130,7 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
 
 #[test]
 fn a_cyclonedds_interface_node_drives_the_gripper_along_its_goals() {
-    use ds4d::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState};
-    use std::time::Instant;
+    use ds4d::teleop::{BackendKind, Teleop, TeleopConfig};
     if support::rerun_in_private_namespace(
         "a_cyclonedds_interface_node_drives_the_gripper_along_its_goals",
     ) {
@@ -165,60 +164,8 @@ fn a_cyclonedds_interface_node_drives_the_gripper_along_its_goals() {
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit()),
     );
-    let mut followed = Vec::new();
-    session
-        .run_for(Duration::from_secs(40), |session, report| {
-            if let Some(out) = report.teleop.filter(|o| o.state == TeleopState::Following) {
-                followed.push((
-                    out.sample_stamp_secs.unwrap_or(f64::NAN),
-                    report.world_from_gripper_goal,
-                    report.world_from_gripper_after,
-                    session.env().gripper_target_width_m(),
-                ));
-            }
-            matches!(streamer.child.try_wait(), Ok(Some(_)))
-        })
-        .unwrap();
+    let followed =
+        support::follow_goal_stream(&mut session, &mut streamer, Duration::from_secs(40));
     let sent = support::peer_summary(streamer);
-    let counters = session.teleop().unwrap().device().link().counters();
-    let t0 = sent["t0"].as_f64().unwrap();
-    let (r, period) = (
-        sent["radius_m"].as_f64().unwrap(),
-        sent["period_s"].as_f64().unwrap(),
-    );
-    let circle = |stamp: f64| {
-        let a = 2.0 * std::f64::consts::PI * (stamp - t0) / period;
-        start + r * ds4d::spatial::Vector3::new(a.cos() - 1.0, a.sin(), 0.0)
-    };
-    let goal_error = followed
-        .iter()
-        .map(|(stamp, goal, _, _)| (goal.translation - circle(*stamp)).norm())
-        .fold(0.0f64, f64::max);
-    let mut tracking: Vec<f64> = followed
-        .iter()
-        .map(|(_, goal, after, _)| (after.translation - goal.translation).norm())
-        .collect();
-    tracking.sort_by(f64::total_cmp);
-    let median = tracking[tracking.len() / 2];
-    let widths: Vec<f64> = followed.iter().map(|f| f.3).collect();
-    println!(
-        "ros2-goal: {} control steps following; goal vs stream max {goal_error:.1e} m; gripper \
-         vs goal median {:.2} mm; counters {counters:?}; sent {sent}",
-        followed.len(),
-        median * 1e3,
-    );
-    assert!(followed.len() > 60, "{} steps following", followed.len());
-    assert!(goal_error < 1e-6, "goal vs stream {goal_error}");
-    assert!(median < 0.01, "tracking median {median} m");
-    assert_eq!(counters.poses_accepted, sent["goals"].as_u64().unwrap());
-    assert_eq!(counters.rejected_non_finite, 1);
-    assert_eq!(counters.rejected_jump, 1);
-    assert!(widths.iter().any(|w| *w < 0.025) && widths.iter().any(|w| *w > 0.055));
-    let mut teleop = match session.into_parts().1 {
-        OperatorInput::Master(t) => t,
-        OperatorInput::Delta(_) => unreachable!(),
-    };
-    std::thread::sleep(Duration::from_millis(200));
-    let out = teleop.update(Instant::now(), &ds4d::spatial::Se3::identity());
-    assert_eq!(out.state, TeleopState::InputStale);
+    support::check_goal_circle("ros2-goal", start, &followed, &sent, session);
 }

@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+use ds4d::operate::{OperatorInput, Session};
 use ds4d::spatial::{Matrix3, Se3, Vector3, rotation_about_axis};
 use ds4d::teleop::{Teleop, TeleopOutput, TeleopState};
 
@@ -658,4 +659,91 @@ pub fn dds_python() -> std::path::PathBuf {
         python.display()
     );
     python
+}
+
+/// One control step while following an external goal stream: (the sample's stamp, the goal,
+/// the gripper after the step, the finger opening commanded).
+pub type GoalStep = (f64, Se3, Se3, f64);
+
+/// Runs `session` until the goal streamer exits (or `timeout`), keeping the steps it followed.
+pub fn follow_goal_stream(
+    session: &mut Session,
+    streamer: &mut GroupChild,
+    timeout: Duration,
+) -> Vec<GoalStep> {
+    let mut followed = Vec::new();
+    session
+        .run_for(timeout, |session, report| {
+            if let Some(out) = report.teleop.filter(|o| o.state == TeleopState::Following) {
+                followed.push((
+                    out.sample_stamp_secs.unwrap_or(f64::NAN),
+                    report.world_from_gripper_goal,
+                    report.world_from_gripper_after,
+                    session.env().gripper_target_width_m(),
+                ));
+            }
+            matches!(streamer.child.try_wait(), Ok(Some(_)))
+        })
+        .unwrap();
+    followed
+}
+
+/// The goal streamers' circle (tests/peers/ros*_goal_streamer.py, summary `sent`) against what
+/// the session followed: every goal is its sample's point on the circle, the gripper trails
+/// it by under 1 cm (median), the finger opening follows 0.02..0.06 m, the one NaN and the one
+/// jump were rejected; afterwards the stream's end makes the robot hold.
+pub fn check_goal_circle(
+    label: &str,
+    start: Vector3<f64>,
+    followed: &[GoalStep],
+    sent: &serde_json::Value,
+    session: Session,
+) {
+    let counters = session.teleop().unwrap().device().link().counters();
+    let t0 = sent["t0"].as_f64().unwrap();
+    let (r, period) = (
+        sent["radius_m"].as_f64().unwrap(),
+        sent["period_s"].as_f64().unwrap(),
+    );
+    let circle = |stamp: f64| {
+        let a = 2.0 * std::f64::consts::PI * (stamp - t0) / period;
+        start + r * Vector3::new(a.cos() - 1.0, a.sin(), 0.0)
+    };
+    let goal_error = followed
+        .iter()
+        .map(|(stamp, goal, _, _)| (goal.translation - circle(*stamp)).norm())
+        .fold(0.0f64, f64::max);
+    let mut tracking: Vec<f64> = followed
+        .iter()
+        .map(|(_, goal, after, _)| (after.translation - goal.translation).norm())
+        .collect();
+    tracking.sort_by(f64::total_cmp);
+    let median = tracking[tracking.len() / 2];
+    let widths: Vec<f64> = followed.iter().map(|f| f.3).collect();
+    println!(
+        "{label}: {} control steps following; goal vs stream max {goal_error:.1e} m; gripper \
+         vs goal median {:.2} mm, max {:.2} mm; widths {:.3}..{:.3} m; counters {counters:?}; \
+         sent {sent}",
+        followed.len(),
+        median * 1e3,
+        tracking.last().unwrap() * 1e3,
+        widths.iter().copied().fold(f64::INFINITY, f64::min),
+        widths.iter().copied().fold(0.0, f64::max),
+    );
+    assert!(followed.len() > 60, "{} steps following", followed.len());
+    assert!(goal_error < 1e-6, "goal vs stream {goal_error}");
+    assert!(median < 0.01, "tracking median {median} m");
+    assert_eq!(counters.poses_accepted, sent["goals"].as_u64().unwrap());
+    assert_eq!(counters.rejected_non_finite, 1);
+    assert_eq!(counters.rejected_jump, 1);
+    assert!(counters.grippers_accepted >= 70, "{counters:?}");
+    assert!(widths.iter().any(|w| *w < 0.025) && widths.iter().any(|w| *w > 0.055));
+    // the stream ended: the robot holds
+    let mut teleop = match session.into_parts().1 {
+        OperatorInput::Master(t) => t,
+        OperatorInput::Delta(_) => unreachable!(),
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let out = teleop.update(Instant::now(), &Se3::identity());
+    assert_eq!(out.state, TeleopState::InputStale);
 }
