@@ -285,12 +285,6 @@ pub enum BenchActions {
     Random,
 }
 
-fn median_of(values: &[f64]) -> f64 {
-    let mut sorted = values.to_vec();
-    sorted.sort_by(f64::total_cmp);
-    sorted[sorted.len() / 2]
-}
-
 /// Times `samples` batches of `steps` control steps (episodes restart from the next seed when
 /// one ends). With `robosuite_python`, robosuite's samples alternate with ds4d's (ds4d,
 /// robosuite, ds4d, ...) and the speedup is the median of the per-pair ratios.
@@ -342,8 +336,8 @@ pub fn run(
             peer_cpu_rates.push(cpu);
         }
     }
-    let median = median_of(&rates);
-    let cpu_median = median_of(&cpu_rates);
+    let median = super::median(&rates);
+    let cpu_median = super::median(&cpu_rates);
     let (peer, speedup, cpu_speedup, pair_speedups) = match peer_process.as_mut() {
         Some(process) => {
             let mut mujoco_us = Vec::with_capacity(samples);
@@ -357,13 +351,18 @@ pub fn run(
                 .map(|(a, b)| a / b)
                 .collect();
             let peer = RobosuitePeer {
-                env_steps_per_sec: median_of(&peer_rates),
-                cpu_env_steps_per_sec: median_of(&peer_cpu_rates),
-                mujoco_step_us: median_of(&mujoco_us),
+                env_steps_per_sec: super::median(&peer_rates),
+                cpu_env_steps_per_sec: super::median(&peer_cpu_rates),
+                mujoco_step_us: super::median(&mujoco_us),
                 source: "measured",
                 note: process.note(),
             };
-            (peer, median_of(&pairs), median_of(&cpu_pairs), pairs)
+            (
+                peer,
+                super::median(&pairs),
+                super::median(&cpu_pairs),
+                pairs,
+            )
         }
         None => {
             let peer = reference_peer(&task);

@@ -39,15 +39,6 @@ pub struct ExportBench {
     pub target_speedup: f64,
 }
 
-fn median(mut values: Vec<f64>) -> f64 {
-    values.sort_by(f64::total_cmp);
-    match values.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => values[n / 2],
-        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
-    }
-}
-
 /// One run of LeRobot's writer; (frames, seconds, lerobot's version).
 fn lerobot_sample(
     python: &Path,
@@ -150,10 +141,10 @@ pub fn run(
             }
             progress(sample + 1, samples);
         }
-        bench.ds4d_frames_per_s_median = median(bench.ds4d_frames_per_s.clone());
+        bench.ds4d_frames_per_s_median = super::median(&bench.ds4d_frames_per_s);
         if !bench.lerobot_frames_per_s.is_empty() {
-            bench.lerobot_frames_per_s_median = Some(median(bench.lerobot_frames_per_s.clone()));
-            bench.speedup_median = Some(median(bench.pair_speedups.clone()));
+            bench.lerobot_frames_per_s_median = Some(super::median(&bench.lerobot_frames_per_s));
+            bench.speedup_median = Some(super::median(&bench.pair_speedups));
         }
         Ok(bench)
     })();

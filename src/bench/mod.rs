@@ -8,4 +8,4 @@ pub mod export;
 pub mod render;
 mod timing;
 
-pub use timing::{Summary, measure, process_cpu_secs};
+pub use timing::{Summary, measure, median, process_cpu_secs};

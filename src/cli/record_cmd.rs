@@ -602,15 +602,6 @@ pub fn render(
 /// cameras on the 2-core build machine).
 pub const RECORD_TARGET_REAL_TIME_FACTOR: f64 = 10.0;
 
-fn median(mut values: Vec<f64>) -> f64 {
-    values.sort_by(f64::total_cmp);
-    match values.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => values[n / 2],
-        n => 0.5 * (values[n / 2 - 1] + values[n / 2]),
-    }
-}
-
 /// `ds4d bench record`: `samples` batches of `ds4d record` (into a scratch file each), medians of
 /// steps/s, the real-time factor and its ratio to the 10x target, per-step recording and camera
 /// costs, and episode write times.
@@ -667,7 +658,7 @@ pub fn bench_record(
     }
     let _ = std::fs::remove_dir_all(&dir);
     let pick = |f: &dyn Fn(&crate::demo::batch::BatchReport) -> f64| {
-        median(reports.iter().map(f).collect())
+        crate::bench::median(&reports.iter().map(f).collect::<Vec<_>>())
     };
     let steps_per_s = pick(&|r| r.steps_per_s);
     let factor = pick(&|r| r.real_time_factor);

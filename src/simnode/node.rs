@@ -114,6 +114,12 @@ pub struct SimFrame {
     pub success: bool,
 }
 
+/// The camera thread's images and handle (both None: no images).
+type CamerasStarted = (
+    Option<watch::Receiver<Option<Arc<CameraFrame>>>>,
+    Option<std::thread::JoinHandle<()>>,
+);
+
 /// The running node (see the module docs). Dropping it stops its thread.
 pub struct SimulatorNode {
     frames: watch::Sender<Option<Arc<SimFrame>>>,
@@ -332,19 +338,12 @@ impl SimulatorNode {
     }
 
     #[cfg(feature = "gui")]
-    #[allow(clippy::type_complexity)]
     fn start_cameras(
         config: &SimNodeConfig,
         frames: &watch::Receiver<Option<Arc<SimFrame>>>,
         stop: &watch::Receiver<bool>,
         shared: &Arc<Shared>,
-    ) -> Result<
-        (
-            Option<watch::Receiver<Option<Arc<CameraFrame>>>>,
-            Option<std::thread::JoinHandle<()>>,
-        ),
-        SimNodeError,
-    > {
+    ) -> Result<CamerasStarted, SimNodeError> {
         let (images, images_rx) = watch::channel(None);
         let thread = super::cameras::spawn(
             config.clone(),
@@ -357,19 +356,12 @@ impl SimulatorNode {
     }
 
     #[cfg(not(feature = "gui"))]
-    #[allow(clippy::type_complexity)]
     fn start_cameras(
         _config: &SimNodeConfig,
         _frames: &watch::Receiver<Option<Arc<SimFrame>>>,
         _stop: &watch::Receiver<bool>,
         shared: &Arc<Shared>,
-    ) -> Result<
-        (
-            Option<watch::Receiver<Option<Arc<CameraFrame>>>>,
-            Option<std::thread::JoinHandle<()>>,
-        ),
-        SimNodeError,
-    > {
+    ) -> Result<CamerasStarted, SimNodeError> {
         shared.set_cameras("off: images need the gui feature (the offscreen renderer)".into());
         Ok((None, None))
     }
