@@ -10,7 +10,7 @@ bash scripts/install-deps.sh
 echo "== the Python package (pip install ./python, release build)" >&2
 # maturin from .venv (pinned in tests/python/requirements.txt), not a fresh download
 PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pip install -q --disable-pip-version-check \
-    --no-build-isolation ./python
+    --no-build-isolation --force-reinstall --no-deps ./python
 if [ $# -eq 0 ]; then
     cargo test --release --all-targets -- --show-output
     echo "== Python tests (python/tests)" >&2

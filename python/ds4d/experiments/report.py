@@ -163,7 +163,8 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
     lines = [
         "# Table 2 in ds4d: BC, BC-RNN and BCQ on ds4d demonstrations, evaluated in ds4d",
         "",
-        f"**{budget.label()}.** {budget.description}.",
+        # a non-paper label carries the description already
+        f"**{budget.label()}.**" + (f" {budget.description}." if budget.name == "paper" else ""),
         "",
         f"ds4d env_version: {', '.join(versions) or '-'}; {len(results)} cells; written {now}.",
         "",
