@@ -228,12 +228,13 @@ fn teleop_headless_publishes_state_and_images_from_the_command_line() {
     let node = &summary["sim_node"];
     println!("teleop headless --publish-ros1: {node}");
     assert_eq!(node["connected"], true, "{node}");
-    // 4 s at 50 Hz, less the connection's start
+    // 4 s at 50 Hz, less the connection's start (1-2 s on a loaded machine; the rate itself
+    // is the rospy test's)
     let frames = node["frames_published"].as_u64().unwrap();
-    assert!((150..=201).contains(&frames), "{node}");
+    assert!((80..=201).contains(&frames), "{node}");
     // 5 Hz, less the renderer's start
     let images = node["images_published"].as_u64().unwrap();
-    assert!((8..=21).contains(&images), "{node}");
+    assert!((4..=21).contains(&images), "{node}");
     assert!(
         node["cameras"].as_str().unwrap().contains("128x96, 5 Hz"),
         "{node}"
