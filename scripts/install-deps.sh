@@ -22,6 +22,9 @@ packages+=(ros-core python3-rospy ros-std-msgs ros-geometry-msgs ros-sensor-msgs
 packages+=(util-linux iproute2 python3 python3-venv)
 # the renderer without a GPU: Mesa's lavapipe (Vulkan) and the loader
 packages+=(mesa-vulkan-drivers libvulkan1)
+# dataset export --video h264 (ffmpeg's libx264 and mp4 muxer; ffprobe in the tests) and the
+# FFmpeg libraries LeRobot's video decoder (torchcodec) loads
+packages+=(ffmpeg)
 # the operator-window test: a virtual X server, and the X11 libraries winit's backend loads
 packages+=(xvfb libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0)
 

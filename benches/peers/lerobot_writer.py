@@ -1,12 +1,12 @@
 """LeRobot's own writer (``LeRobotDataset.create`` + ``add_frame`` + ``save_episode`` +
 ``finalize``, lerobot 0.4) fed the frames of a ds4d robomimic file: the peer of
 ``ds4d bench export``. The features are the ones ``ds4d dataset export --format lerobot``
-writes (images as PNG image features, LeRobot's no-video form), every frame is read from the
-HDF5 file into memory before the clock starts, and the writer gets LeRobot's recording default
-of 4 image-writer threads per camera.
+writes (cameras as H.264 video, LeRobot's ``vcodec="h264"``, or as PNG image features), every
+frame is read from the HDF5 file into memory before the clock starts, and the writer gets
+LeRobot's recording default of 4 image-writer threads per camera.
 
-Usage: lerobot_writer.py FILE.hdf5 OUT_DIR FPS TASK  (prints one JSON line: frames, episodes,
-write_s, lerobot's version)
+Usage: lerobot_writer.py FILE.hdf5 OUT_DIR FPS TASK VIDEO  (VIDEO: h264 or none; prints one JSON
+line: frames, episodes, write_s, lerobot's version)
 """
 
 import json
@@ -51,12 +51,12 @@ def load(path):
     return demos
 
 
-def features_of(demo):
+def features_of(demo, video):
     features = {}
     for key, values in demo.items():
         if key.startswith("observation.images."):
             features[key] = {
-                "dtype": "image",
+                "dtype": "video" if video else "image",
                 "shape": values.shape[1:],
                 "names": ["height", "width", "channels"],
             }
@@ -71,6 +71,7 @@ def features_of(demo):
 
 def main():
     path, out, fps, task = sys.argv[1], sys.argv[2], int(sys.argv[3]), sys.argv[4]
+    video = sys.argv[5] == "h264"
     demos = load(path)
     cameras = sum(1 for key in demos[0] if key.startswith("observation.images."))
     started = time.perf_counter()
@@ -79,9 +80,10 @@ def main():
         fps=fps,
         root=out,
         robot_type="panda",
-        features=features_of(demos[0]),
-        use_videos=False,
+        features=features_of(demos[0], video),
+        use_videos=video,
         image_writer_threads=4 * cameras,
+        vcodec="h264",
     )
     frames = 0
     for demo in demos:

@@ -1,12 +1,15 @@
 """`ds4d dataset export --format lerobot` against LeRobot itself (lerobot 0.4, offline): the
 exported dataset opens with `LeRobotDataset`, every frame equals the HDF5 file's, images
-exactly (PNG is lossless), timestamps pass LeRobot's own check, episodes keep their lengths and
-boundaries, the statistics load and match the data, and a DataLoader pass runs to the end."""
+exactly with `--video none` (PNG is lossless) and within a stated tolerance as H.264 video
+(decoded by LeRobot's default backend, torchcodec), timestamps pass LeRobot's own checks at its
+default tolerance, episodes keep their lengths and boundaries, the statistics load and match
+the data, and a DataLoader pass runs to the end; the same after `--append`."""
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -17,6 +20,13 @@ from conftest import ds4d_bin
 
 os.environ.setdefault("HF_HUB_OFFLINE", "1")
 lerobot_dataset = pytest.importorskip("lerobot.datasets.lerobot_dataset")
+
+# H.264 (crf 18, yuv420p) against the source pixels, in 8-bit levels: each image's mean absolute
+# error, and its 99th percentile (4:2:0 chroma blurs the red cube's edges; measured: mean 1.6-2.0,
+# p99 up to 28)
+VIDEO_MEAN_ABS_MAX = 3.0
+VIDEO_P99_ABS_MAX = 48
+CAMERAS = ("agentview", "eye_in_hand")
 
 
 def export(src: Path, out: Path, *extra: str) -> subprocess.CompletedProcess:
@@ -55,32 +65,59 @@ def demos(path: Path) -> list[dict[str, np.ndarray]]:
         return out
 
 
+PNG = ("--video", "none")
+
+
 @pytest.fixture(scope="module")
 def exported(lift_images, tmp_path_factory):
     out = tmp_path_factory.mktemp("lerobot") / "lift"
+    done = export(lift_images, out, *PNG)
+    assert done.returncode == 0, done.stderr
+    return out, json.loads(done.stdout)
+
+
+@pytest.fixture(scope="module")
+def exported_video(lift_images, tmp_path_factory):
+    """The default export: both cameras as H.264."""
+    out = tmp_path_factory.mktemp("lerobot_video") / "lift"
     done = export(lift_images, out)
     assert done.returncode == 0, done.stderr
     return out, json.loads(done.stdout)
 
 
 @pytest.fixture(scope="module")
-def appended(lift_images, tmp_path_factory):
-    """The export of lift_images with two more demos (seeds 50-51) appended under another task
-    string."""
-    tmp = tmp_path_factory.mktemp("lerobot_append")
-    second = tmp / "second.hdf5"
+def second_file(tmp_path_factory) -> Path:
+    """Two more scripted Lift demos with images (seeds 50-51)."""
+    second = tmp_path_factory.mktemp("lerobot_second") / "second.hdf5"
     args = [str(ds4d_bin()), "record", "--task", "lift", "--episodes", "2", "--seed", "50"]
     subprocess.run([*args, "--images", "--out", str(second)], check=True, capture_output=True)
-    out = tmp / "lift"
-    first = export(lift_images, out)
+    return second
+
+
+def export_and_append(lift_images, second, out, *extra):
+    first = export(lift_images, out, *extra)
     assert first.returncode == 0, first.stderr
-    done = export(second, out, "--append", "--task-description", "lift it again")
+    done = export(second, out, "--append", "--task-description", "lift it again", *extra)
     assert done.returncode == 0, done.stderr
     return out, [lift_images, second], json.loads(done.stdout)
 
 
-def check_frames(root: Path, sources: list[Path], tasks: list[str]) -> None:
-    """Every frame of the LeRobot dataset at root equals the HDF5 files', in order."""
+@pytest.fixture(scope="module")
+def appended(lift_images, second_file, tmp_path_factory):
+    """The export of lift_images with second_file appended under another task string."""
+    out = tmp_path_factory.mktemp("lerobot_append") / "lift"
+    return export_and_append(lift_images, second_file, out, *PNG)
+
+
+@pytest.fixture(scope="module")
+def appended_video(lift_images, second_file, tmp_path_factory):
+    out = tmp_path_factory.mktemp("lerobot_append_video") / "lift"
+    return export_and_append(lift_images, second_file, out)
+
+
+def check_frames(root: Path, sources: list[Path], tasks: list[str], video: bool = False) -> None:
+    """Every frame of the LeRobot dataset at root equals the HDF5 files', in order (images
+    exactly, or with `video` within the H.264 tolerance)."""
     dataset = lerobot_dataset.LeRobotDataset(repo_id="ds4d/lift", root=root)
     source = [d for path in sources for d in demos(path)]
     per_file = [len(demos(path)) for path in sources]
@@ -97,6 +134,10 @@ def check_frames(root: Path, sources: list[Path], tasks: list[str]) -> None:
     episodes = dataset.meta.episodes
     assert list(episodes["length"]) == lengths
     assert list(episodes["dataset_from_index"]) == list(np.cumsum([0] + lengths[:-1]))
+    assert sorted(dataset.meta.video_keys) == (
+        [f"observation.images.{c}" for c in CAMERAS] if video else []
+    )
+    errors = []
     index = 0
     for e, demo in enumerate(source):
         for k in range(lengths[e]):
@@ -120,13 +161,26 @@ def check_frames(root: Path, sources: list[Path], tasks: list[str]) -> None:
             assert bool(item["next.done"]) == bool(demo["dones"][k])
             assert bool(item["next.success"]) == bool(demo["rewards"][k] >= 1.0)
             assert float(item["timestamp"]) == np.float32(k / 20)
-            # images: LeRobot gives (C, H, W) floats in [0, 1]; PNG kept every byte
-            for camera in ("agentview", "eye_in_hand"):
+            # images: LeRobot gives (C, H, W) floats in [0, 1]; PNG kept every byte, video is
+            # decoded at the frame's timestamp (LeRobot checks it within tolerance_s, 1e-4 s)
+            for camera in CAMERAS:
                 image = item[f"observation.images.{camera}"].numpy()
                 assert image.shape == (3, 84, 84)
                 restored = np.rint(image * 255).astype(np.uint8).transpose(1, 2, 0)
-                np.testing.assert_array_equal(restored, demo[camera][k])
+                if video:
+                    diff = np.abs(restored.astype(np.int16) - demo[camera][k])
+                    errors.append((diff.mean(), np.percentile(diff, 99)))
+                else:
+                    np.testing.assert_array_equal(restored, demo[camera][k])
             index += 1
+    if video:
+        mean_abs, p99 = np.array(errors).T
+        print(
+            f"H.264 vs source, per image: mean abs {mean_abs.mean():.2f} (max "
+            f"{mean_abs.max():.2f}), p99 abs max {p99.max():.0f} (of 255)"
+        )
+        assert mean_abs.max() <= VIDEO_MEAN_ABS_MAX
+        assert p99.max() <= VIDEO_P99_ABS_MAX
     # the exact simulator state: float64 in the data files (LeRobot's own loader hands out
     # float32 tensors)
     import pyarrow.parquet as pq
@@ -196,10 +250,11 @@ def test_the_statistics_load_and_match_the_data(lift_images, exported):
     assert 0.0 <= image["min"].min() and image["max"].max() <= 1.0
 
 
-def test_a_dataloader_pass_runs_over_the_whole_dataset(exported):
+@pytest.mark.parametrize("fixture", ["exported", "exported_video"])
+def test_a_dataloader_pass_runs_over_the_whole_dataset(fixture, request):
     import torch
 
-    root, report = exported
+    root, report = request.getfixturevalue(fixture)
     dataset = lerobot_dataset.LeRobotDataset(repo_id="ds4d/lift", root=root)
     loader = torch.utils.data.DataLoader(dataset, batch_size=64, num_workers=2, shuffle=True)
     frames = 0
@@ -235,3 +290,99 @@ def test_a_failed_export_leaves_no_dataset(lift_images, tmp_path):
     assert "demo_2" in failed.stderr and "object" in failed.stderr
     assert not out.exists()
     assert [p.name for p in tmp_path.iterdir()] == ["broken.hdf5"]
+
+
+def probe(path: Path) -> tuple[dict, list[tuple[float, str]]]:
+    """ffprobe's view of an MP4 file: its video stream, and each frame's time and picture type."""
+    ffprobe = shutil.which("ffprobe")
+    assert ffprobe, "ffprobe (Debian's ffmpeg) is installed by scripts/install-deps.sh"
+    args = [ffprobe, "-v", "error", "-select_streams", "v", "-of", "json"]
+    stream = subprocess.run(
+        [*args, "-show_streams", str(path)], check=True, capture_output=True, text=True
+    )
+    frames = subprocess.run(
+        [*args, "-show_frames", "-show_entries", "frame=pts_time,pict_type", str(path)],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    frame_list = [
+        (float(f["pts_time"]), f["pict_type"]) for f in json.loads(frames.stdout)["frames"]
+    ]
+    return json.loads(stream.stdout)["streams"][0], frame_list
+
+
+def test_lerobot_decodes_the_h264_export_within_tolerance(lift_images, exported_video):
+    root, report = exported_video
+    assert report["video_files"] == 2
+    check_frames(root, [lift_images], [LIFT], video=True)
+    info = json.loads((root / "meta" / "info.json").read_text())
+    assert info["video_path"] == (
+        "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4"
+    )
+    lengths = [len(d["actions"]) for d in demos(lift_images)]
+    episodes = lerobot_dataset.LeRobotDatasetMetadata(repo_id="ds4d/lift", root=root).episodes
+    for camera in CAMERAS:
+        key = f"observation.images.{camera}"
+        feature = info["features"][key]
+        assert feature["dtype"] == "video" and feature["shape"] == [84, 84, 3]
+        assert feature["info"]["video.codec"] == "h264"
+        assert feature["info"]["video.pix_fmt"] == "yuv420p"
+        assert feature["info"]["video.fps"] == 20
+        # the frames are in the videos, not in the data files
+        import pyarrow.parquet as pq
+
+        data = pq.read_schema(next((root / "data").glob("*/*.parquet")))
+        assert key not in data.names
+        # one file a camera: the episodes one after another, their spans from frame counts
+        path = root / "videos" / key / "chunk-000" / "file-000.mp4"
+        stream, frames = probe(path)
+        assert stream["codec_name"] == "h264" and stream["pix_fmt"] == "yuv420p"
+        assert stream["avg_frame_rate"] == stream["r_frame_rate"] == "20/1"
+        assert stream["has_b_frames"] == 0
+        assert float(stream["start_time"]) == 0.0
+        assert len(frames) == sum(lengths)
+        assert [t for t, _ in frames] == pytest.approx([k / 20 for k in range(sum(lengths))])
+        # a keyframe at least every 2 frames (x264 may add one at a scene cut)
+        keyframes = [k for k, (_, p) in enumerate(frames) if p == "I"]
+        assert keyframes[0] == 0 and max(np.diff(keyframes + [len(frames)])) <= 2
+        assert "B" not in [p for _, p in frames]
+        starts = np.cumsum([0] + lengths[:-1])
+        assert list(episodes[f"videos/{key}/file_index"]) == [0] * len(lengths)
+        assert list(episodes[f"videos/{key}/from_timestamp"]) == [s / 20 for s in starts]
+        assert list(episodes[f"videos/{key}/to_timestamp"]) == [
+            (s + n) / 20 for s, n in zip(starts, lengths, strict=True)
+        ]
+
+
+def test_after_a_video_append_every_frame_still_matches(appended_video):
+    root, sources, report = appended_video
+    assert report["episodes"] == 5
+    # the appended episodes start a new file of each camera, at time 0
+    assert report["video_files"] == 4
+    check_frames(root, sources, [LIFT, "lift it again"], video=True)
+    meta = lerobot_dataset.LeRobotDatasetMetadata(repo_id="ds4d/lift", root=root)
+    key = "observation.images.agentview"
+    assert list(meta.episodes[f"videos/{key}/file_index"]) == [0, 0, 0, 1, 1]
+    assert meta.episodes[f"videos/{key}/from_timestamp"][3] == 0.0
+    # the image statistics are exact over both files' source pixels
+    pixels = np.concatenate([d["agentview"] for p in sources for d in demos(p)]).reshape(-1, 3)
+    np.testing.assert_allclose(
+        meta.stats[key]["mean"].ravel(), pixels.mean(axis=0) / 255.0, atol=1e-12
+    )
+    np.testing.assert_allclose(
+        meta.stats[key]["q90"].ravel(), np.quantile(pixels / 255.0, 0.9, axis=0), atol=1e-12
+    )
+    # a --video none file does not go into a video dataset
+    refused = export(sources[1], root, "--append", *PNG)
+    assert refused.returncode != 0 and "video setting" in refused.stderr
+
+
+def test_without_an_encoder_the_export_says_so_and_writes_nothing(lift_images, tmp_path):
+    out = tmp_path / "never"
+    env = dict(os.environ, DS4D_FFMPEG=str(tmp_path / "no-ffmpeg-here"))
+    args = [str(ds4d_bin()), "dataset", "export", str(lift_images), "--out", str(out)]
+    failed = subprocess.run(args, capture_output=True, text=True, env=env)
+    assert failed.returncode != 0
+    assert "ffmpeg" in failed.stderr and "--video none" in failed.stderr
+    assert not out.exists() and list(tmp_path.iterdir()) == []

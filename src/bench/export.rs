@@ -37,6 +37,8 @@ pub struct ExportBench {
     pub speedup_median: Option<f64>,
     pub lerobot_version: Option<String>,
     pub target_speedup: f64,
+    /// How the cameras were stored: "h264" (both writers encode H.264 video) or "png".
+    pub images: String,
 }
 
 /// One run of LeRobot's writer; (frames, seconds, lerobot's version).
@@ -58,6 +60,11 @@ fn lerobot_sample(
         .arg(out)
         .arg(options.fps.to_string())
         .arg(&options.task_description)
+        .arg(if options.video.is_some() {
+            "h264"
+        } else {
+            "none"
+        })
         .env("HF_HUB_OFFLINE", "1")
         .output()
         .map_err(|e| peer(e.to_string()))?;
@@ -111,6 +118,12 @@ pub fn run(
             speedup_median: None,
             lerobot_version: None,
             target_speedup: 5.0,
+            images: if options.video.is_some() {
+                "h264"
+            } else {
+                "png"
+            }
+            .into(),
         };
         let options = ExportOptions {
             overwrite: true,
@@ -155,9 +168,17 @@ pub fn run(
 impl ExportBench {
     pub fn to_text(&self) -> String {
         let mut text = format!(
-            "export to LeRobot v3.0 ({} episodes, {} frames, images as PNG): ds4d {:.0} frames/s \
+            "export to LeRobot v3.0 ({} episodes, {} frames, cameras as {}): ds4d {:.0} frames/s \
              (median of {})\n",
-            self.episodes, self.frames, self.ds4d_frames_per_s_median, self.samples
+            self.episodes,
+            self.frames,
+            if self.images == "h264" {
+                "H.264 video"
+            } else {
+                "PNG images"
+            },
+            self.ds4d_frames_per_s_median,
+            self.samples
         );
         match (self.lerobot_frames_per_s_median, self.speedup_median) {
             (Some(lerobot), Some(speedup)) => text.push_str(&format!(

@@ -20,6 +20,7 @@ pub fn export(
     demos: usize,
     samples: usize,
     lerobot_python: Option<&std::path::Path>,
+    video: Option<crate::record::video::H264Settings>,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     use anyhow::Context;
@@ -49,6 +50,7 @@ pub fn export(
         robot_type: "panda".into(),
         overwrite: true,
         append: false,
+        video,
     };
     let mut bar = super::record_cmd::Progress::new("bench export", samples.max(1));
     let report = bench::export::run(&file, lerobot_python, samples, &options, |done, _| {

@@ -46,6 +46,16 @@ pub enum ExportFormat {
     Lerobot,
 }
 
+/// How `dataset export` stores camera images.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ExportVideo {
+    /// H.264 MP4 files under videos/ (yuv420p, no B-frames, a keyframe every 2 frames), through
+    /// ffmpeg's libx264 (Debian: apt install ffmpeg; or $DS4D_FFMPEG).
+    H264,
+    /// PNG images (lossless) in the data files.
+    None,
+}
+
 /// The SimulatorNode's flags (`teleop headless`, `gui`, `record`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct PublishArgs {
@@ -231,7 +241,8 @@ pub enum DatasetCommand {
         json: bool,
     },
     /// Write a dataset in another format: a LeRobot v3.0 dataset (parquet data and metadata,
-    /// images as PNG) that LeRobot's LeRobotDataset opens, demos in order. Written to a hidden
+    /// cameras as H.264 video or PNG images) that LeRobot's LeRobotDataset opens, demos in
+    /// order. Written to a hidden
     /// folder and renamed into place at the end; an existing dataset is refused without
     /// --overwrite or --append.
     Export {
@@ -247,6 +258,12 @@ pub enum DatasetCommand {
         /// The task string of every episode (default: the task's description).
         #[arg(long)]
         task_description: Option<String>,
+        /// Camera images as H.264 video files or as PNG images in the data files.
+        #[arg(long, value_enum, default_value_t = ExportVideo::H264)]
+        video: ExportVideo,
+        /// x264's constant rate factor for --video h264 (0 lossless, 51 worst).
+        #[arg(long, default_value_t = 18, value_parser = clap::value_parser!(u8).range(0..=51))]
+        crf: u8,
         /// Replace a dataset already at --out.
         #[arg(long, conflicts_with = "append")]
         overwrite: bool,
@@ -491,6 +508,9 @@ pub enum BenchCommand {
         /// $DS4D_LEROBOT_PYTHON). Without it only ds4d is timed.
         #[arg(long, value_name = "PYTHON")]
         lerobot_python: Option<PathBuf>,
+        /// The cameras as H.264 video (both writers encode) or PNG images.
+        #[arg(long, value_enum, default_value_t = ExportVideo::H264)]
+        video: ExportVideo,
         #[arg(long)]
         json: bool,
     },
@@ -562,11 +582,20 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             demos,
             samples,
             lerobot_python,
+            video,
             json,
         }) => {
             let python =
                 lerobot_python.or_else(|| std::env::var_os("DS4D_LEROBOT_PYTHON").map(Into::into));
-            bench_cmd::export(file.as_deref(), demos, samples, python.as_deref(), json)
+            let video = (video == ExportVideo::H264).then(Default::default);
+            bench_cmd::export(
+                file.as_deref(),
+                demos,
+                samples,
+                python.as_deref(),
+                video,
+                json,
+            )
         }
         Command::Bench(BenchCommand::Env {
             task,
@@ -619,16 +648,26 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             out,
             fps,
             task_description,
+            video,
+            crf,
             overwrite,
             append,
             json,
         }) => record_cmd::export_lerobot(
             &file,
             &out,
-            fps,
             task_description.as_deref(),
-            overwrite,
-            append,
+            crate::record::lerobot::ExportOptions {
+                fps,
+                task_description: String::new(),
+                robot_type: "panda".into(),
+                overwrite,
+                append,
+                video: (video == ExportVideo::H264).then(|| crate::record::video::H264Settings {
+                    crf,
+                    ..Default::default()
+                }),
+            },
             json,
         ),
         Command::Dataset(DatasetCommand::Replay {

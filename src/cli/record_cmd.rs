@@ -292,17 +292,16 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// `ds4d dataset export --format lerobot`.
+/// `ds4d dataset export --format lerobot`: `options` as given, with the task string
+/// `task_description` or else the task's own description.
 pub fn export_lerobot(
     path: &Path,
     out: &Path,
-    fps: u32,
     task_description: Option<&str>,
-    overwrite: bool,
-    append: bool,
+    mut options: crate::record::lerobot::ExportOptions,
     json: bool,
 ) -> anyhow::Result<ExitCode> {
-    use crate::record::lerobot::{ExportOptions, export};
+    use crate::record::lerobot::export;
     let names = crate::record::demo_names(path)?;
     let first = names
         .first()
@@ -316,26 +315,21 @@ pub fn export_lerobot(
             .filter(|d| !d.is_empty())
             .unwrap_or_else(|| task.clone()),
     };
-    let options = ExportOptions {
-        fps,
-        task_description: description,
-        robot_type: "panda".into(),
-        overwrite,
-        append,
-    };
+    options.task_description = description;
     let mut bar = Progress::new("export lerobot", names.len());
     let report = export(path, out, &options, |done, _| bar.update(done, ""))?;
     if json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         println!(
-            "{} -> {} (LeRobot v3.0): {} episodes, {} frames in {} data file(s), {:.1} MB, \
-             {:.2} s ({:.0} frames/s); task \"{}\"",
+            "{} -> {} (LeRobot v3.0): {} episodes, {} frames in {} data file(s) and {} video \
+             file(s), {:.1} MB, {:.2} s ({:.0} frames/s); task \"{}\"",
             path.display(),
             report.out.display(),
             report.episodes,
             report.frames,
             report.data_files,
+            report.video_files,
             report.bytes as f64 / 1e6,
             report.wall_s,
             report.frames_per_s,

@@ -8,8 +8,12 @@
 //! shape (3, 1, 1), in [0, 1]), `meta/tasks.parquet` (indexed by the task string, as pandas
 //! writes it), `meta/episodes/chunk-000/file-000.parquet` (one row an episode: its length, its
 //! data file, its global index range, its own stats) and `data/chunk-CCC/file-FFF.parquet` (one
-//! row a frame; a new file past 100 MB, episodes never split). Images are PNG (lossless) in the
-//! data files (`dtype` "image", LeRobot's `--video none` form).
+//! row a frame; a new file past 100 MB, episodes never split). Cameras are H.264 video
+//! (`dtype` "video": `videos/<key>/chunk-CCC/file-FFF.mp4` through `video`, one file a camera
+//! until it passes 200 MB, episodes one after another, each episode's `from_timestamp` and
+//! `to_timestamp` from integer frame counts) or, without video, PNG (lossless) in the data files
+//! (`dtype` "image"). `meta/ds4d_image_histograms.json` keeps every image feature's per-channel
+//! pixel counts, so an append recomputes exact image statistics without decoding video.
 //!
 //! Features: `observation.state` (eef position, eef quaternion xyzw, the two finger joints),
 //! `observation.environment_state` (the task's `object` vector), `observation.images.<camera>`
@@ -42,6 +46,7 @@ use parquet::file::properties::WriterProperties;
 
 use super::dataset::{self, DatasetError, StoredDemo};
 use super::episode::Column;
+use super::video::{self, H264Settings, Mp4Writer, VideoError};
 
 pub const CODEBASE_VERSION: &str = "v3.0";
 /// Files per chunk folder, data file size before a new file starts (LeRobot's defaults).
@@ -68,6 +73,8 @@ pub enum ExportError {
     Invalid(String),
     #[error("{0} already exists (--overwrite replaces it, --append adds to it)")]
     Exists(PathBuf),
+    #[error(transparent)]
+    Video(#[from] VideoError),
 }
 
 fn io_error(path: &Path, e: impl std::fmt::Display) -> ExportError {
@@ -96,6 +103,8 @@ pub struct ExportOptions {
     pub overwrite: bool,
     /// Add the episodes to a dataset ds4d exported there (episode and frame indices continue).
     pub append: bool,
+    /// Cameras as H.264 MP4 files (`videos/`); None: PNG images in the data files.
+    pub video: Option<H264Settings>,
 }
 
 /// What an export did.
@@ -105,6 +114,8 @@ pub struct ExportReport {
     pub episodes: usize,
     pub frames: usize,
     pub data_files: usize,
+    /// MP4 files written, over every camera (0 with `--video none`).
+    pub video_files: usize,
     pub features: Vec<String>,
     pub bytes: u64,
     pub wall_s: f64,
@@ -145,6 +156,14 @@ struct Feature {
     names: Vec<String>,
     /// Shape (1,): a plain column, not a fixed-size list.
     scalar: bool,
+    /// An image feature stored as video (`videos/<key>/...`), not in the data files.
+    video: Option<VideoInfo>,
+}
+
+/// What `info.json` says of a video feature's stream.
+#[derive(Clone, Debug, PartialEq)]
+struct VideoInfo {
+    fps: u32,
 }
 
 impl Feature {
@@ -155,6 +174,7 @@ impl Feature {
             width: names.len(),
             names,
             scalar: false,
+            video: None,
         }
     }
 
@@ -165,6 +185,7 @@ impl Feature {
             width: 1,
             names: vec![name.into()],
             scalar: true,
+            video: None,
         }
     }
 
@@ -180,7 +201,35 @@ impl Feature {
     }
 
     fn info_json(&self) -> serde_json::Value {
-        serde_json::json!({"dtype": self.kind.dtype(), "shape": self.shape(), "names": self.names})
+        match (&self.video, self.kind) {
+            (
+                Some(info),
+                Kind::Image {
+                    height,
+                    width,
+                    channels,
+                },
+            ) => serde_json::json!({
+                "dtype": "video",
+                "shape": self.shape(),
+                "names": self.names,
+                "info": {
+                    "video.height": height,
+                    "video.width": width,
+                    "video.codec": video::H264_CODEC,
+                    "video.pix_fmt": video::PIXEL_FORMAT,
+                    "video.is_depth_map": false,
+                    "video.fps": info.fps,
+                    "video.channels": channels,
+                    "has_audio": false,
+                },
+            }),
+            _ => serde_json::json!({
+                "dtype": self.kind.dtype(),
+                "shape": self.shape(),
+                "names": self.names,
+            }),
+        }
     }
 
     /// The Hugging Face `datasets` feature (the data files' `huggingface` schema metadata).
@@ -387,10 +436,12 @@ fn indexed_names(prefix: &str, n: usize) -> Vec<String> {
     (0..n).map(|i| format!("{prefix}_{i}")).collect()
 }
 
-/// The features of a file, from its first demo (every demo must have the same).
+/// The features of a file, from its first demo (every demo must have the same); cameras as
+/// video at `video_fps` when given.
 fn features_of(
     demo: &StoredDemo,
     images: &BTreeMap<String, Column>,
+    video_fps: Option<u32>,
 ) -> Result<Vec<Feature>, ExportError> {
     let mut features = vec![Feature::vector(
         "observation.state",
@@ -442,6 +493,7 @@ fn features_of(
                 width: height * width * channels,
                 names: ["height", "width", "channels"].map(String::from).to_vec(),
                 scalar: false,
+                video: video_fps.map(|fps| VideoInfo { fps }),
             });
         }
     }
@@ -634,13 +686,16 @@ fn column_array(feature: &Feature, values: &Values, frames: usize) -> Result<Arr
     }
 }
 
+/// The data files' schema: every feature but the videos.
 fn data_schema(features: &[Feature]) -> SchemaRef {
     let fields: Vec<Field> = features
         .iter()
+        .filter(|f| f.video.is_none())
         .map(|f| Field::new(&f.key, f.arrow_type(), true))
         .collect();
     let hf: serde_json::Map<String, serde_json::Value> = features
         .iter()
+        .filter(|f| f.video.is_none())
         .map(|f| (f.key.clone(), f.hf_json()))
         .collect();
     let metadata = std::collections::HashMap::from([(
@@ -736,11 +791,93 @@ impl DataFiles {
     }
 }
 
+const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_index:03d}.mp4";
+/// ds4d's own file in `meta/`: every image feature's per-channel value counts, so that an
+/// append recomputes exact statistics without decoding the videos (LeRobot ignores it).
+const HISTOGRAMS_FILE: &str = "meta/ds4d_image_histograms.json";
+
+fn video_file(key: &str, file_number: usize) -> String {
+    format!(
+        "videos/{key}/chunk-{:03}/file-{:03}.mp4",
+        file_number / CHUNKS_SIZE,
+        file_number % CHUNKS_SIZE
+    )
+}
+
+/// Where an episode's frames of one camera are: the file and the time span in it.
+#[derive(Clone, Copy, Debug)]
+struct VideoAt {
+    chunk: usize,
+    file: usize,
+    from_timestamp: f64,
+    to_timestamp: f64,
+}
+
+/// One camera's MP4 files, one after another: a new one past `VIDEO_FILE_SIZE_IN_MB`.
+struct VideoFiles {
+    root: PathBuf,
+    key: String,
+    width: usize,
+    height: usize,
+    fps: u32,
+    settings: H264Settings,
+    current: Option<Mp4Writer>,
+    file_number: usize,
+    files: usize,
+}
+
+impl VideoFiles {
+    /// Appends an episode's frames (`frames` of them in `pixels`).
+    fn write(&mut self, pixels: &[u8], frames: usize) -> Result<VideoAt, ExportError> {
+        if self
+            .current
+            .as_ref()
+            .is_some_and(|w| w.bytes_on_disk() >= (VIDEO_FILE_SIZE_IN_MB << 20) as u64)
+        {
+            self.close()?;
+            self.file_number += 1;
+        }
+        let writer = match &mut self.current {
+            Some(writer) => writer,
+            None => {
+                let path = self.root.join(video_file(&self.key, self.file_number));
+                self.files += 1;
+                self.current.insert(Mp4Writer::create(
+                    &path,
+                    self.width,
+                    self.height,
+                    self.fps,
+                    &self.settings,
+                )?)
+            }
+        };
+        let first = writer.frames();
+        writer.write_frames(pixels)?;
+        // from integer frame counts, so no error accumulates over the episodes of a file
+        let fps = f64::from(self.fps);
+        Ok(VideoAt {
+            chunk: self.file_number / CHUNKS_SIZE,
+            file: self.file_number % CHUNKS_SIZE,
+            from_timestamp: first as f64 / fps,
+            to_timestamp: (first + frames) as f64 / fps,
+        })
+    }
+
+    fn close(&mut self) -> Result<(), ExportError> {
+        if let Some(writer) = self.current.take() {
+            writer.finish()?;
+        }
+        Ok(())
+    }
+}
+
 /// One exported episode's row of `meta/episodes`.
 struct EpisodeRow {
     length: usize,
     data_at: (usize, usize),
     from_index: usize,
+    /// In the order of the video features.
+    videos: Vec<VideoAt>,
     stats: Vec<Stats>,
 }
 
@@ -824,6 +961,29 @@ fn episodes_batch(
             ints(&|_, r| r.from_index + r.length),
         ),
     ];
+    for (v, feature) in features.iter().filter(|f| f.video.is_some()).enumerate() {
+        let key = &feature.key;
+        let at = |r: &EpisodeRow| r.videos[v];
+        columns.push((
+            format!("videos/{key}/chunk_index"),
+            ints(&|_, r| at(r).chunk),
+        ));
+        columns.push((format!("videos/{key}/file_index"), ints(&|_, r| at(r).file)));
+        for (name, pick) in [
+            (
+                "from_timestamp",
+                (|a: VideoAt| a.from_timestamp) as fn(VideoAt) -> f64,
+            ),
+            ("to_timestamp", |a: VideoAt| a.to_timestamp),
+        ] {
+            columns.push((
+                format!("videos/{key}/{name}"),
+                Arc::new(Float64Array::from_iter_values(
+                    rows.iter().map(|r| pick(at(r))),
+                )),
+            ));
+        }
+    }
     for (k, feature) in features.iter().enumerate() {
         let per_episode = |pick: &dyn Fn(&Stats) -> Vec<f64>| -> Vec<Vec<f64>> {
             rows.iter().map(|r| pick(&r.stats[k])).collect()
@@ -932,6 +1092,30 @@ struct Existing {
     tasks: Vec<String>,
     features: serde_json::Value,
     episode_batches: Vec<RecordBatch>,
+    /// Per image feature, its per-channel value counts (`HISTOGRAMS_FILE`), where ds4d wrote them.
+    histograms: BTreeMap<String, Vec<[u64; 256]>>,
+    /// MP4 files per video feature.
+    video_files: BTreeMap<String, usize>,
+}
+
+fn read_histograms(path: &Path) -> Result<BTreeMap<String, Vec<[u64; 256]>>, ExportError> {
+    if !path.exists() {
+        return Ok(BTreeMap::new());
+    }
+    let text = std::fs::read_to_string(path).map_err(|e| io_error(path, e))?;
+    let parsed: BTreeMap<String, Vec<Vec<u64>>> =
+        serde_json::from_str(&text).map_err(|e| io_error(path, e))?;
+    parsed
+        .into_iter()
+        .map(|(key, channels)| {
+            let channels = channels
+                .into_iter()
+                .map(|counts| <[u64; 256]>::try_from(counts.as_slice()))
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|_| io_error(path, format!("{key}: not 256 counts a channel")))?;
+            Ok((key, channels))
+        })
+        .collect()
 }
 
 fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, ExportError> {
@@ -945,13 +1129,18 @@ fn read_parquet(path: &Path) -> Result<Vec<RecordBatch>, ExportError> {
 }
 
 fn parquet_files(dir: &Path) -> Result<Vec<PathBuf>, ExportError> {
+    chunked_files(dir, "parquet")
+}
+
+/// The files `dir/chunk-*/file-*.<extension>`, in order.
+fn chunked_files(dir: &Path, extension: &str) -> Result<Vec<PathBuf>, ExportError> {
     let mut files = Vec::new();
     for chunk in std::fs::read_dir(dir).map_err(|e| io_error(dir, e))? {
         let chunk = chunk.map_err(|e| io_error(dir, e))?.path();
         if chunk.is_dir() {
             for file in std::fs::read_dir(&chunk).map_err(|e| io_error(&chunk, e))? {
                 let file = file.map_err(|e| io_error(&chunk, e))?.path();
-                if file.extension().is_some_and(|x| x == "parquet") {
+                if file.extension().is_some_and(|x| x == extension) {
                     files.push(file);
                 }
             }
@@ -981,10 +1170,9 @@ impl Existing {
         let info: serde_json::Value = std::fs::read_to_string(&info_path)
             .map_err(|e| io_error(&info_path, e))
             .and_then(|text| serde_json::from_str(&text).map_err(|e| io_error(&info_path, e)))?;
-        if info["codebase_version"] != CODEBASE_VERSION || !info["video_path"].is_null() {
+        if info["codebase_version"] != CODEBASE_VERSION {
             return Err(ExportError::Invalid(format!(
-                "{} is not a LeRobot {CODEBASE_VERSION} dataset without video (what ds4d \
-                 appends to)",
+                "{} is not a LeRobot {CODEBASE_VERSION} dataset (what ds4d appends to)",
                 root.display()
             )));
         }
@@ -1016,6 +1204,13 @@ impl Existing {
                 "meta/episodes has {rows} rows, info.json says {episodes} episodes"
             )));
         }
+        let mut video_files = BTreeMap::new();
+        for (key, feature) in info["features"].as_object().into_iter().flatten() {
+            if feature["dtype"] == "video" {
+                let dir = root.join("videos").join(key);
+                video_files.insert(key.clone(), chunked_files(&dir, "mp4")?.len());
+            }
+        }
         Ok(Self {
             fps: fps as u32,
             episodes,
@@ -1024,6 +1219,8 @@ impl Existing {
             tasks,
             features: info["features"].clone(),
             episode_batches,
+            histograms: read_histograms(&root.join(HISTOGRAMS_FILE))?,
+            video_files,
         })
     }
 
@@ -1040,7 +1237,7 @@ impl Existing {
                 .unwrap_or_default();
             return Err(ExportError::Invalid(format!(
                 "the file's features ({:?}) are not the dataset's ({theirs:?}): other cameras, \
-                 image size or task",
+                 image size, video setting or task",
                 ours.keys().collect::<Vec<_>>()
             )));
         }
@@ -1090,9 +1287,38 @@ impl Existing {
             }
             Ok(())
         }
+        // images: the counts ds4d kept, or else (PNG only) the pixels themselves
+        let mut counted = vec![false; features.len()];
+        for (k, feature) in features.iter().enumerate() {
+            if let Some(kept) = self.histograms.get(&feature.key) {
+                if kept.len() != histograms[k].len() {
+                    return Err(ExportError::Invalid(format!(
+                        "{HISTOGRAMS_FILE}: {} has {} channels",
+                        feature.key,
+                        kept.len()
+                    )));
+                }
+                for (into, from) in histograms[k].iter_mut().zip(kept) {
+                    for (a, b) in into.iter_mut().zip(from) {
+                        *a += b;
+                    }
+                }
+                counted[k] = true;
+            } else if feature.video.is_some() {
+                return Err(ExportError::Invalid(format!(
+                    "{}: no pixel counts for {} in {HISTOGRAMS_FILE} (not exported by this \
+                     ds4d); export the files together instead",
+                    root.display(),
+                    feature.key
+                )));
+            }
+        }
         for path in parquet_files(&root.join("data"))? {
             for batch in read_parquet(&path)? {
                 for (k, feature) in features.iter().enumerate() {
+                    if counted[k] {
+                        continue;
+                    }
                     let column = batch.column_by_name(&feature.key).ok_or_else(|| {
                         ExportError::Invalid(format!(
                             "{}: no column {}",
@@ -1242,6 +1468,7 @@ fn write_all(
 ) -> Result<ExportReport, ExportError> {
     let mut features: Option<Vec<Feature>> = None;
     let mut data: Option<DataFiles> = None;
+    let mut videos: Vec<VideoFiles> = Vec::new();
     let mut rows: Vec<EpisodeRow> = Vec::with_capacity(names.len());
     // every frame's numbers per feature, and the image histograms, for meta/stats.json
     let mut all_numbers: Vec<Vec<f64>> = Vec::new();
@@ -1277,9 +1504,35 @@ fn write_all(
         let features = match &features {
             Some(f) => f,
             None => {
-                let f = features_of(&demo, &images)?;
+                let video_fps = options.video.as_ref().map(|_| options.fps);
+                let f = features_of(&demo, &images, video_fps)?;
                 if let Some(existing) = &existing {
                     existing.check_features(&f)?;
+                }
+                if let Some(settings) = &options.video
+                    && f.iter().any(|f| f.video.is_some())
+                {
+                    video::check_encoder()?;
+                    for feature in f.iter().filter(|f| f.video.is_some()) {
+                        let Kind::Image { height, width, .. } = feature.kind else {
+                            continue;
+                        };
+                        let first_file = existing
+                            .as_ref()
+                            .and_then(|e| e.video_files.get(&feature.key).copied())
+                            .unwrap_or(0);
+                        videos.push(VideoFiles {
+                            root: root.to_path_buf(),
+                            key: feature.key.clone(),
+                            width,
+                            height,
+                            fps: options.fps,
+                            settings: settings.clone(),
+                            current: None,
+                            file_number: first_file,
+                            files: first_file,
+                        });
+                    }
                 }
                 all_numbers = vec![Vec::new(); f.len()];
                 all_histograms = f
@@ -1312,9 +1565,20 @@ fn write_all(
             task_index,
             options.fps,
         )?;
+        let mut video_at = Vec::with_capacity(videos.len());
+        let mut camera = videos.iter_mut();
+        for (feature, v) in features.iter().zip(&values) {
+            if let (Some(_), Values::Pixels(pixels)) = (&feature.video, v) {
+                let Some(files) = camera.next() else {
+                    return Err(ExportError::Invalid("a camera without video files".into()));
+                };
+                video_at.push(files.write(pixels, n)?);
+            }
+        }
         let columns = features
             .iter()
             .zip(&values)
+            .filter(|(f, _)| f.video.is_none())
             .map(|(f, v)| column_array(f, v, n))
             .collect::<Result<Vec<_>, _>>()
             .map_err(ExportError::Invalid)?;
@@ -1342,6 +1606,7 @@ fn write_all(
             length: n,
             data_at,
             from_index: frames,
+            videos: video_at,
             stats,
         });
         frames += n;
@@ -1351,6 +1616,9 @@ fn write_all(
         return Err(ExportError::Invalid("nothing to export".into()));
     };
     files.close()?;
+    for camera in &mut videos {
+        camera.close()?;
+    }
     let task = options.task_description.as_str();
     let mut episodes =
         episodes_batch(&features, &rows, first_episode, task).map_err(ExportError::Invalid)?;
@@ -1385,6 +1653,21 @@ fn write_all(
         &root.join("meta/stats.json"),
         &serde_json::Value::Object(stats),
     )?;
+    let counts: serde_json::Map<String, serde_json::Value> = features
+        .iter()
+        .enumerate()
+        .filter(|(_, f)| matches!(f.kind, Kind::Image { .. }))
+        .map(|(k, f)| {
+            let channels: Vec<&[u64]> = all_histograms[k].iter().map(|h| &h[..]).collect();
+            (f.key.clone(), serde_json::json!(channels))
+        })
+        .collect();
+    if !counts.is_empty() {
+        write_json(
+            &root.join(HISTOGRAMS_FILE),
+            &serde_json::Value::Object(counts),
+        )?;
+    }
     let info_features: serde_json::Map<String, serde_json::Value> = features
         .iter()
         .map(|f| (f.key.clone(), f.info_json()))
@@ -1401,7 +1684,7 @@ fn write_all(
         "fps": options.fps,
         "splits": {"train": format!("0:{total_episodes}")},
         "data_path": "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet",
-        "video_path": null,
+        "video_path": features.iter().any(|f| f.video.is_some()).then_some(VIDEO_PATH),
         "features": info_features,
     });
     write_json(&root.join("meta/info.json"), &info)?;
@@ -1410,6 +1693,7 @@ fn write_all(
         episodes: total_episodes,
         frames,
         data_files: files.files,
+        video_files: videos.iter().map(|v| v.files).sum(),
         features: features.iter().map(|f| f.key.clone()).collect(),
         bytes: 0,
         wall_s: 0.0,

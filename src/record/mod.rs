@@ -1,10 +1,11 @@
 //! Recording: episodes in memory (`episode`) and robomimic HDF5 datasets on disk (`dataset`),
 //! written so that a crash loses at most the episode in progress; LeRobot v3.0 datasets made
-//! from them (`lerobot`).
+//! from them (`lerobot`, its cameras as H.264 through `video`).
 
 pub mod dataset;
 pub mod episode;
 pub mod lerobot;
+pub mod video;
 
 pub use dataset::{
     DatasetError, DatasetSummary, DatasetWriter, StoredDemo, WriterOptions, demo_names, preflight,
