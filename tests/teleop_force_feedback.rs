@@ -1,9 +1,11 @@
 //! Force feedback against a real peer: a Python sawSocketStreamer stand-in on 127.0.0.1
 //! (tests/peers/udp_haptic_master.py) streams a master at 1 kHz that pushes the simulated
-//! gripper down onto Lift's table, presses the clutch, and logs every `body/servo_cf` datagram.
-//! The wrench it gets points up in the master's frame and stays within the clamp; after the
-//! clutch press the first wrench is zero, comes within one master period, and nothing else
-//! follows while the clutch is held; a NaN fed as the simulation's force never reaches it.
+//! gripper down onto Lift's table, presses the clutch three times, and logs every
+//! `body/servo_cf` datagram. The wrench it gets points up in the master's frame and stays within
+//! the clamp; after each clutch press the first wrench is zero, it comes within one master period
+//! (the median of the presses; each within 20 ms, a bound for a machine whose CPUs are
+//! oversubscribed), and nothing else follows while the clutch is held; a NaN fed as the
+//! simulation's force never reaches it.
 
 mod support;
 
@@ -107,17 +109,17 @@ fn pressing_onto_the_table_pushes_the_master_up_and_the_clutch_zeroes_it() {
         .iter()
         .map(|w| force(w.as_array().unwrap()))
         .collect();
-    let clutch = &log["clutch"];
-    let pressed_at = clutch["pressed_at"].as_f64().unwrap();
-    let released_at = clutch["released_at"].as_f64().unwrap();
+    let clutches = log["clutches"].as_array().unwrap();
+    assert_eq!(clutches.len(), 3, "{clutches:?}");
+    let pressed_at = clutches[0]["pressed_at"].as_f64().unwrap();
     let sim_force = pressing_sim_force
         .iter()
         .fold(Vector3::zeros(), |a, f| a + f)
         / pressing_sim_force.len().max(1) as f64;
     println!(
         "force feedback: {} wrenches received, status {status:?}; gripper z {start_z:.3} -> \
-         lowest {lowest_z:.3} m; sim force while pressing {sim_force:?} N; clutch {clutch}; \
-         NaN inputs {nan_inputs}",
+         lowest {lowest_z:.3} m; sim force while pressing {sim_force:?} N; NaN inputs \
+         {nan_inputs}",
         wrenches.len()
     );
     assert_eq!(log["malformed"], 0);
@@ -150,30 +152,42 @@ fn pressing_onto_the_table_pushes_the_master_up_and_the_clutch_zeroes_it() {
     let mean = pressing.iter().fold(Vector3::zeros(), |a, f| a + f) / pressing.len() as f64;
     assert!(mean.norm() > 1.0, "a real push: {mean:?}");
 
-    // the clutch: the first wrench after the press is zero, within one master period (1 ms),
-    // and nothing but zero arrives while it is held
-    let first = force(
-        clutch["first_after"]
-            .as_array()
-            .expect("a wrench after the clutch"),
-    );
-    assert_eq!(first.1, Vector3::zeros());
-    // the first wrench after the press is the zero (above). Its wall-clock latency was
-    // 0.07-0.14 ms at stop 20 and 1.5-5.5 ms on the same kind of machine at stop 21 (cause not
-    // found yet: see the closing note); the bound catches a lost or periodic-only zero, not the
-    // one-period claim
-    let latency = clutch["latency_s"].as_f64().unwrap();
-    println!("clutch press -> zero wrench: {:.3} ms", latency * 1e3);
-    assert!(latency < 20e-3, "zero after {:.3} ms", latency * 1e3);
-    let held: Vec<&Vector3<f64>> = wrenches
-        .iter()
-        .filter(|(t, _)| (pressed_at..released_at).contains(t))
-        .map(|(_, f)| f)
-        .collect();
-    assert!(
-        held.iter().all(|f| **f == Vector3::zeros()),
-        "a force while clutched"
-    );
+    // each clutch press, with a force applied just before it: the first wrench after the press
+    // is zero, and nothing but zero arrives while it is held
+    let mut latencies = Vec::new();
+    for clutch in clutches {
+        let pressed_at = clutch["pressed_at"].as_f64().unwrap();
+        let released_at = clutch["released_at"].as_f64().unwrap();
+        let before = wrenches
+            .iter()
+            .rfind(|(t, _)| *t < pressed_at)
+            .expect("a wrench before the press");
+        assert!(before.1.norm() > 0.5, "no force to zero: {before:?}");
+        let first = force(
+            clutch["first_after"]
+                .as_array()
+                .expect("a wrench after the clutch"),
+        );
+        assert_eq!(first.1, Vector3::zeros());
+        latencies.push(clutch["latency_s"].as_f64().unwrap());
+        let held: Vec<&Vector3<f64>> = wrenches
+            .iter()
+            .filter(|(t, _)| (pressed_at..released_at).contains(t))
+            .map(|(_, f)| f)
+            .collect();
+        assert!(
+            held.iter().all(|f| **f == Vector3::zeros()),
+            "a force while clutched"
+        );
+    }
+    // the zero is sent from the device thread as the press arrives: 0.05-0.08 ms on an idle
+    // 2-core machine and with two busy threads beside it; with eight busy threads on the two
+    // cores the scheduler delayed single presses to 20 ms (both processes wait for a CPU)
+    let ms: Vec<f64> = latencies.iter().map(|s| s * 1e3).collect();
+    println!("clutch press -> zero wrench: {ms:.3?} ms");
+    let median = ds4d::bench::median(&latencies);
+    assert!(median < 1e-3, "median zero after {:.3} ms", median * 1e3);
+    assert!(latencies.iter().all(|s| *s < 20e-3), "{ms:?} ms");
 
     // a NaN from the simulation never reached the master
     assert!(nan_inputs > 100, "{nan_inputs}");

@@ -8,10 +8,11 @@ Usage: udp_haptic_master.py PORT UP_X UP_Y UP_Z SCALE
   also the base-frame wrench.
 
 Timeline (seconds from the first sample): 0-1.5 hold; 1.5-4.5 move the gripper 0.3 m down in the
-world; 4.5-5.5 hold there (pressing); 5.5 the clutch (after a 3 ms pause with the socket drained,
-so whatever arrives next was sent after the press); 6.0 clutch released; 9.5 stop.
-Prints one JSON object: every wrench received (t from the first sample, force), the clutch
-measurements, counts.
+world; 4.5-5.5 hold there (pressing); then three clutch presses, at 5.5, 6.3 and 7.1 s, each held
+0.3 s (each after a 3 ms pause with the socket drained, so whatever arrives next was sent after
+the press; the force builds up again between them); 9.5 stop.
+Prints one JSON object: every wrench received (t from the first sample, force), each clutch
+press's measurements, counts.
 """
 
 import json
@@ -92,13 +93,18 @@ def main():
     sock.sendto(b'{"coag":{"Type":"PRESSED"}}', target)
     sock.sendto(b'{"clutch":{"Type":"RELEASED"}}', target)
     clock = trajectory.Clock(time, RATE_HZ)
-    clutch = {}
+    presses = {int(t * RATE_HZ): int((t + 0.3) * RATE_HZ) for t in (5.5, 6.3, 7.1)}
+    releases = {}
+    clutches = []
     depth_master = 0.3 / scale
     n = int(9.5 * RATE_HZ)
     for k in range(n):
         clock.tick()
         t = k / RATE_HZ
-        if k == int(5.5 * RATE_HZ):
+        if k in presses:
+            clutch = {}
+            clutches.append(clutch)
+            releases[presses[k]] = clutch
             drain()
             time.sleep(0.003)
             drain()
@@ -113,9 +119,9 @@ def main():
             if len(wrenches) > clutch["before"]:
                 clutch["first_after"] = wrenches[clutch["before"]]
                 clutch["latency_s"] = wrenches[clutch["before"]][0] - clutch["pressed_at"]
-        if k == int(6.0 * RATE_HZ):
+        if k in releases:
             sock.sendto(b'{"clutch":{"Type":"RELEASED"}}', target)
-            clutch["released_at"] = time.perf_counter() - t0
+            releases[k]["released_at"] = time.perf_counter() - t0
         s = min(max((t - 1.5) / 3.0, 0.0), 1.0)
         position = [P0[i] - up[i] * depth_master * s for i in range(3)]
         stamp = time.time()
@@ -133,7 +139,7 @@ def main():
                 "wrenches": wrenches,
                 "malformed": malformed,
                 "all_finite": finite,
-                "clutch": clutch,
+                "clutches": clutches,
             }
         ),
         flush=True,
