@@ -122,6 +122,7 @@ def check_frames(root: Path, sources: list[Path], tasks: list[str], video: bool 
     source = [d for path in sources for d in demos(path)]
     per_file = [len(demos(path)) for path in sources]
     task_of = [t for t, n in zip(tasks, per_file, strict=True) for _ in range(n)]
+    unique_tasks = list(dict.fromkeys(tasks))
     lengths = [len(d["actions"]) for d in source]
     assert dataset.meta.total_episodes == len(source)
     assert dataset.meta.total_frames == sum(lengths) == len(dataset)
@@ -146,7 +147,7 @@ def check_frames(root: Path, sources: list[Path], tasks: list[str], video: bool 
             assert int(item["frame_index"]) == k
             assert int(item["index"]) == index
             assert item["task"] == task_of[e]
-            assert int(item["task_index"]) == tasks.index(task_of[e])
+            assert int(item["task_index"]) == unique_tasks.index(task_of[e])
             np.testing.assert_array_equal(
                 item["action"].numpy(), demo["actions"][k].astype(np.float32)
             )
@@ -191,7 +192,7 @@ def check_frames(root: Path, sources: list[Path], tasks: list[str], video: bool 
     )
     assert states.dtype == np.float64
     np.testing.assert_array_equal(states, np.concatenate([d["states"] for d in source]))
-    assert list(dataset.meta.tasks.index) == tasks
+    assert list(dataset.meta.tasks.index) == unique_tasks
 
 
 LIFT = "Lift the red cube off the table."
@@ -386,3 +387,26 @@ def test_without_an_encoder_the_export_says_so_and_writes_nothing(lift_images, t
     assert failed.returncode != 0
     assert "ffmpeg" in failed.stderr and "--video none" in failed.stderr
     assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_record_writes_a_lerobot_dataset_directly(lift_images, second_file, tmp_path):
+    """`ds4d record --format lerobot`: the same frames as recording to HDF5 and exporting (the
+    recording is deterministic), a second run appends, and no recording file is left."""
+    out = tmp_path / "lift"
+    args = [str(ds4d_bin()), "record", "--task", "lift", "--images", "--format", "lerobot"]
+    first = subprocess.run(
+        [*args, "--episodes", "3", "--seed", "0", "--video", "none", "--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert first.returncode == 0, first.stderr
+    check_frames(out, [lift_images], [LIFT])
+    more = subprocess.run(
+        [*args, "--episodes", "2", "--seed", "50", "--video", "none", "--out", str(out), "--json"],
+        capture_output=True,
+        text=True,
+    )
+    assert more.returncode == 0, more.stderr
+    assert json.loads(more.stdout)["lerobot"]["episodes"] == 5
+    check_frames(out, [lift_images, second_file], [LIFT, LIFT])
+    assert [p.name for p in tmp_path.iterdir()] == ["lift"]

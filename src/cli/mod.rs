@@ -46,6 +46,15 @@ pub enum ExportFormat {
     Lerobot,
 }
 
+/// What `record` writes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum RecordFormat {
+    /// robomimic's HDF5 layout.
+    Robomimic,
+    /// LeRobot v3.0 (through the robomimic file and `dataset export`).
+    Lerobot,
+}
+
 /// How `dataset export` stores camera images.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum ExportVideo {
@@ -160,9 +169,17 @@ pub enum Command {
         policy: PolicyKind,
         #[arg(long, default_value_t = 10)]
         episodes: usize,
-        /// The dataset file (created, or appended to).
+        /// The dataset file (created, or appended to); with --format lerobot, the dataset's folder.
         #[arg(long)]
         out: PathBuf,
+        /// robomimic HDF5, or a LeRobot v3.0 dataset (recorded to a hidden robomimic file beside
+        /// it, durable episode by episode, then exported into it or appended to it; the file is
+        /// removed after the export, kept if the export fails).
+        #[arg(long, value_enum, default_value_t = RecordFormat::Robomimic)]
+        format: RecordFormat,
+        /// With --format lerobot: the cameras as H.264 video or PNG images.
+        #[arg(long, value_enum, default_value_t = ExportVideo::H264)]
+        video: ExportVideo,
         /// Record camera observations too (needs a GPU adapter or lavapipe).
         #[arg(long)]
         images: bool,
@@ -622,6 +639,8 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             policy: PolicyKind::Scripted,
             episodes,
             out,
+            format,
+            video,
             images,
             cameras,
             size,
@@ -639,6 +658,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             operator: &operator,
             publish: publish.options()?,
+            lerobot: (format == RecordFormat::Lerobot).then(|| {
+                (video == ExportVideo::H264).then(crate::record::video::H264Settings::default)
+            }),
             json,
         }),
         Command::Dataset(DatasetCommand::Info { file, json }) => record_cmd::info(&file, json),

@@ -91,7 +91,23 @@ pub struct RecordRequest<'a> {
     /// Publish the recording as the SimulatorNode (ROS 1 on $ROS_MASTER_URI or localhost:11311,
     /// ROS 2 on $ROS_DOMAIN_ID or domain 0, loopback only).
     pub publish: Option<crate::simnode::PublishOptions>,
+    /// Write a LeRobot v3.0 dataset at `out` instead of a robomimic file: cameras as video with
+    /// these settings (None: PNG).
+    pub lerobot: Option<Option<crate::record::video::H264Settings>>,
     pub json: bool,
+}
+
+/// Where `record --format lerobot` records before the export: a hidden file beside the dataset.
+fn lerobot_staging_file(out: &Path) -> std::path::PathBuf {
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let leaf = out.file_name().map_or_else(
+        || "dataset".to_string(),
+        |n| n.to_string_lossy().to_string(),
+    );
+    parent.join(format!(".{leaf}.recording-{}.hdf5", std::process::id()))
 }
 
 #[cfg(any(feature = "ros1", feature = "ros2"))]
@@ -193,8 +209,14 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     };
     let args = env_args(&spec, &config, &cameras, (size.1, size.0));
     let recorder_config = RecorderConfig::for_env(&env, request.operator, "scripted");
+    // a LeRobot dataset: recorded as robomimic (durable episode by episode), exported at the end
+    let staging = request
+        .lerobot
+        .as_ref()
+        .map(|_| lerobot_staging_file(request.out));
+    let hdf5_out = staging.as_deref().unwrap_or(request.out);
     let recorder = Recorder::new(
-        request.out,
+        hdf5_out,
         &args,
         WriterOptions::default(),
         recorder_config,
@@ -234,11 +256,42 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
         .iter()
         .filter_map(|w| w.error.as_deref())
         .collect();
+    let exported = match (&staging, &request.lerobot) {
+        (Some(file), Some(video)) => {
+            use crate::record::lerobot::{ExportOptions, export};
+            let options = ExportOptions {
+                fps: 20,
+                task_description: if spec.description.is_empty() {
+                    spec.name.clone()
+                } else {
+                    spec.description.clone()
+                },
+                robot_type: "panda".into(),
+                overwrite: false,
+                append: request.out.exists(),
+                video: video.clone(),
+            };
+            let names = crate::record::demo_names(file).unwrap_or_default();
+            let mut bar = Progress::new("export lerobot", names.len().max(1));
+            let exported = export(file, request.out, &options, |done, _| bar.update(done, ""))
+                .with_context(|| {
+                    format!(
+                        "the LeRobot export failed; the demonstrations are kept in {} (ds4d \
+                         dataset export retries it)",
+                        file.display()
+                    )
+                })?;
+            std::fs::remove_file(file)
+                .with_context(|| format!("removing the recording {}", file.display()))?;
+            Some(exported)
+        }
+        _ => None,
+    };
     if request.json {
         let out = serde_json::json!({
             "task": spec.name, "out": request.out, "images": request.images,
             "cameras": cameras, "first_seed": request.seed, "first_demo": first_demo,
-            "report": report,
+            "report": report, "lerobot": exported,
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
@@ -263,6 +316,16 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
                 String::new()
             }
         );
+        if let Some(e) = &exported {
+            println!(
+                "LeRobot v3.0 at {}: {} episodes, {} frames, {} video file(s), {:.1} MB",
+                e.out.display(),
+                e.episodes,
+                e.frames,
+                e.video_files,
+                e.bytes as f64 / 1e6
+            );
+        }
         println!(
             "per step: env {:.0} us, expert {:.0} us, cameras {:.0} us, recording {:.1} us",
             report.env_step_us_per_step,
