@@ -3,7 +3,8 @@ exported dataset opens with `LeRobotDataset`, every frame equals the HDF5 file's
 exactly with `--video none` (PNG is lossless) and within a stated tolerance as H.264 video
 (decoded by LeRobot's default backend, torchcodec), timestamps pass LeRobot's own checks at its
 default tolerance, episodes keep their lengths and boundaries, the statistics load and match
-the data, and a DataLoader pass runs to the end; the same after `--append`."""
+the data, a DataLoader pass runs to the end and LeRobot's trainer takes it; the same after
+`--append`."""
 
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ import json
 import os
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import h5py
@@ -410,3 +412,26 @@ def test_record_writes_a_lerobot_dataset_directly(lift_images, second_file, tmp_
     assert json.loads(more.stdout)["lerobot"]["episodes"] == 5
     check_frames(out, [lift_images, second_file], [LIFT, LIFT])
     assert [p.name for p in tmp_path.iterdir()] == ["lift"]
+
+
+def test_lerobot_train_runs_on_the_video_export(exported_video, tmp_path):
+    """LeRobot's own trainer (`lerobot-train`, a small ACT on the CPU, no pretrained weights:
+    nothing is downloaded) takes the exported dataset, decoding its videos, for three steps."""
+    root, _ = exported_video
+    train = Path(
+        os.environ.get("DS4D_LEROBOT_TRAIN", Path(sys.executable).parent / "lerobot-train")
+    )
+    args = [str(train), "--dataset.repo_id=ds4d/lift", f"--dataset.root={root}"]
+    args += ["--policy.type=act", "--policy.device=cpu", "--policy.push_to_hub=false"]
+    args += ["--policy.pretrained_backbone_weights=null", "--policy.dim_model=64"]
+    args += ["--policy.n_heads=2", "--policy.dim_feedforward=128", "--policy.n_encoder_layers=1"]
+    args += ["--policy.n_decoder_layers=1", "--policy.chunk_size=10", "--policy.n_action_steps=10"]
+    args += ["--steps=3", "--batch_size=4", "--log_freq=1", "--save_checkpoint=false"]
+    args += ["--eval_freq=0", "--wandb.enable=false", "--num_workers=0"]
+    args += [f"--output_dir={tmp_path / 'train'}"]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=600)
+    log = done.stdout + done.stderr
+    assert done.returncode == 0, log[-3000:]
+    losses = [float(w.split(":")[1]) for w in log.split() if w.startswith("loss:")]
+    assert len(losses) == 3 and all(np.isfinite(losses)), log[-3000:]
+    assert "End of training" in log
