@@ -437,6 +437,11 @@ pub struct UdpConfig {
     /// JSON keys of pedal events.
     pub clutch_key: String,
     pub operator_present_key: String,
+    /// SCHED_FIFO priority (1-99) of the receiving thread, which also sends the force feedback,
+    /// so that a loaded machine does not delay a clutch's zero by a scheduler slice (the dVRK's
+    /// own loops run real-time). 0: normal scheduling. Needs CAP_SYS_NICE or an rtprio limit
+    /// (/etc/security/limits.d); where refused, normal scheduling and the status says why.
+    pub realtime_priority: u8,
 }
 
 impl Default for UdpConfig {
@@ -447,12 +452,19 @@ impl Default for UdpConfig {
             gripper_key: "gripper/measured_js".into(),
             clutch_key: "clutch".into(),
             operator_present_key: "coag".into(),
+            realtime_priority: 0,
         }
     }
 }
 
 impl UdpConfig {
     pub fn bind_addr(&self) -> Result<SocketAddr, ConfigError> {
+        if self.realtime_priority > 99 {
+            return Err(ConfigError::Invalid(format!(
+                "backend.udp.realtime_priority {} (1-99, or 0 for normal scheduling)",
+                self.realtime_priority
+            )));
+        }
         self.bind
             .parse()
             .map_err(|e| ConfigError::Invalid(format!("backend.udp.bind '{}': {e}", self.bind)))

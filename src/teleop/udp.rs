@@ -159,14 +159,34 @@ impl UdpMaster {
         let receiver = socket.try_clone()?;
         let stop = Arc::new(AtomicBool::new(false));
         let peer = Arc::new(Mutex::new(None));
-        link.set_detail(format!("listening on udp {local_addr}"));
+        let (scheduled_tx, scheduled) = std::sync::mpsc::channel();
         let thread = std::thread::Builder::new()
             .name("teleop-udp".into())
             .spawn({
                 let (link, stop, peer, config) =
                     (link.clone(), stop.clone(), peer.clone(), config.clone());
-                move || receive_loop(receiver, &config, &link, &stop, &peer)
+                move || {
+                    let _ = scheduled_tx.send(match config.realtime_priority {
+                        0 => Ok(()),
+                        priority => set_realtime_priority(priority),
+                    });
+                    receive_loop(receiver, &config, &link, &stop, &peer)
+                }
             })?;
+        let outcome = scheduled
+            .recv()
+            .unwrap_or_else(|e| Err(format!("the receiver thread: {e}")));
+        let scheduling = match (config.realtime_priority, outcome) {
+            (0, _) => String::new(),
+            (priority, Ok(())) => format!(" (real-time priority {priority})"),
+            (priority, Err(why)) => {
+                tracing::warn!(
+                    "backend.udp.realtime_priority {priority} refused ({why}): normal scheduling"
+                );
+                format!(" (real-time priority {priority} refused: {why}; normal scheduling)")
+            }
+        };
+        link.set_detail(format!("listening on udp {local_addr}{scheduling}"));
         Ok(Self {
             link,
             sink: Arc::new(UdpWrenchSink { socket, peer }),
@@ -178,6 +198,30 @@ impl UdpMaster {
 
     pub fn local_addr(&self) -> SocketAddr {
         self.local_addr
+    }
+}
+
+/// Makes the calling thread SCHED_FIFO at `priority` (1-99).
+fn set_realtime_priority(priority: u8) -> Result<(), String> {
+    #[cfg(target_os = "linux")]
+    {
+        let param = libc::sched_param {
+            sched_priority: i32::from(priority),
+        };
+        // SAFETY: pthread_self() names this live thread and `param` is a valid sched_param
+        // that outlives the call
+        let rc =
+            unsafe { libc::pthread_setschedparam(libc::pthread_self(), libc::SCHED_FIFO, &param) };
+        if rc == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::from_raw_os_error(rc).to_string())
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = priority;
+        Err("real-time priority is only implemented on Linux".into())
     }
 }
 
@@ -386,5 +430,52 @@ mod tests {
             parse_datagram(nan, &config),
             Ok(Datagram::Input(RawInput::Pose { translation_m, .. })) if translation_m[0].is_nan()
         ));
+    }
+
+    /// The scheduling policy and priority of this process's thread named `name` (Linux:
+    /// /proc/self/task/*/{comm,stat}; fields 41 and 40 of stat are policy and rt_priority).
+    #[cfg(target_os = "linux")]
+    fn thread_policy(name: &str) -> Option<(u32, u32)> {
+        for task in std::fs::read_dir("/proc/self/task").ok()?.flatten() {
+            let comm = std::fs::read_to_string(task.path().join("comm")).unwrap_or_default();
+            if comm.trim() != name {
+                continue;
+            }
+            let stat = std::fs::read_to_string(task.path().join("stat")).ok()?;
+            // the fields after the parenthesised name, which may hold spaces
+            let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+            // fields[0] is stat's field 3
+            let field = |n: usize| fields.get(n - 3)?.parse().ok();
+            return Some((field(41)?, field(40)?));
+        }
+        None
+    }
+
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn a_realtime_priority_makes_the_receiver_sched_fifo_or_says_why_not() {
+        let config = UdpConfig {
+            bind: "127.0.0.1:0".into(),
+            realtime_priority: 20,
+            ..UdpConfig::default()
+        };
+        let link = InputLink::new(crate::teleop::config::InputLimits::default());
+        let master = UdpMaster::open(&config, link.clone()).unwrap();
+        let detail = link.status(std::time::Instant::now()).detail;
+        let (policy, priority) = thread_policy("teleop-udp").expect("the receiver thread");
+        println!("{detail}: policy {policy}, priority {priority}");
+        if detail.contains("refused") {
+            // no CAP_SYS_NICE / rtprio limit here: normal scheduling, and the status says so
+            assert_eq!((policy, priority), (0, 0), "{detail}");
+        } else {
+            assert!(detail.contains("real-time priority 20"), "{detail}");
+            assert_eq!((policy, priority), (libc::SCHED_FIFO as u32, 20));
+        }
+        drop(master);
+        let too_high = UdpConfig {
+            realtime_priority: 100,
+            ..config
+        };
+        assert!(UdpMaster::open(&too_high, InputLink::new(Default::default())).is_err());
     }
 }
