@@ -97,6 +97,14 @@ pub struct RecordRequest<'a> {
     pub json: bool,
 }
 
+/// A LeRobot dataset's task string for a task: its description, or its name without one.
+fn lerobot_task_string(name: &str, description: Option<&str>) -> String {
+    description
+        .filter(|d| !d.is_empty())
+        .unwrap_or(name)
+        .to_string()
+}
+
 /// Where `record --format lerobot` records before the export: a hidden file beside the dataset.
 fn lerobot_staging_file(out: &Path) -> std::path::PathBuf {
     let parent = out
@@ -260,19 +268,15 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
         (Some(file), Some(video)) => {
             use crate::record::lerobot::{ExportOptions, export};
             let options = ExportOptions {
-                fps: 20,
-                task_description: if spec.description.is_empty() {
-                    spec.name.clone()
-                } else {
-                    spec.description.clone()
-                },
+                fps: crate::env::CONTROL_RATE_HZ as u32,
+                task_description: lerobot_task_string(&spec.name, Some(&spec.description)),
                 robot_type: "panda".into(),
                 overwrite: false,
                 append: request.out.exists(),
                 video: video.clone(),
             };
-            let names = crate::record::demo_names(file).unwrap_or_default();
-            let mut bar = Progress::new("export lerobot", names.len().max(1));
+            // the staging file is this run's: its demos are the ones just recorded
+            let mut bar = Progress::new("export lerobot", report.demos.max(1));
             let exported = export(file, request.out, &options, |done, _| bar.update(done, ""))
                 .with_context(|| {
                     format!(
@@ -372,11 +376,13 @@ pub fn export_lerobot(
     let task = crate::record::read_demo(path, first)?.task;
     let description = match task_description {
         Some(text) => text.to_string(),
-        None => crate::tasks::load_builtin(&task)
-            .map(|spec| spec.description)
-            .ok()
-            .filter(|d| !d.is_empty())
-            .unwrap_or_else(|| task.clone()),
+        None => {
+            let builtin = crate::tasks::load_builtin(&task).ok();
+            lerobot_task_string(
+                &task,
+                builtin.as_ref().map(|spec| spec.description.as_str()),
+            )
+        }
     };
     options.task_description = description;
     let mut bar = Progress::new("export lerobot", names.len());

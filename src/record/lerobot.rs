@@ -737,12 +737,19 @@ fn write_json(path: &Path, value: &serde_json::Value) -> Result<(), ExportError>
         .map_err(|e| io_error(path, e))
 }
 
+/// The (chunk, file) index of the `file_number`-th file of a kind.
+fn chunk_and_file(file_number: usize) -> (usize, usize) {
+    (file_number / CHUNKS_SIZE, file_number % CHUNKS_SIZE)
+}
+
+/// `dir/chunk-CCC/file-FFF.<extension>` of the `file_number`-th file.
+fn chunked_path(dir: &str, file_number: usize, extension: &str) -> String {
+    let (chunk, file) = chunk_and_file(file_number);
+    format!("{dir}/chunk-{chunk:03}/file-{file:03}.{extension}")
+}
+
 fn chunk_file(kind: &str, file_number: usize) -> String {
-    format!(
-        "{kind}/chunk-{:03}/file-{:03}.parquet",
-        file_number / CHUNKS_SIZE,
-        file_number % CHUNKS_SIZE
-    )
+    chunked_path(kind, file_number, "parquet")
 }
 
 /// The data files, one after another: a new one past `DATA_FILE_SIZE_IN_MB`.
@@ -771,10 +778,7 @@ impl DataFiles {
         writer.write(batch).map_err(|e| parquet_error(path, e))?;
         // one row group an episode
         writer.flush().map_err(|e| parquet_error(path, e))?;
-        let at = (
-            self.file_number / CHUNKS_SIZE,
-            self.file_number % CHUNKS_SIZE,
-        );
+        let at = chunk_and_file(self.file_number);
         if writer.bytes_written() >= DATA_FILE_SIZE_IN_MB << 20 {
             self.close()?;
             self.file_number += 1;
@@ -797,11 +801,7 @@ const VIDEO_PATH: &str = "videos/{video_key}/chunk-{chunk_index:03d}/file-{file_
 const HISTOGRAMS_FILE: &str = "meta/ds4d_image_histograms.json";
 
 fn video_file(key: &str, file_number: usize) -> String {
-    format!(
-        "videos/{key}/chunk-{:03}/file-{:03}.mp4",
-        file_number / CHUNKS_SIZE,
-        file_number % CHUNKS_SIZE
-    )
+    chunked_path(&format!("videos/{key}"), file_number, "mp4")
 }
 
 /// Where an episode's frames of one camera are: the file and the time span in it.
@@ -855,9 +855,10 @@ impl VideoFiles {
         writer.write_frames(pixels)?;
         // from integer frame counts, so no error accumulates over the episodes of a file
         let fps = f64::from(self.fps);
+        let (chunk, file) = chunk_and_file(self.file_number);
         Ok(VideoAt {
-            chunk: self.file_number / CHUNKS_SIZE,
-            file: self.file_number % CHUNKS_SIZE,
+            chunk,
+            file,
             from_timestamp: first as f64 / fps,
             to_timestamp: (first + frames) as f64 / fps,
         })
