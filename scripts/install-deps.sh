@@ -25,6 +25,9 @@ packages+=(mesa-vulkan-drivers libvulkan1)
 # dataset export --video h264 (ffmpeg's libx264 and mp4 muxer; ffprobe in the tests) and the
 # FFmpeg libraries LeRobot's video decoder (torchcodec) loads
 packages+=(ffmpeg)
+# the phone / VR input's tests and `ds4d bench web`: a real browser (headless, driven over the
+# DevTools protocol) loading the WebXR page
+packages+=(chromium)
 # the operator-window test: a virtual X server, and the X11 libraries winit's backend loads
 packages+=(xvfb libx11-6 libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0)
 

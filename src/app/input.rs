@@ -10,7 +10,7 @@ use std::time::{Duration, Instant};
 use crate::operate::{OperatorInput, Session as OperateSession};
 use crate::teleop::delta::keyboard::{Key, Keyboard};
 use crate::teleop::delta::{DeltaAction, DeltaDevice, Sensitivity};
-use crate::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState as MappingState};
+use crate::teleop::{BackendKind, Teleop, TeleopConfig, TeleopState as MappingState, WebDevice};
 use crate::ui::{InputHealth, TeleopState};
 
 /// Which device drives the robot.
@@ -26,10 +26,15 @@ pub enum InputKind {
     /// A recorded master stream (`backend.replay_file` of the teleop settings) played back at
     /// its own timing.
     Replay,
+    /// A phone through WebXR in its browser (the web backend; the window shows the pairing QR
+    /// code).
+    Phone,
+    /// A VR headset's controller through WebXR.
+    Vr,
 }
 
 impl InputKind {
-    pub const ALL: [InputKind; 7] = [
+    pub const ALL: [InputKind; 9] = [
         InputKind::Keyboard,
         InputKind::SpaceMouse,
         InputKind::Gamepad,
@@ -37,6 +42,8 @@ impl InputKind {
         InputKind::Ros1,
         InputKind::Ros2,
         InputKind::Replay,
+        InputKind::Phone,
+        InputKind::Vr,
     ];
 
     pub fn name(self) -> &'static str {
@@ -48,6 +55,8 @@ impl InputKind {
             InputKind::Ros1 => "ros1",
             InputKind::Ros2 => "ros2",
             InputKind::Replay => "replay",
+            InputKind::Phone => "phone",
+            InputKind::Vr => "vr",
         }
     }
 
@@ -63,7 +72,17 @@ impl InputKind {
             InputKind::Ros1 => Some(BackendKind::Ros1),
             InputKind::Ros2 => Some(BackendKind::Ros2),
             InputKind::Replay => Some(BackendKind::Replay),
+            InputKind::Phone | InputKind::Vr => Some(BackendKind::Web),
             InputKind::Keyboard | InputKind::SpaceMouse | InputKind::Gamepad => None,
+        }
+    }
+
+    /// The WebXR device of `phone` and `vr`.
+    pub fn web_device(self) -> Option<WebDevice> {
+        match self {
+            InputKind::Phone => Some(WebDevice::Phone),
+            InputKind::Vr => Some(WebDevice::Vr),
+            _ => None,
         }
     }
 
@@ -72,9 +91,9 @@ impl InputKind {
         self.backend().is_some()
     }
 
-    /// The dataset's `interface` name.
+    /// The dataset's `interface` name (`mtm-udp`, ..., `phone`, `vr`, `keyboard`, ...).
     pub fn interface(self) -> String {
-        if self.is_master() {
+        if self.is_master() && self.web_device().is_none() {
             format!("mtm-{}", self.name())
         } else {
             self.name().to_string()
@@ -150,7 +169,10 @@ pub fn open_input(
     sensitivity: Sensitivity,
 ) -> Result<(OperatorInput, Option<SharedKeyboard>), String> {
     if let Some(backend) = kind.backend() {
-        let mut config = teleop.clone();
+        let mut config = match kind.web_device() {
+            Some(device) => teleop.web_variant(device),
+            None => teleop.clone(),
+        };
         config.backend.kind = backend;
         if backend == BackendKind::Replay && config.backend.replay_file.is_empty() {
             return Err(
@@ -169,7 +191,12 @@ pub fn open_input(
         }
         InputKind::SpaceMouse => (OperatorInput::Delta(open_spacemouse(sensitivity)?), None),
         InputKind::Gamepad => (OperatorInput::Delta(open_gamepad(sensitivity)?), None),
-        InputKind::Udp | InputKind::Ros1 | InputKind::Ros2 | InputKind::Replay => {
+        InputKind::Udp
+        | InputKind::Ros1
+        | InputKind::Ros2
+        | InputKind::Replay
+        | InputKind::Phone
+        | InputKind::Vr => {
             return Err(format!("{}: a master input without a backend", kind.name()));
         }
     })
@@ -181,6 +208,21 @@ pub fn pedals(session: &OperateSession) -> Option<PedalState> {
     Some(PedalState {
         clutch: snapshot.clutch_pressed,
         operator_present: snapshot.operator_present,
+    })
+}
+
+/// How to pair the phone or headset (None unless the web input drives).
+pub fn pairing_view(session: &OperateSession) -> Option<crate::ui::PairingView> {
+    let pairing = session.teleop()?.device().pairing()?;
+    Some(crate::ui::PairingView {
+        device: match pairing.device {
+            WebDevice::Phone => "phone".into(),
+            WebDevice::Vr => "VR headset".into(),
+        },
+        url: pairing.url.clone(),
+        certificate_sha256: pairing.certificate_sha256.clone(),
+        qr_width: pairing.qr_width,
+        qr_modules: pairing.qr_modules.clone(),
     })
 }
 
@@ -311,10 +353,16 @@ fn open_gamepad(_: Sensitivity) -> Result<Box<dyn DeltaDevice + Send>, String> {
     Err("gamepad: not built in (cargo feature `gamepad`)".into())
 }
 
-/// The window's input for a master backend of the teleop settings.
-pub fn master_input_kind(backend: BackendKind) -> InputKind {
+/// The window's input for the master backend of the teleop settings.
+pub fn master_input_kind(config: &TeleopConfig) -> InputKind {
+    if config.backend.kind == BackendKind::Web {
+        return match config.backend.web.device {
+            WebDevice::Phone => InputKind::Phone,
+            WebDevice::Vr => InputKind::Vr,
+        };
+    }
     InputKind::ALL
         .into_iter()
-        .find(|kind| kind.backend() == Some(backend))
+        .find(|kind| kind.backend() == Some(config.backend.kind))
         .unwrap_or(InputKind::Udp)
 }

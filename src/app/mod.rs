@@ -213,6 +213,16 @@ impl Session {
         &self.task_name
     }
 
+    /// How to pair a phone or VR headset, while the web input drives.
+    pub fn pairing(&self) -> Option<Arc<crate::ui::PairingView>> {
+        self.shared
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .view
+            .pairing
+            .clone()
+    }
+
     /// Stops the session thread (a demonstration in progress is kept as rejected) and returns
     /// what it did.
     pub fn stop(&mut self) -> SessionSummary {

@@ -62,6 +62,8 @@ pub(super) struct Runner {
     session: Option<OperateSession>,
     keyboard: Option<SharedKeyboard>,
     keys: KeyLog,
+    /// The web input's pairing as last shown (made again when the URL changes).
+    pairing: Option<std::sync::Arc<crate::ui::PairingView>>,
     recorder: Option<Recorder>,
     /// The step now running was observed by the recorder at its start.
     observed: bool,
@@ -155,6 +157,7 @@ impl Runner {
             session: Some(session),
             keyboard,
             keys: KeyLog::default(),
+            pairing: None,
             recorder: None,
             observed: false,
             idle_steps: IdleSteps::default(),
@@ -732,6 +735,13 @@ impl Runner {
 
     fn view(&mut self, now: Instant) -> OperatorView {
         let session = self.session.as_ref().expect("session");
+        let url = session
+            .teleop()
+            .and_then(|t| t.device().pairing())
+            .map(|p| p.url.as_str());
+        if self.pairing.as_ref().map(|p| p.url.as_str()) != url {
+            self.pairing = input::pairing_view(session).map(std::sync::Arc::new);
+        }
         let env = session.env();
         let spec = env.spec();
         let (teleop, teleop_reason) = input::teleop_state(session);
@@ -783,6 +793,7 @@ impl Runner {
             },
             status: self.status.clone(),
             study: self.study.as_ref().map(StudyRun::view),
+            pairing: self.pairing.clone(),
             ..OperatorView::new(&spec.name)
         }
     }

@@ -62,7 +62,7 @@ pub fn interface_input(
                     ));
                 }
             }
-            Ok((master_input_kind(config.backend.kind), Some(config)))
+            Ok((master_input_kind(&config), Some(config)))
         }
     }
 }

@@ -7,5 +7,6 @@ pub mod export;
 #[cfg(feature = "gui")]
 pub mod render;
 mod timing;
+pub mod web;
 
 pub use timing::{Summary, measure, median, process_cpu_secs};

@@ -96,8 +96,11 @@ struct GuiReport {
 
 pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
     let (width, height) = parse_size(&args.size)?;
-    let mut teleop =
-        super::teleop_cmd::load_config(args.settings.config.as_deref(), &args.settings.overrides)?;
+    let mut teleop = super::teleop_cmd::load_config_for(
+        args.settings.config.as_deref(),
+        &args.settings.overrides,
+        args.input.web_device(),
+    )?;
     if let Some(scale) = args.scale {
         if !(scale.is_finite() && scale > 0.0) {
             bail!("--scale {scale}: lambda must be a finite number > 0");
@@ -154,6 +157,31 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         sensitivity: Sensitivity::default(),
         publish: args.publish.options()?,
     })?;
+    if let Some(pairing) = session.pairing() {
+        if args.json {
+            println!(
+                "{}",
+                serde_json::json!({ "pairing": {
+                    "device": pairing.device,
+                    "url": pairing.url,
+                    "certificate_sha256": pairing.certificate_sha256,
+                }})
+            );
+        } else {
+            println!(
+                "open this in the {}'s browser (the token changes at every start):\n  {}\n{}{}",
+                pairing.device,
+                pairing.url,
+                crate::teleop::web::qr_text(pairing.qr_width, &pairing.qr_modules),
+                pairing
+                    .certificate_sha256
+                    .as_ref()
+                    .map_or(String::new(), |sha| format!(
+                        "self-signed certificate, SHA-256 {sha}\n"
+                    ))
+            );
+        }
+    }
     // refuse an unknown camera before opening a window
     {
         use crate::ui::OperatorApp;

@@ -316,6 +316,22 @@ pub enum PolicyKind {
     Scripted,
 }
 
+/// A phone or a VR controller (`ds4d teleop monitor --input`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WebInputKind {
+    Phone,
+    Vr,
+}
+
+impl WebInputKind {
+    fn device(self) -> crate::teleop::WebDevice {
+        match self {
+            WebInputKind::Phone => crate::teleop::WebDevice::Phone,
+            WebInputKind::Vr => crate::teleop::WebDevice::Vr,
+        }
+    }
+}
+
 /// Where the teleoperation settings come from (shared by the `teleop` commands).
 #[derive(Debug, clap::Args)]
 pub struct TeleopSettings {
@@ -350,10 +366,15 @@ pub enum TeleopCommand {
         /// Record the raw input stream (JSON lines) for `backend.kind=replay`.
         #[arg(long)]
         record: Option<PathBuf>,
+        /// A phone or VR controller (the web backend, its defaults unless --config); otherwise
+        /// the settings' backend.kind.
+        #[arg(long, value_enum)]
+        input: Option<WebInputKind>,
         #[arg(long)]
         json: bool,
     },
-    /// The task's simulation follows a master (udp / ros1 / ros2 / replay) without a window,
+    /// The task's simulation follows a master (udp / ros1 / ros2 / replay, a phone or a VR
+    /// controller) without a window,
     /// paced to the wall clock: prints message rate, receive-to-substep latency (median, p99),
     /// samples received / applied / rejected / lost, tracking error and real-time shortfall.
     Headless {
@@ -365,7 +386,8 @@ pub enum TeleopCommand {
         /// The master backend.
         #[arg(long, value_enum)]
         input: teleop_cmd::MasterInputKind,
-        /// udp: the address to bind (default 127.0.0.1:48054).
+        /// udp, phone, vr: the address to bind (defaults 127.0.0.1:48054, 127.0.0.1:8443;
+        /// port 0 picks a free one).
         #[arg(long)]
         bind: Option<String>,
         /// ros1: the ROS master, e.g. http://localhost:11311.
@@ -385,6 +407,10 @@ pub enum TeleopCommand {
         seed: u64,
         #[arg(long, visible_alias = "duration", default_value_t = 10.0)]
         duration_secs: f64,
+        /// Write one JSON line per control step (time, gripper pose and goal, finger opening,
+        /// state) to this file.
+        #[arg(long)]
+        trace: Option<PathBuf>,
         #[command(flatten)]
         publish: PublishArgs,
         #[arg(long)]
@@ -547,6 +573,22 @@ pub enum BenchCommand {
         #[arg(long)]
         json: bool,
     },
+    /// The phone / VR input's latency over loopback: a real Chromium with a scripted XR device
+    /// streams to a Lift session at each XR rate; the page's send -> the applying physics
+    /// substep (median, p99), against the 5 ms p99 target.
+    Web {
+        /// XR frame rates to run, comma-separated (Hz).
+        #[arg(long, default_value = "72,90")]
+        rates: String,
+        /// Seconds of XR session per rate.
+        #[arg(long, default_value_t = 10.0)]
+        seconds: f64,
+        /// The browser driver (python3, stdlib only; Debian's chromium).
+        #[arg(long, default_value = "tests/peers/webxr_browser.py")]
+        driver: PathBuf,
+        #[arg(long)]
+        json: bool,
+    },
     /// Frames per second of the monitor view (1280x720) and of two-camera 84x84 observations,
     /// with the ratio to robosuite's 5.5-7.7 env steps/s.
     #[cfg(feature = "gui")]
@@ -594,6 +636,29 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             samples,
             json,
         }) => record_cmd::bench_record(&task, images, episodes, samples, json),
+        Command::Bench(BenchCommand::Web {
+            rates,
+            seconds,
+            driver,
+            json,
+        }) => {
+            let rates = rates
+                .split(',')
+                .map(|r| r.trim().parse::<f64>())
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| anyhow::anyhow!("--rates {rates}: {e}"))?;
+            anyhow::ensure!(
+                rates.iter().all(|r| (1.0..=1000.0).contains(r)) && seconds > 0.0,
+                "--rates must be 1-1000 Hz and --seconds > 0"
+            );
+            let report = crate::bench::web::run(&driver, &rates, seconds)?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", report.to_text());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
         Command::Bench(BenchCommand::Export {
             file,
             demos,
@@ -720,9 +785,14 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             settings,
             duration_secs,
             record,
+            input,
             json,
         }) => {
-            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            let config = teleop_cmd::load_config_for(
+                settings.config.as_deref(),
+                &settings.overrides,
+                input.map(WebInputKind::device),
+            )?;
             teleop_cmd::monitor(&config, duration_secs, record.as_deref(), json)
         }
         Command::Teleop(TeleopCommand::Headless {
@@ -736,10 +806,15 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             camera,
             seed,
             duration_secs,
+            trace,
             publish,
             json,
         }) => {
-            let config = teleop_cmd::load_config(settings.config.as_deref(), &settings.overrides)?;
+            let config = teleop_cmd::load_config_for(
+                settings.config.as_deref(),
+                &settings.overrides,
+                input.web_device(),
+            )?;
             teleop_cmd::headless(
                 config,
                 input,
@@ -748,6 +823,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
                     master_uri,
                     domain_id,
                     replay_file,
+                    trace,
                     publish: publish.options()?,
                 },
                 &task,

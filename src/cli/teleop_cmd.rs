@@ -2,6 +2,7 @@
 //! master backend live (state, rate, age, latency, rejections), optionally recording its stream,
 //! and run the simulation following a master without a window (`headless`).
 
+use std::io::Write;
 use std::path::Path;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -10,16 +11,64 @@ use anyhow::Context;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::spatial::Se3;
-use crate::teleop::{Recorder, Teleop, TeleopConfig, TeleopMapping};
+use crate::teleop::{Recorder, Teleop, TeleopConfig, TeleopMapping, WebDevice};
 
 /// The config file (or the defaults) with command-line overrides applied.
 pub fn load_config(path: Option<&Path>, overrides: &[String]) -> anyhow::Result<TeleopConfig> {
-    let mut config = match path {
-        Some(path) => TeleopConfig::from_toml_file(path)?,
-        None => TeleopConfig::default(),
+    load_config_for(path, overrides, None)
+}
+
+/// The same for a phone or VR controller (`--input phone|vr`): without a file, the web
+/// defaults (`TeleopConfig::for_web`); the backend is the web one for that device either way.
+pub fn load_config_for(
+    path: Option<&Path>,
+    overrides: &[String],
+    web: Option<WebDevice>,
+) -> anyhow::Result<TeleopConfig> {
+    let mut config = match (path, web) {
+        (Some(path), _) => TeleopConfig::from_toml_file(path)?,
+        (None, Some(device)) => TeleopConfig::for_web(device),
+        (None, None) => TeleopConfig::default(),
     };
+    if let Some(device) = web {
+        config.backend.kind = crate::teleop::BackendKind::Web;
+        config.backend.web.device = device;
+    }
     config.apply_overrides(overrides)?;
     Ok(config)
+}
+
+/// How to pair a phone or headset (the web input): the URL, a QR code and the certificate's
+/// fingerprint on stdout; with `json`, one JSON line `{"pairing": ...}` before anything else.
+pub fn print_pairing(teleop: &Teleop, json: bool) {
+    let Some(pairing) = teleop.device().pairing() else {
+        return;
+    };
+    if json {
+        println!("{}", serde_json::json!({ "pairing": pairing }));
+        return;
+    }
+    println!(
+        "open this on the {} ({}; the token changes at every start):\n  {}\n{}",
+        match pairing.device {
+            WebDevice::Vr => "VR headset's browser",
+            WebDevice::Phone => "phone's browser",
+        },
+        pairing.device.xr_mode(),
+        pairing.url,
+        pairing.qr_text()
+    );
+    if let (Some(sha), Some(path)) = (&pairing.certificate_sha256, &pairing.certificate_path) {
+        println!(
+            "certificate {} ({}, self-signed: the browser warns once; compare its SHA-256):\n  {sha}",
+            path.display(),
+            if pairing.certificate_made {
+                "made now"
+            } else {
+                "reused"
+            }
+        );
+    }
 }
 
 fn rows(m: &Matrix3<f64>) -> String {
@@ -116,6 +165,7 @@ pub fn monitor(
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     let mut teleop = Teleop::open(config)?;
+    print_pairing(&teleop, json);
     if let Some(path) = record {
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
@@ -313,6 +363,22 @@ pub enum MasterInputKind {
     /// The same over ROS 2 (rt/ds4d/goal_pose, rt/ds4d/goal_gripper_width).
     #[value(name = "ros2-goal")]
     Ros2Goal,
+    /// A phone through WebXR (`immersive-ar`) in its browser: the page's URL and QR code are
+    /// printed at the start.
+    Phone,
+    /// A VR headset's controller through WebXR (`immersive-vr`).
+    Vr,
+}
+
+impl MasterInputKind {
+    /// The web device of `phone` and `vr`.
+    pub fn web_device(self) -> Option<WebDevice> {
+        match self {
+            MasterInputKind::Phone => Some(WebDevice::Phone),
+            MasterInputKind::Vr => Some(WebDevice::Vr),
+            _ => None,
+        }
+    }
 }
 
 /// Backend options of `ds4d teleop headless` (each overrides the settings file).
@@ -322,6 +388,9 @@ pub struct BackendOptions {
     pub master_uri: Option<String>,
     pub domain_id: Option<u16>,
     pub replay_file: Option<std::path::PathBuf>,
+    /// Write one JSON line per control step (time, gripper pose and goal, finger opening,
+    /// state) to this file.
+    pub trace: Option<std::path::PathBuf>,
     /// Publish the simulation as the SimulatorNode (on `backend.ros`'s master or domain).
     pub publish: Option<crate::simnode::PublishOptions>,
 }
@@ -349,9 +418,16 @@ pub fn headless(
         MasterInputKind::Replay => BackendKind::Replay,
         MasterInputKind::Ros1Goal => BackendKind::Ros1Goal,
         MasterInputKind::Ros2Goal => BackendKind::Ros2Goal,
+        MasterInputKind::Phone | MasterInputKind::Vr => BackendKind::Web,
     };
+    if let Some(device) = input.web_device() {
+        config.backend.web.device = device;
+    }
     if let Some(bind) = &backend.bind {
-        config.backend.udp.bind = bind.clone();
+        match input {
+            MasterInputKind::Phone | MasterInputKind::Vr => config.backend.web.bind = bind.clone(),
+            _ => config.backend.udp.bind = bind.clone(),
+        }
     }
     if let Some(uri) = &backend.master_uri {
         config.backend.ros.master_uri = uri.clone();
@@ -369,6 +445,15 @@ pub fn headless(
     let spec = super::headless_cmd::task_spec(task)?;
     let env = crate::env::Env::new(spec, crate::env::EnvConfig::default(), seed)?;
     let teleop = Teleop::open(&config)?;
+    print_pairing(&teleop, json);
+    let mut trace = match &backend.trace {
+        Some(path) => Some(std::io::BufWriter::new(
+            std::fs::File::create(path)
+                .with_context(|| format!("cannot create {}", path.display()))?,
+        )),
+        None => None,
+    };
+    let mut trace_error: Option<std::io::Error> = None;
     let operate = OperateConfig {
         camera: camera.to_string(),
         ..OperateConfig::default()
@@ -380,6 +465,28 @@ pub fn headless(
     let mut next_print = Instant::now() + Duration::from_secs(1);
     let started = Instant::now();
     session.run_for(Duration::from_secs_f64(duration_secs), |session, report| {
+        if let (Some(out), None) = (trace.as_mut(), &trace_error) {
+            let p = report.world_from_gripper_after.translation;
+            // robot0_gripper_qpos: the two finger joints (+q, -q)
+            let opening = match report.obs_after.get("robot0_gripper_qpos") {
+                Some(crate::record::ObsValue::LowDim(q)) if q.len() == 2 => Some(q[0] - q[1]),
+                _ => None,
+            };
+            let g = report.world_from_gripper_goal.translation;
+            let line = serde_json::json!({
+                "t_secs": started.elapsed().as_secs_f64(),
+                "wall_clock_secs": crate::teleop::input::wall_clock_secs(),
+                "sim_time_secs": report.sim_time_secs,
+                "gripper_position_m": [p.x, p.y, p.z],
+                "goal_position_m": [g.x, g.y, g.z],
+                "finger_opening_m": opening,
+                "target_opening_m": session.env().gripper_target_width_m(),
+                "state": report.teleop.map(|o| o.state),
+            });
+            if let Err(e) = writeln!(out, "{line}") {
+                trace_error = Some(e);
+            }
+        }
         if !json && Instant::now() >= next_print {
             next_print += Duration::from_secs(1);
             let s = session.summary();
@@ -408,6 +515,15 @@ pub fn headless(
         }
         false
     })?;
+    if let Some(mut out) = trace.take() {
+        use std::io::Write as _;
+        if trace_error.is_none() {
+            trace_error = out.flush().err();
+        }
+    }
+    if let (Some(e), Some(path)) = (trace_error, &backend.trace) {
+        anyhow::bail!("writing the trace {}: {e}", path.display());
+    }
     let s = session.summary();
     let sim_node = session.sim_node_status();
     if json {
@@ -460,6 +576,16 @@ pub fn headless(
         s.oldest_sample_latency_ms.p99,
         s.newest_sample_latency_ms.count,
     );
+    if s.sent_sample_latency_ms.count > 0 {
+        println!(
+            "  latency           sender's stamp -> applying substep (same clock): median {:.3} ms, \
+             p99 {:.3} ms, max {:.3} ms ({} samples)",
+            s.sent_sample_latency_ms.median,
+            s.sent_sample_latency_ms.p99,
+            s.sent_sample_latency_ms.max,
+            s.sent_sample_latency_ms.count
+        );
+    }
     println!(
         "  samples           received {}, applied {}, superseded {}, rejected {} (malformed {}, \
          non-finite {}, not orthonormal {}, invalid {}, jump {}), lost in our queues {}",

@@ -312,6 +312,9 @@ pub struct SessionSummary {
     /// The same for the oldest pose that arrived since the previous substep: the worst sample's
     /// latency, superseded samples included (ms).
     pub oldest_sample_latency_ms: Percentiles,
+    /// The sender's stamp -> the substep that applied the sample, for senders that stamp with
+    /// the Unix clock (ROS headers, the web page) on this machine's clock (ms; empty otherwise).
+    pub sent_sample_latency_ms: Percentiles,
     pub samples: SampleCounts,
     pub tracking: Tracking,
     pub realtime: RealTime,
@@ -321,6 +324,10 @@ pub struct SessionSummary {
     /// What force feedback last sent (None when it is off).
     pub force_feedback: Option<crate::teleop::HapticStatus>,
 }
+
+/// Sample stamps after this (2001-09-09) are Unix-clock stamps; the dVRK's own are seconds
+/// since its start.
+const UNIX_STAMP_AFTER_SECS: f64 = 1e9;
 
 struct StepStart {
     state: Vec<f64>,
@@ -355,6 +362,7 @@ pub struct Session {
     samples_superseded: u64,
     newest_latency: LatencyHistogram,
     oldest_latency: LatencyHistogram,
+    sent_latency: LatencyHistogram,
     position_errors: Vec<f64>,
     rotation_errors: Vec<f64>,
     rates_hz: Vec<f64>,
@@ -449,6 +457,7 @@ impl Session {
             samples_superseded: 0,
             newest_latency: LatencyHistogram::new(),
             oldest_latency: LatencyHistogram::new(),
+            sent_latency: LatencyHistogram::new(),
             position_errors: Vec::new(),
             rotation_errors: Vec::new(),
             rates_hz: Vec::new(),
@@ -733,6 +742,16 @@ impl Session {
                     self.newest_latency
                         .record(applied_at.saturating_duration_since(received));
                 }
+                // a sender that stamps with the Unix clock (ROS headers, the web page): its
+                // send -> this substep, meaningful where both clocks are one (loopback, or
+                // synchronised); an implausible difference is a clock offset, left out
+                if let Some(stamp) = out.sample_stamp_secs.filter(|s| *s > UNIX_STAMP_AFTER_SECS) {
+                    let since_sent = crate::teleop::input::wall_clock_secs() - stamp;
+                    if (0.0..10.0).contains(&since_sent) {
+                        self.sent_latency
+                            .record(Duration::from_secs_f64(since_sent));
+                    }
+                }
                 if let Some(age) = out.oldest_unapplied_age_secs {
                     let extra = applied_at.saturating_duration_since(due).as_secs_f64();
                     self.oldest_latency
@@ -897,6 +916,7 @@ impl Session {
             message_rate_hz: stats::percentiles(&self.rates_hz).median,
             newest_sample_latency_ms: self.newest_latency.percentiles_ms(),
             oldest_sample_latency_ms: self.oldest_latency.percentiles_ms(),
+            sent_sample_latency_ms: self.sent_latency.percentiles_ms(),
             samples: SampleCounts {
                 received: counters.poses_accepted,
                 applied: self.samples_applied,

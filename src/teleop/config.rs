@@ -400,6 +400,8 @@ pub enum BackendKind {
     Ros1Goal,
     /// The same over ROS 2.
     Ros2Goal,
+    /// A phone or VR controller through WebXR in its browser (`backend.web`).
+    Web,
 }
 
 /// The backend and its connection settings.
@@ -409,6 +411,7 @@ pub struct BackendConfig {
     pub kind: BackendKind,
     pub udp: UdpConfig,
     pub ros: RosConfig,
+    pub web: WebConfig,
     /// For `replay`: the recorded stream file.
     pub replay_file: String,
 }
@@ -419,6 +422,7 @@ impl Default for BackendConfig {
             kind: BackendKind::Udp,
             udp: UdpConfig::default(),
             ros: RosConfig::default(),
+            web: WebConfig::default(),
             replay_file: String::new(),
         }
     }
@@ -468,6 +472,94 @@ impl UdpConfig {
         self.bind
             .parse()
             .map_err(|e| ConfigError::Invalid(format!("backend.udp.bind '{}': {e}", self.bind)))
+    }
+}
+
+/// Which WebXR device the web page asks for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum WebDevice {
+    /// A VR headset's controller (`immersive-vr`): trigger -> gripper, grip button -> move.
+    Vr,
+    /// A phone held as the controller (`immersive-ar`, the phone's own pose): an on-screen
+    /// hold-to-move button and a gripper slider.
+    Phone,
+}
+
+impl WebDevice {
+    pub fn name(self) -> &'static str {
+        match self {
+            WebDevice::Vr => "vr",
+            WebDevice::Phone => "phone",
+        }
+    }
+
+    /// The WebXR session mode the page requests.
+    pub fn xr_mode(self) -> &'static str {
+        match self {
+            WebDevice::Vr => "immersive-vr",
+            WebDevice::Phone => "immersive-ar",
+        }
+    }
+}
+
+/// The phone / VR input: an HTTPS page and a WebSocket the device's browser streams WebXR
+/// poses over (`teleop::web`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct WebConfig {
+    /// Where the server listens: loopback unless set otherwise. A phone on the LAN needs an
+    /// explicit address (`0.0.0.0:8443`, or this machine's LAN address); a USB-connected phone or
+    /// Quest reaches loopback through `adb reverse tcp:8443 tcp:8443`.
+    pub bind: String,
+    /// Which device the page asks for (`--input phone|vr` sets it).
+    pub device: WebDevice,
+    /// HTTPS with a self-signed certificate (WebXR needs a secure context). Off: plain HTTP,
+    /// which browsers treat as secure only at `http://localhost` (the `adb reverse` path).
+    pub tls: bool,
+    /// Where the certificate and its key are kept (made once, reused); empty: the user's config
+    /// directory (`$XDG_CONFIG_HOME/ds4d/web-tls`, else `~/.config/ds4d/web-tls`).
+    pub cert_dir: String,
+    /// The host name or address the phone opens (in the shown URL and the certificate); empty:
+    /// the bound address, or for `0.0.0.0` this machine's address on its default route.
+    pub public_host: String,
+    /// Longer messages are refused and close the connection (bytes).
+    pub max_message_bytes: usize,
+    /// Messages beyond this rate are dropped and counted (per second; XR frames come at 60-120).
+    pub max_rate_hz: f64,
+}
+
+impl Default for WebConfig {
+    fn default() -> Self {
+        Self {
+            bind: "127.0.0.1:8443".into(),
+            device: WebDevice::Vr,
+            tls: true,
+            cert_dir: String::new(),
+            public_host: String::new(),
+            max_message_bytes: 1024,
+            max_rate_hz: 250.0,
+        }
+    }
+}
+
+impl WebConfig {
+    pub fn bind_addr(&self) -> Result<SocketAddr, ConfigError> {
+        if !(64..=65_536).contains(&self.max_message_bytes) {
+            return Err(ConfigError::Invalid(format!(
+                "backend.web.max_message_bytes {} (64-65536)",
+                self.max_message_bytes
+            )));
+        }
+        if !(self.max_rate_hz.is_finite() && (1.0..=10_000.0).contains(&self.max_rate_hz)) {
+            return Err(ConfigError::Invalid(format!(
+                "backend.web.max_rate_hz {} (1-10000)",
+                self.max_rate_hz
+            )));
+        }
+        self.bind
+            .parse()
+            .map_err(|e| ConfigError::Invalid(format!("backend.web.bind '{}': {e}", self.bind)))
     }
 }
 
@@ -639,6 +731,35 @@ impl TeleopConfig {
         Ok(config)
     }
 
+    /// The defaults for a phone or VR controller (`backend.web`): WebXR's reference space
+    /// already has the operator frame's axes when the operator starts the session facing the
+    /// monitor (x right, y up, z toward the operator), and the device's orientation is taken
+    /// relative to the gripper's from the moment following begins (nobody can line a phone up
+    /// with a gripper: `alignment_timeout_secs = 0`).
+    pub fn for_web(device: WebDevice) -> Self {
+        let mut config = Self::default();
+        config.backend.kind = BackendKind::Web;
+        config.backend.web.device = device;
+        config.mapping.operator_frame = OperatorFramePreset::Identity;
+        config.mapping.alignment_timeout_secs = 0.0;
+        config
+    }
+
+    /// These settings for a phone or VR controller: the web backend for `device`, and where the
+    /// operator frame is still the dVRK console's (`hrsv`, the MTM default: an XR device never
+    /// reports in it) the web defaults' frame and relative orientation (`for_web`).
+    pub fn web_variant(&self, device: WebDevice) -> Self {
+        let mut config = self.clone();
+        config.backend.kind = BackendKind::Web;
+        config.backend.web.device = device;
+        if config.mapping.operator_frame == OperatorFramePreset::Hrsv {
+            let web = Self::for_web(device);
+            config.mapping.operator_frame = web.mapping.operator_frame;
+            config.mapping.alignment_timeout_secs = web.mapping.alignment_timeout_secs;
+        }
+        config
+    }
+
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.mapping.validate()?;
         self.limits.validate()?;
@@ -648,6 +769,7 @@ impl TeleopConfig {
                 "backend.ros.queue_depth must be >= 1".into(),
             ));
         }
+        self.backend.web.bind_addr()?;
         let period = self.backend.ros.master_check_period_secs;
         if !(period > 0.0 && period <= 3600.0) {
             return Err(ConfigError::Invalid(

@@ -64,6 +64,10 @@ pub trait MasterDevice: Send {
     fn move_tip(&self, _base_from_tip: &crate::spatial::Se3) -> Result<(), DeviceError> {
         Err(DeviceError::CannotMove)
     }
+    /// How to pair a phone or headset with this input (the web backend): None for the others.
+    fn pairing(&self) -> Option<&super::web::Pairing> {
+        None
+    }
     /// Whether `move_tip` reaches a master.
     fn can_move(&self) -> bool {
         false

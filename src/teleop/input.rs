@@ -238,6 +238,9 @@ pub struct LinkStatus {
     /// A short note from the backend ("waiting for the ROS master at ...", "bound 127.0.0.1:...").
     pub detail: String,
     pub counters: InputCounters,
+    /// Connections and messages the transport refused before validation, by reason (the web
+    /// input's "token", "origin", "host", "busy", "oversized", "rate", "binary"); empty for the others.
+    pub refused: std::collections::BTreeMap<&'static str, u64>,
 }
 
 struct JumpCandidate {
@@ -260,6 +263,7 @@ struct LinkState {
     oldest_unapplied: Option<Instant>,
     receipt_log: Option<Vec<(u64, Instant)>>,
     trace: Option<InputTrace>,
+    refused: std::collections::BTreeMap<&'static str, u64>,
 }
 
 /// One accepted master input (pose, gripper or pedal) and when the device thread got it.
@@ -412,6 +416,7 @@ impl InputLink {
                 oldest_unapplied: None,
                 receipt_log: None,
                 trace: None,
+                refused: std::collections::BTreeMap::new(),
             }),
             connected: AtomicBool::new(false),
             lost_in_queue: AtomicU64::new(0),
@@ -458,6 +463,12 @@ impl InputLink {
     /// A transport queue of ours dropped `count` samples.
     pub fn note_lost(&self, count: u64) {
         self.lost_in_queue.fetch_add(count, Ordering::Relaxed);
+    }
+
+    /// The transport refused a connection or a message before it reached validation (a wrong
+    /// pairing token, an oversized message, ...): counted under `reason`.
+    pub fn note_refused(&self, reason: &'static str) {
+        *self.lock().refused.entry(reason).or_insert(0) += 1;
     }
 
     /// A datagram or message that could not be parsed at all.
@@ -768,6 +779,7 @@ impl InputLink {
             transport_latency_secs: state.latency_secs,
             detail: state.detail.clone(),
             counters,
+            refused: state.refused.clone(),
         }
     }
 }

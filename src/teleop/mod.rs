@@ -25,10 +25,12 @@ pub mod ros1;
 pub mod ros2;
 pub mod session;
 pub mod udp;
+pub mod web;
 
 pub use config::{
     AlignMode, BackendKind, ConfigError, ForceFeedbackConfig, InputLimits, MappingConfig,
-    OperatorFramePreset, OperatorPresence, RosTopics, TeleopConfig, TopicPreset,
+    OperatorFramePreset, OperatorPresence, RosTopics, TeleopConfig, TopicPreset, WebConfig,
+    WebDevice,
 };
 pub use device::{DeviceError, MasterDevice};
 pub use haptics::{ForceFeedback, HapticStatus, WrenchSink};

@@ -254,5 +254,9 @@ pub fn open_device(config: &TeleopConfig) -> Result<Box<dyn MasterDevice>, Devic
         )?)),
         #[cfg(not(feature = "ros2"))]
         BackendKind::Ros2Goal => Err(DeviceError::NotBuilt("ros2")),
+        #[cfg(feature = "web")]
+        BackendKind::Web => Ok(Box::new(super::web::WebMaster::open(config, link)?)),
+        #[cfg(not(feature = "web"))]
+        BackendKind::Web => Err(DeviceError::NotBuilt("web")),
     }
 }

@@ -150,6 +150,22 @@ pub struct OperatorView {
     pub status: String,
     /// A study being walked through (`ds4d gui --study`), if any.
     pub study: Option<StudyView>,
+    /// How to pair a phone or VR headset (the web input), if it drives.
+    pub pairing: Option<std::sync::Arc<PairingView>>,
+}
+
+/// The web input's pairing as the overlay shows it: the URL with the token, as text and as a QR
+/// code, and the certificate's fingerprint.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PairingView {
+    /// "phone" or "VR headset".
+    pub device: String,
+    pub url: String,
+    /// SHA-256 of the self-signed certificate (None over plain HTTP).
+    pub certificate_sha256: Option<String>,
+    /// `qr_width` x `qr_width` modules, row-major, true = dark (no quiet zone).
+    pub qr_width: usize,
+    pub qr_modules: Vec<bool>,
 }
 
 /// The study walk-through as the overlay shows it (built by the session, which knows the
@@ -199,6 +215,7 @@ impl OperatorView {
             pointing_cue: false,
             status: String::new(),
             study: None,
+            pairing: None,
         }
     }
 }

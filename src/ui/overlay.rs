@@ -148,6 +148,10 @@ pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec
             {
                 ui.small(&input.detail);
             }
+            if let Some(pairing) = &view.pairing {
+                let connected = view.input.as_ref().is_some_and(|i| i.ok);
+                pairing_panel(ui, pairing, !connected);
+            }
             if let Some(bar) = &view.force_feedback {
                 ui.add(
                     egui::ProgressBar::new((bar.force_n / bar.max_force_n.max(1e-9)) as f32)
@@ -239,6 +243,49 @@ pub fn draw_overlay(ctx: &egui::Context, view: &OperatorView, commands: &mut Vec
 }
 
 /// The study's panel: the trial, what to do, and during a rest break its countdown.
+/// The web input's URL (selectable text) and its QR code, open while no device drives.
+fn pairing_panel(ui: &mut egui::Ui, pairing: &super::PairingView, open: bool) {
+    egui::CollapsingHeader::new(format!("pair a {}", pairing.device))
+        .id_salt("pairing")
+        .default_open(open)
+        .show(ui, |ui| {
+            ui.small("open this URL in its browser (the token changes at every start):");
+            let mut url = pairing.url.as_str();
+            ui.add(egui::TextEdit::singleline(&mut url).desired_width(260.0));
+            if let Some(sha) = &pairing.certificate_sha256 {
+                ui.small(format!(
+                    "self-signed certificate: the browser warns once; its SHA-256 is {sha}"
+                ));
+            }
+            if pairing.qr_width > 0 {
+                let quiet = 2usize;
+                let cells = pairing.qr_width + 2 * quiet;
+                let module = (200.0 / cells as f32).floor().max(2.0);
+                let side = module * cells as f32;
+                let (rect, _) =
+                    ui.allocate_exact_size(egui::vec2(side, side), egui::Sense::hover());
+                let painter = ui.painter_at(rect);
+                painter.rect_filled(rect, 0.0, egui::Color32::WHITE);
+                for row in 0..pairing.qr_width {
+                    for column in 0..pairing.qr_width {
+                        if pairing.qr_modules[row * pairing.qr_width + column] {
+                            let min = rect.min
+                                + egui::vec2(
+                                    (column + quiet) as f32 * module,
+                                    (row + quiet) as f32 * module,
+                                );
+                            painter.rect_filled(
+                                egui::Rect::from_min_size(min, egui::vec2(module, module)),
+                                0.0,
+                                egui::Color32::BLACK,
+                            );
+                        }
+                    }
+                }
+            }
+        });
+}
+
 fn study_panel(ctx: &egui::Context, study: &super::StudyView) {
     egui::Window::new("study")
         .title_bar(false)
