@@ -490,3 +490,109 @@ fn study_plan_lists_the_seeded_order_and_bad_files_name_the_field() {
     assert!(stderr.contains("trials.csv"), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// All five of Table 1's interfaces in one simulated study: the MTM, the SpaceMouse, the
+/// keyboard, and a VR controller and a phone (through the web input's own conversion of XR
+/// samples: hold-to-move as the clutch, a trigger or slider as the gripper, each device's
+/// tracking jitter). Every trial is recorded like the master's and Table 1 has the five rows.
+#[test]
+fn study_simulate_runs_table_1s_five_interfaces_with_phone_and_vr() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-five-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    let study = SMALL_STUDY
+        .replace("trials_per_cell = 2", "trials_per_cell = 1")
+        .replace(
+            "[[tasks]]",
+            "[[interfaces]]\nid = \"3d-mouse\"\nkind = \"spacemouse\"\n\
+             [[interfaces]]\nid = \"vr\"\nkind = \"vr\"\n\
+             [[interfaces]]\nid = \"phone\"\nkind = \"phone\"\n[[tasks]]",
+        );
+    std::fs::write(&config, study).unwrap();
+    let out = dir.join("run");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 10);
+    for r in &rows {
+        assert!(r.metrics.success, "{r:?}");
+        let t = r.metrics.completion_time_s.unwrap();
+        assert!(t > 1.0 && t < 30.0, "{}: {t}", r.interface);
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for interface in ["mtm", "keys", "3d-mouse", "vr", "phone"] {
+        assert!(
+            md.contains(&format!("| {interface} |")),
+            "{interface}: {md}"
+        );
+    }
+    assert!(md.contains("SIMULATED operators"));
+    // the XR devices' streams: poses at their frame rates with their jitter (white noise:
+    // second differences have sqrt(6) times its RMS), the grip / hold button as the clutch,
+    // the trigger or slider from open to closed
+    let stream = |interface: &str| -> (f64, f64, usize, (f64, f64)) {
+        let row = rows
+            .iter()
+            .find(|r| r.interface == interface && r.operator == "A")
+            .unwrap();
+        let name = format!("{:04}_A_{interface}_lift_1.jsonl", row.index);
+        let text = std::fs::read_to_string(out.join("inputs").join(name)).unwrap();
+        let mut poses: Vec<(f64, [f64; 3])> = Vec::new();
+        let (mut clutch_events, mut angles) = (0usize, Vec::new());
+        for line in text.lines() {
+            let v: serde_json::Value = serde_json::from_str(line).unwrap();
+            let input = &v["input"];
+            match input["kind"].as_str().unwrap() {
+                "pose" => {
+                    let p = &input["translation_m"];
+                    poses.push((
+                        v["t_secs"].as_f64().unwrap(),
+                        [0, 1, 2].map(|k| p[k].as_f64().unwrap()),
+                    ));
+                }
+                "pedal" if input["pedal"] == "clutch" => clutch_events += 1,
+                "gripper" => angles.push(input["angle_rad"].as_f64().unwrap()),
+                _ => {}
+            }
+        }
+        let span = poses.last().unwrap().0 - poses[0].0;
+        let rate = (poses.len() - 1) as f64 / span;
+        let d2: Vec<f64> = poses
+            .windows(3)
+            .flat_map(|w| (0..3).map(move |k| w[2].1[k] - 2.0 * w[1].1[k] + w[0].1[k]))
+            .collect();
+        let rms = (d2.iter().map(|x| x * x).sum::<f64>() / d2.len() as f64).sqrt() / 6f64.sqrt();
+        let open = angles.iter().cloned().fold(f64::MIN, f64::max);
+        let closed = angles.iter().cloned().fold(f64::MAX, f64::min);
+        (rate, rms, clutch_events, (open, closed))
+    };
+    let (vr_rate, vr_jitter, vr_clutch, (vr_open, vr_closed)) = stream("vr");
+    let (phone_rate, phone_jitter, phone_clutch, (phone_open, phone_closed)) = stream("phone");
+    println!(
+        "vr: {vr_rate:.1} Hz, jitter {:.2} mm, {vr_clutch} clutch events; phone: {phone_rate:.1} Hz, jitter {:.2} mm, {phone_clutch} clutch events",
+        vr_jitter * 1e3,
+        phone_jitter * 1e3
+    );
+    assert!((vr_rate - 90.0).abs() < 1.0 && (phone_rate - 60.0).abs() < 1.0);
+    assert!((0.3e-3..0.8e-3).contains(&vr_jitter), "{vr_jitter}");
+    assert!((1.6e-3..2.6e-3).contains(&phone_jitter), "{phone_jitter}");
+    assert!(vr_clutch >= 1 && phone_clutch >= 1);
+    for (open, closed) in [(vr_open, vr_closed), (phone_open, phone_closed)] {
+        assert!((open - 60f64.to_radians()).abs() < 1e-9 && closed.abs() < 1e-9);
+    }
+    for r in rows
+        .iter()
+        .filter(|r| r.interface == "vr" || r.interface == "phone")
+    {
+        assert!(r.metrics.master_path_m.unwrap() > 0.1, "{r:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}

@@ -51,7 +51,7 @@ pub fn interface_input(
     match interface.kind {
         InterfaceKind::Keyboard => Ok((InputKind::Keyboard, None)),
         InterfaceKind::Spacemouse => Ok((InputKind::SpaceMouse, None)),
-        InterfaceKind::Mtm => {
+        InterfaceKind::Mtm | InterfaceKind::Phone | InterfaceKind::Vr => {
             let config = crate::study::simulate::teleop_config(interface, study_dir)?;
             if config.backend.kind == BackendKind::Replay {
                 let file = Path::new(&config.backend.replay_file);

@@ -242,7 +242,20 @@ pub fn monitor(
                     c.rejected_invalid,
                     c.rejected_jump,
                     c.lost_in_queue,
-                    status.detail,
+                    if status.refused.is_empty() {
+                        status.detail.clone()
+                    } else {
+                        format!(
+                            "{} | refused: {}",
+                            status.detail,
+                            status
+                                .refused
+                                .iter()
+                                .map(|(why, n)| format!("{why} {n}"))
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        )
+                    },
                     force_feedback_text(
                         teleop
                             .force_feedback_enabled()

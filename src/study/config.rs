@@ -50,6 +50,12 @@ pub enum InterfaceKind {
     Spacemouse,
     /// Discrete key presses (`teleop::delta::keyboard`, robosuite 1.5's key map).
     Keyboard,
+    /// A phone held as a 6-DoF pointer (WebXR `immersive-ar`, `teleop::web`): its pose through
+    /// the teleoperation mapping, an on-screen hold-to-move button, a gripper slider.
+    Phone,
+    /// A VR headset's controller (WebXR `immersive-vr`): trigger -> gripper, grip button held
+    /// -> move.
+    Vr,
 }
 
 impl InterfaceKind {
@@ -58,6 +64,26 @@ impl InterfaceKind {
             InterfaceKind::Mtm => "mtm",
             InterfaceKind::Spacemouse => "spacemouse",
             InterfaceKind::Keyboard => "keyboard",
+            InterfaceKind::Phone => "phone",
+            InterfaceKind::Vr => "vr",
+        }
+    }
+
+    /// An absolute pose device (the MTM, a phone, a VR controller): its poses go through the
+    /// teleoperation mapping, and its trials record the master stream.
+    pub fn follows_poses(self) -> bool {
+        matches!(
+            self,
+            InterfaceKind::Mtm | InterfaceKind::Phone | InterfaceKind::Vr
+        )
+    }
+
+    /// The WebXR device of `phone` and `vr`.
+    pub fn web_device(self) -> Option<crate::teleop::WebDevice> {
+        match self {
+            InterfaceKind::Phone => Some(crate::teleop::WebDevice::Phone),
+            InterfaceKind::Vr => Some(crate::teleop::WebDevice::Vr),
+            _ => None,
         }
     }
 }
@@ -219,15 +245,29 @@ pub struct InterfaceEntry {
     /// Name in tables and file names (e.g. `mtm`, `spacemouse-slow`).
     pub id: String,
     pub kind: InterfaceKind,
-    /// MTM: the teleoperation settings file (like config/teleop.toml); the defaults if absent.
+    /// MTM, phone, VR: the teleoperation settings file (like config/teleop.toml); absent, the
+    /// defaults (for a phone or VR controller the web defaults, `TeleopConfig::for_web`).
     #[serde(default)]
     pub teleop_config: Option<String>,
-    /// MTM: motion scale lambda (overrides the teleop file's `mapping.scale`).
+    /// MTM, phone, VR: motion scale lambda (overrides the teleop file's `mapping.scale`).
     #[serde(default)]
     pub scale: Option<f64>,
     /// MTM: master stream rate, Hz.
     #[serde(default = "default_master_rate")]
     pub master_rate_hz: f64,
+    /// Phone, VR, in `study simulate`: the XR frame rate (default: phone 60 Hz, ARCore's
+    /// camera rate; VR 90 Hz, a Quest's display).
+    #[serde(default)]
+    pub xr_rate_hz: Option<f64>,
+    /// Phone, VR, in `study simulate`: the device's tracking jitter, position RMS per axis (m;
+    /// default phone 0.002, inside-out camera tracking of a hand-held phone; VR 0.0005,
+    /// controller tracking).
+    #[serde(default)]
+    pub tracking_noise_m: Option<f64>,
+    /// Phone, VR, in `study simulate`: orientation jitter RMS about each axis (rad; default
+    /// phone 0.01, VR 0.003).
+    #[serde(default)]
+    pub tracking_noise_rad: Option<f64>,
     /// SpaceMouse / keyboard: robosuite's pos_sensitivity.
     #[serde(default)]
     pub pos_sensitivity: Option<f64>,
@@ -252,6 +292,29 @@ impl InterfaceEntry {
 
     pub fn rotation_sensitivity(&self) -> f64 {
         self.rot_sensitivity.unwrap_or(1.0)
+    }
+
+    /// The pose stream's rate in effect (Hz): the MTM's `master_rate_hz`, a phone's or VR
+    /// controller's `xr_rate_hz`.
+    pub fn pose_rate_hz(&self) -> f64 {
+        match self.kind {
+            InterfaceKind::Phone => self.xr_rate_hz.unwrap_or(60.0),
+            InterfaceKind::Vr => self.xr_rate_hz.unwrap_or(90.0),
+            _ => self.master_rate_hz,
+        }
+    }
+
+    /// A phone's or VR controller's tracking jitter in effect (m, rad RMS); zero otherwise.
+    pub fn tracking_noise(&self) -> (f64, f64) {
+        let (m, rad) = match self.kind {
+            InterfaceKind::Phone => (0.002, 0.01),
+            InterfaceKind::Vr => (0.0005, 0.003),
+            _ => (0.0, 0.0),
+        };
+        (
+            self.tracking_noise_m.unwrap_or(m),
+            self.tracking_noise_rad.unwrap_or(rad),
+        )
     }
 }
 
@@ -429,11 +492,29 @@ impl StudyConfig {
                     return Err((field(name), format!("{v} is outside (0, 10]")));
                 }
             }
-            if i.kind != InterfaceKind::Mtm && (i.teleop_config.is_some() || i.scale.is_some()) {
+            if !i.kind.follows_poses() && (i.teleop_config.is_some() || i.scale.is_some()) {
                 return Err((
                     field("kind"),
-                    "teleop_config and scale apply to kind = \"mtm\" only".into(),
+                    "teleop_config and scale apply to kind = \"mtm\", \"phone\" and \"vr\" only"
+                        .into(),
                 ));
+            }
+            let xr = i.kind.web_device().is_some();
+            for (name, value, lo, hi) in [
+                ("xr_rate_hz", i.xr_rate_hz, 10.0, 240.0),
+                ("tracking_noise_m", i.tracking_noise_m, 0.0, 0.02),
+                ("tracking_noise_rad", i.tracking_noise_rad, 0.0, 0.2),
+            ] {
+                let Some(v) = value else { continue };
+                if !xr {
+                    return Err((
+                        field(name),
+                        "applies to kind = \"phone\" and \"vr\" only".into(),
+                    ));
+                }
+                if !(v.is_finite() && (lo..=hi).contains(&v)) {
+                    return Err((field(name), format!("{v} is outside [{lo}, {hi}]")));
+                }
             }
         }
         if self.tasks.is_empty() {

@@ -14,6 +14,12 @@
 //!   presses the clutch, brings the hand back toward its home and releases. Output: pose,
 //!   gripper-angle and pedal events (`teleop::RawInput`, the `replay` record format) at the
 //!   master's stream rate, fed to the teleoperation link and mapping.
+//! - `XrDevice`: the same hand holding a phone or a VR controller instead (the `phone` and `vr`
+//!   interfaces): its poses at the XR frame rate with the device's tracking jitter (white,
+//!   Gaussian), the master's clutch as the hold-to-move button (held while moving, let go to
+//!   reposition), and a trigger (VR, about 0.12 s to pull) or a slider (phone, about 0.4 s to
+//!   drag) instead of the pinch; as `teleop::web::protocol::XrSample`s converted by
+//!   `XrInput`, the web input's own conversion, so they reach the link as a browser's would.
 //! - `SpaceMouseOperator`: rate control. Every 0.1 s, after a visual delay, the puck is deflected
 //!   in proportion to the perceived error (saturating), with cross-axis leakage; the output is
 //!   HID reports parsed by `teleop::delta::spacemouse::SpaceMouseState`.
@@ -29,7 +35,8 @@ use super::config::SimulatedOperatorConfig;
 use crate::env::Env;
 use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle, rotation_about_axis};
 use crate::teleop::delta::keyboard::Key;
-use crate::teleop::{Pedal, RawInput, TeleopMapping};
+use crate::teleop::web::protocol::{XrInput, XrSample};
+use crate::teleop::{Pedal, RawInput, TeleopMapping, WebDevice};
 
 /// Gripper pointing down, its x axis at `yaw` in the world's xy plane (as the scripted expert).
 pub fn downward(yaw: f64) -> Matrix3<f64> {
@@ -593,6 +600,128 @@ impl MasterOperator {
         }
         events.sort_by(|a, b| a.0.total_cmp(&b.0));
         events
+    }
+}
+
+/// A phone or VR controller in the simulated operator's hand (see the module docs): turns the
+/// hand's master events into the device's samples and those, through the web input's
+/// conversion, into raw input.
+#[derive(Debug)]
+pub struct XrDevice {
+    xr: XrInput,
+    rng: ChaCha8Rng,
+    noise_m: f64,
+    noise_rad: f64,
+    /// Time to go from open to closed (or back) on the trigger or slider, s.
+    trigger_s: f64,
+    clutch_pressed: bool,
+    /// The gripper the hand wants: true closed.
+    closed: bool,
+    trigger: f64,
+    trigger_from: f64,
+    trigger_t0: f64,
+    /// The master's gripper angle range (the intent is "closed" below its middle).
+    middle_angle_rad: f64,
+    seq: u64,
+}
+
+impl XrDevice {
+    /// `noise_m`, `noise_rad`: the device's tracking jitter (RMS per axis); `mapping` gives the
+    /// gripper range.
+    pub fn new(
+        device: WebDevice,
+        mapping: &crate::teleop::MappingConfig,
+        noise_m: f64,
+        noise_rad: f64,
+        seed: u64,
+    ) -> Self {
+        Self {
+            xr: XrInput::new(device, mapping),
+            rng: ChaCha8Rng::seed_from_u64(seed ^ 0x5852_4445_5649_4345),
+            noise_m,
+            noise_rad,
+            trigger_s: match device {
+                WebDevice::Vr => 0.12,
+                WebDevice::Phone => 0.4,
+            },
+            clutch_pressed: false,
+            closed: false,
+            trigger: 0.0,
+            trigger_from: 0.0,
+            trigger_t0: f64::NEG_INFINITY,
+            middle_angle_rad: 0.5
+                * (mapping.gripper_open_angle_rad + mapping.gripper_closed_angle_rad),
+            seq: 0,
+        }
+    }
+
+    fn trigger_at(&self, t: f64) -> f64 {
+        let to = if self.closed { 1.0 } else { 0.0 };
+        let s = minimum_jerk((t - self.trigger_t0) / self.trigger_s);
+        self.trigger_from + (to - self.trigger_from) * s
+    }
+
+    fn gaussian(&mut self, rms: f64) -> f64 {
+        if rms > 0.0 {
+            Normal::new(0.0, rms).map_or(0.0, |n| n.sample(&mut self.rng))
+        } else {
+            0.0
+        }
+    }
+
+    /// The device's raw input for the hand's master events (time order kept): each pose
+    /// becomes one XR sample (sent at its time, stamped with it).
+    pub fn convert(&mut self, events: Vec<(f64, RawInput)>) -> Vec<(f64, RawInput)> {
+        let mut out = Vec::with_capacity(events.len() * 2);
+        for (t, event) in events {
+            match event {
+                RawInput::Pedal {
+                    pedal: Pedal::Clutch,
+                    pressed,
+                } => self.clutch_pressed = pressed,
+                // presence comes with the first sample (XrInput)
+                RawInput::Pedal { .. } | RawInput::Delta { .. } => {}
+                RawInput::Gripper { angle_rad, .. } => {
+                    let closed = angle_rad < self.middle_angle_rad;
+                    if closed != self.closed {
+                        self.trigger_from = self.trigger_at(t);
+                        self.trigger_t0 = t;
+                        self.closed = closed;
+                    }
+                }
+                RawInput::Pose {
+                    rotation_rows,
+                    translation_m,
+                    stamp_secs,
+                } => {
+                    self.trigger = self.trigger_at(t);
+                    let rotation = Matrix3::from_fn(|i, j| rotation_rows[i][j]);
+                    let jitter = Vector3::new(
+                        self.gaussian(self.noise_rad),
+                        self.gaussian(self.noise_rad),
+                        self.gaussian(self.noise_rad),
+                    );
+                    let rotation = rotation * axis_angle_to_matrix(&jitter);
+                    let [w, x, y, z] = crate::spatial::matrix_to_quaternion_wxyz(&rotation);
+                    let position = [
+                        translation_m[0] + self.gaussian(self.noise_m),
+                        translation_m[1] + self.gaussian(self.noise_m),
+                        translation_m[2] + self.gaussian(self.noise_m),
+                    ];
+                    self.seq += 1;
+                    let sample = XrSample {
+                        seq: self.seq,
+                        sent_unix_ms: stamp_secs * 1e3,
+                        position_m: position,
+                        orientation_xyzw: [x, y, z, w],
+                        trigger: self.trigger,
+                        move_held: !self.clutch_pressed,
+                    };
+                    out.extend(self.xr.sample(&sample).into_iter().map(|input| (t, input)));
+                }
+            }
+        }
+        out
     }
 }
 

@@ -22,7 +22,7 @@ use std::time::{Duration, Instant};
 
 use super::config::{InterfaceEntry, InterfaceKind, PlannedTrial, Schedule, StudyConfig};
 use super::metrics::TrialSeries;
-use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan};
+use super::operators::{KeyboardOperator, MasterOperator, SpaceMouseOperator, TaskPlan, XrDevice};
 use super::table::{OperatorKind, TrialRow};
 use super::trial::{MASTER_STREAM_COLUMNS, MasterStream, SeriesRecorder, trial_row};
 use crate::env::{CONTROL_RATE_HZ, Env, EnvConfig, SUBSTEPS_PER_CONTROL_STEP, env_args};
@@ -87,12 +87,17 @@ pub fn load_task(name: &str, study_dir: &Path) -> Result<TaskSpec, String> {
 /// file) or the defaults, with its `scale`; a relative `backend.replay_file` is taken relative
 /// to the study file too.
 pub fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopConfig, String> {
-    let mut config = match &interface.teleop_config {
-        Some(file) => {
+    let mut config = match (&interface.teleop_config, interface.kind.web_device()) {
+        (Some(file), _) => {
             TeleopConfig::from_toml_file(&study_dir.join(file)).map_err(|e| e.to_string())?
         }
-        None => TeleopConfig::default(),
+        (None, Some(device)) => TeleopConfig::for_web(device),
+        (None, None) => TeleopConfig::default(),
     };
+    if let Some(device) = interface.kind.web_device() {
+        config.backend.kind = crate::teleop::BackendKind::Web;
+        config.backend.web.device = device;
+    }
     if let Some(scale) = interface.scale {
         config.mapping.scale = scale;
     }
@@ -131,7 +136,7 @@ pub fn check(config: &StudyConfig, study_dir: &Path) -> Result<(), SimulateError
         }
     }
     for (k, interface) in config.interfaces.iter().enumerate() {
-        if interface.kind == InterfaceKind::Mtm {
+        if interface.kind.follows_poses() {
             teleop_config(interface, study_dir).map_err(|m| {
                 SimulateError::Config(format!("interfaces[{k}].teleop_config: {m}"))
             })?;
@@ -171,6 +176,8 @@ impl DeltaDevice for SharedDelta {
 enum Operator {
     Master {
         model: Box<MasterOperator>,
+        /// A phone or VR controller in the hand instead of the MTM.
+        xr: Option<XrDevice>,
         link: Arc<InputLink>,
         pending: Vec<(f64, RawInput)>,
     },
@@ -230,7 +237,7 @@ pub fn run_trial(
     };
     let task_name = env.spec().name.clone();
     let (mut session, mut operator) = match interface.kind {
-        InterfaceKind::Mtm => {
+        InterfaceKind::Mtm | InterfaceKind::Phone | InterfaceKind::Vr => {
             let teleop_config = teleop_config(interface, study_dir)?;
             let link = InputLink::new(teleop_config.limits.clone());
             link.set_connected(true);
@@ -244,9 +251,14 @@ pub fn run_trial(
             // the mapping as the session set it up (its monitor camera is the task camera)
             let mapping = session.teleop().ok_or("no master")?.mapping();
             let model =
-                MasterOperator::new(sim, mapping, interface.master_rate_hz, planned.trial, seed);
+                MasterOperator::new(sim, mapping, interface.pose_rate_hz(), planned.trial, seed);
+            let xr = interface.kind.web_device().map(|device| {
+                let (noise_m, noise_rad) = interface.tracking_noise();
+                XrDevice::new(device, mapping.config(), noise_m, noise_rad, seed)
+            });
             let operator = Operator::Master {
                 model: Box::new(model),
+                xr,
                 link,
                 pending: Vec::new(),
             };
@@ -286,9 +298,10 @@ pub fn run_trial(
             (session, operator)
         }
     };
-    let columns: &[&str] = match interface.kind {
-        InterfaceKind::Mtm => &MASTER_STREAM_COLUMNS,
-        _ => &DELTA_COLUMNS,
+    let columns: &[&str] = if interface.kind.follows_poses() {
+        &MASTER_STREAM_COLUMNS
+    } else {
+        &DELTA_COLUMNS
     };
     let mut meta = EpisodeMeta::new(
         &task_name,
@@ -296,7 +309,7 @@ pub fn run_trial(
         &planned.operator,
         &format!("simulated-{}", interface.kind.label()),
     );
-    if interface.kind == InterfaceKind::Mtm {
+    if interface.kind.follows_poses() {
         meta.motion_scale = Some(interface.scale.unwrap_or(1.0));
     }
     let mut episode = Episode::new(meta, columns);
@@ -311,8 +324,14 @@ pub fn run_trial(
     let mut input_lines = Vec::new();
     // what the operator does over (t0, t0 + period], having seen the scene at t0
     let gather = |operator: &mut Operator, env: &Env, plan: &mut TaskPlan, t0: f64| match operator {
-        Operator::Master { model, pending, .. } => {
-            pending.extend(model.events(t0, t0 + period, plan, env))
+        Operator::Master {
+            model, xr, pending, ..
+        } => {
+            let events = model.events(t0, t0 + period, plan, env);
+            match xr {
+                Some(device) => pending.extend(device.convert(events)),
+                None => pending.extend(events),
+            }
         }
         Operator::SpaceMouse { model, pending, .. } => {
             pending.extend(model.reports(t0, t0 + period, plan, env))
@@ -382,7 +401,7 @@ pub fn run_trial(
             break;
         }
         let delta = report.action_delta;
-        if interface.kind != InterfaceKind::Mtm {
+        if !interface.kind.follows_poses() {
             input_lines.push(RecordLine {
                 t_secs: t_step,
                 input: RawInput::Delta {
@@ -445,10 +464,12 @@ pub fn run_trial(
             );
         }
     }
-    let series = series.finish(match interface.kind {
-        InterfaceKind::Mtm => Some(master_stream.take_record(0.0)),
-        _ => None,
-    });
+    let series = series.finish(
+        interface
+            .kind
+            .follows_poses()
+            .then(|| master_stream.take_record(0.0)),
+    );
     let (env, _) = session.into_parts();
     Ok((
         TrialRun {
