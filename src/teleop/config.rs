@@ -888,6 +888,41 @@ mod tests {
     }
 
     #[test]
+    fn the_web_defaults_and_their_checks() {
+        let web = TeleopConfig::for_web(WebDevice::Phone);
+        assert_eq!(web.backend.kind, BackendKind::Web);
+        assert_eq!(web.backend.web.device.xr_mode(), "immersive-ar");
+        assert_eq!(web.mapping.operator_frame, OperatorFramePreset::Identity);
+        assert_eq!(web.mapping.alignment_timeout_secs, 0.0);
+        assert!(web.backend.web.bind.starts_with("127.0.0.1:"), "loopback by default");
+        assert!(web.backend.web.tls);
+        web.validate().unwrap();
+        // an MTM file's console frame is not an XR device's: replaced; an explicit one kept
+        let variant = TeleopConfig::default().web_variant(WebDevice::Vr);
+        assert_eq!(variant.mapping.operator_frame, OperatorFramePreset::Identity);
+        assert_eq!(variant.backend.web.device, WebDevice::Vr);
+        let mut rpy = TeleopConfig::default();
+        rpy.mapping.operator_frame = OperatorFramePreset::Rpy([0.0, 0.0, 0.5]);
+        assert_eq!(
+            rpy.web_variant(WebDevice::Vr).mapping.operator_frame,
+            OperatorFramePreset::Rpy([0.0, 0.0, 0.5])
+        );
+        for (key, why) in [
+            ("backend.web.max_message_bytes=10", "max_message_bytes"),
+            ("backend.web.max_rate_hz=0.5", "max_rate_hz"),
+            ("backend.web.bind=\"nowhere\"", "backend.web.bind"),
+        ] {
+            let mut bad = TeleopConfig::for_web(WebDevice::Vr);
+            let error = bad
+                .apply_overrides(&[key.to_string()])
+                .and_then(|_| bad.validate())
+                .unwrap_err()
+                .to_string();
+            assert!(error.contains(why), "{key}: {error}");
+        }
+    }
+
+    #[test]
     fn topic_presets_name_each_generation() {
         let t1 = RosTopics::preset(TopicPreset::Dvrk1, "MTMR", "");
         assert_eq!(t1.measured_cp, "/dvrk/MTMR/position_cartesian_current");
