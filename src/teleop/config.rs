@@ -894,12 +894,18 @@ mod tests {
         assert_eq!(web.backend.web.device.xr_mode(), "immersive-ar");
         assert_eq!(web.mapping.operator_frame, OperatorFramePreset::Identity);
         assert_eq!(web.mapping.alignment_timeout_secs, 0.0);
-        assert!(web.backend.web.bind.starts_with("127.0.0.1:"), "loopback by default");
+        assert!(
+            web.backend.web.bind.starts_with("127.0.0.1:"),
+            "loopback by default"
+        );
         assert!(web.backend.web.tls);
         web.validate().unwrap();
         // an MTM file's console frame is not an XR device's: replaced; an explicit one kept
         let variant = TeleopConfig::default().web_variant(WebDevice::Vr);
-        assert_eq!(variant.mapping.operator_frame, OperatorFramePreset::Identity);
+        assert_eq!(
+            variant.mapping.operator_frame,
+            OperatorFramePreset::Identity
+        );
         assert_eq!(variant.backend.web.device, WebDevice::Vr);
         let mut rpy = TeleopConfig::default();
         rpy.mapping.operator_frame = OperatorFramePreset::Rpy([0.0, 0.0, 0.5]);
