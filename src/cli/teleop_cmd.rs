@@ -25,15 +25,7 @@ pub fn load_config_for(
     overrides: &[String],
     web: Option<WebDevice>,
 ) -> anyhow::Result<TeleopConfig> {
-    let mut config = match (path, web) {
-        (Some(path), _) => TeleopConfig::from_toml_file(path)?,
-        (None, Some(device)) => TeleopConfig::for_web(device),
-        (None, None) => TeleopConfig::default(),
-    };
-    if let Some(device) = web {
-        config.backend.kind = crate::teleop::BackendKind::Web;
-        config.backend.web.device = device;
-    }
+    let mut config = TeleopConfig::from_file_or_defaults(path, web)?;
     config.apply_overrides(overrides)?;
     Ok(config)
 }

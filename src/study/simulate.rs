@@ -87,17 +87,10 @@ pub fn load_task(name: &str, study_dir: &Path) -> Result<TaskSpec, String> {
 /// file) or the defaults, with its `scale`; a relative `backend.replay_file` is taken relative
 /// to the study file too.
 pub fn teleop_config(interface: &InterfaceEntry, study_dir: &Path) -> Result<TeleopConfig, String> {
-    let mut config = match (&interface.teleop_config, interface.kind.web_device()) {
-        (Some(file), _) => {
-            TeleopConfig::from_toml_file(&study_dir.join(file)).map_err(|e| e.to_string())?
-        }
-        (None, Some(device)) => TeleopConfig::for_web(device),
-        (None, None) => TeleopConfig::default(),
-    };
-    if let Some(device) = interface.kind.web_device() {
-        config.backend.kind = crate::teleop::BackendKind::Web;
-        config.backend.web.device = device;
-    }
+    let file = interface.teleop_config.as_ref().map(|f| study_dir.join(f));
+    let mut config =
+        TeleopConfig::from_file_or_defaults(file.as_deref(), interface.kind.web_device())
+            .map_err(|e| e.to_string())?;
     if let Some(scale) = interface.scale {
         config.mapping.scale = scale;
     }

@@ -738,11 +738,33 @@ impl TeleopConfig {
     /// with a gripper: `alignment_timeout_secs = 0`).
     pub fn for_web(device: WebDevice) -> Self {
         let mut config = Self::default();
-        config.backend.kind = BackendKind::Web;
-        config.backend.web.device = device;
+        config.select_web(device);
         config.mapping.operator_frame = OperatorFramePreset::Identity;
         config.mapping.alignment_timeout_secs = 0.0;
         config
+    }
+
+    /// The web backend for `device`.
+    fn select_web(&mut self, device: WebDevice) {
+        self.backend.kind = BackendKind::Web;
+        self.backend.web.device = device;
+    }
+
+    /// `path`'s settings, else the defaults (for a phone or VR controller the web defaults,
+    /// `for_web`); with `web`, the web backend for that device either way.
+    pub fn from_file_or_defaults(
+        path: Option<&Path>,
+        web: Option<WebDevice>,
+    ) -> Result<Self, ConfigError> {
+        let mut config = match (path, web) {
+            (Some(path), _) => Self::from_toml_file(path)?,
+            (None, Some(device)) => Self::for_web(device),
+            (None, None) => Self::default(),
+        };
+        if let Some(device) = web {
+            config.select_web(device);
+        }
+        Ok(config)
     }
 
     /// These settings for a phone or VR controller: the web backend for `device`, and where the
@@ -750,8 +772,7 @@ impl TeleopConfig {
     /// reports in it) the web defaults' frame and relative orientation (`for_web`).
     pub fn web_variant(&self, device: WebDevice) -> Self {
         let mut config = self.clone();
-        config.backend.kind = BackendKind::Web;
-        config.backend.web.device = device;
+        config.select_web(device);
         if config.mapping.operator_frame == OperatorFramePreset::Hrsv {
             let web = Self::for_web(device);
             config.mapping.operator_frame = web.mapping.operator_frame;
