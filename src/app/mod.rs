@@ -126,6 +126,8 @@ struct Published {
     task_bodies: Vec<Se3>,
     view: OperatorView,
     summary: SessionSummary,
+    /// How to pair the phone or headset of the input opened at the start (the web input).
+    pairing: Option<crate::teleop::web::Pairing>,
     /// The thread ended (with its reason).
     stopped: Option<String>,
 }
@@ -148,6 +150,7 @@ pub struct Session {
     requests: Sender<Request>,
     thread: Option<JoinHandle<()>>,
     task_name: String,
+    pairing: Option<crate::teleop::web::Pairing>,
 }
 
 impl std::fmt::Debug for Session {
@@ -189,6 +192,7 @@ impl Session {
         let state = SceneState::new(&geometry, &vec![Se3::identity(); geometry.robot_body_count])?;
         let task_name = initial.spec.name.clone();
         let scene_version = initial.scene_version;
+        let pairing = initial.pairing.clone();
         drop(initial);
         let mut session = Session {
             model,
@@ -201,6 +205,7 @@ impl Session {
             requests,
             thread: Some(thread),
             task_name,
+            pairing,
         };
         let shared = Arc::clone(&session.shared);
         let published = shared.lock().unwrap_or_else(|e| e.into_inner());
@@ -213,14 +218,9 @@ impl Session {
         &self.task_name
     }
 
-    /// How to pair a phone or VR headset, while the web input drives.
-    pub fn pairing(&self) -> Option<Arc<crate::ui::PairingView>> {
-        self.shared
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .view
-            .pairing
-            .clone()
+    /// How to pair the phone or VR headset of the input opened at the start (the web input).
+    pub fn pairing(&self) -> Option<&crate::teleop::web::Pairing> {
+        self.pairing.as_ref()
     }
 
     /// Stops the session thread (a demonstration in progress is kept as rejected) and returns

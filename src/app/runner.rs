@@ -858,6 +858,12 @@ impl Runner {
             task_bodies: Vec::new(),
             view: self.view(Instant::now()),
             summary: self.summary(),
+            pairing: self
+                .session
+                .as_ref()
+                .and_then(|s| s.teleop())
+                .and_then(|t| t.device().pairing())
+                .cloned(),
             stopped: None,
         }
     }

@@ -158,29 +158,7 @@ pub fn run(args: &GuiArgs) -> anyhow::Result<ExitCode> {
         publish: args.publish.options()?,
     })?;
     if let Some(pairing) = session.pairing() {
-        if args.json {
-            println!(
-                "{}",
-                serde_json::json!({ "pairing": {
-                    "device": pairing.device,
-                    "url": pairing.url,
-                    "certificate_sha256": pairing.certificate_sha256,
-                }})
-            );
-        } else {
-            println!(
-                "open this in the {}'s browser (the token changes at every start):\n  {}\n{}{}",
-                pairing.device,
-                pairing.url,
-                crate::teleop::web::qr_text(pairing.qr_width, &pairing.qr_modules),
-                pairing
-                    .certificate_sha256
-                    .as_ref()
-                    .map_or(String::new(), |sha| format!(
-                        "self-signed certificate, SHA-256 {sha}\n"
-                    ))
-            );
-        }
+        super::teleop_cmd::print_pairing(pairing, args.json);
     }
     // refuse an unknown camera before opening a window
     {

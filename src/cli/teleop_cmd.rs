@@ -32,10 +32,7 @@ pub fn load_config_for(
 
 /// How to pair a phone or headset (the web input): the URL, a QR code and the certificate's
 /// fingerprint on stdout; with `json`, one JSON line `{"pairing": ...}` before anything else.
-pub fn print_pairing(teleop: &Teleop, json: bool) {
-    let Some(pairing) = teleop.device().pairing() else {
-        return;
-    };
+pub fn print_pairing(pairing: &crate::teleop::web::Pairing, json: bool) {
     if json {
         println!("{}", serde_json::json!({ "pairing": pairing }));
         return;
@@ -157,7 +154,9 @@ pub fn monitor(
     json: bool,
 ) -> anyhow::Result<ExitCode> {
     let mut teleop = Teleop::open(config)?;
-    print_pairing(&teleop, json);
+    if let Some(pairing) = teleop.device().pairing() {
+        print_pairing(pairing, json);
+    }
     if let Some(path) = record {
         let file = std::fs::File::create(path)
             .with_context(|| format!("cannot create {}", path.display()))?;
@@ -450,7 +449,9 @@ pub fn headless(
     let spec = super::headless_cmd::task_spec(task)?;
     let env = crate::env::Env::new(spec, crate::env::EnvConfig::default(), seed)?;
     let teleop = Teleop::open(&config)?;
-    print_pairing(&teleop, json);
+    if let Some(pairing) = teleop.device().pairing() {
+        print_pairing(pairing, json);
+    }
     let mut trace = match &backend.trace {
         Some(path) => Some(std::io::BufWriter::new(
             std::fs::File::create(path)
