@@ -409,8 +409,12 @@ fn refuse(shared: &Shared, reason: &'static str, status: StatusCode, text: &str)
         .into_response()
 }
 
-/// The Host and token checks every route makes.
-fn check(shared: &Shared, headers: &HeaderMap, query: &TokenQuery) -> Result<(), Response> {
+/// The Host and token checks every route makes; the Host the request named.
+fn check<'h>(
+    shared: &Shared,
+    headers: &'h HeaderMap,
+    query: &TokenQuery,
+) -> Result<&'h str, Response> {
     let host = headers
         .get(header::HOST)
         .and_then(|h| h.to_str().ok())
@@ -428,7 +432,7 @@ fn check(shared: &Shared, headers: &HeaderMap, query: &TokenQuery) -> Result<(),
         ));
     }
     match &query.token {
-        Some(token) if same_secret(token, &shared.token) => Ok(()),
+        Some(token) if same_secret(token, &shared.token) => Ok(host),
         _ => Err(refuse(
             shared,
             "token",
@@ -496,16 +500,13 @@ async fn websocket(
     Query(query): Query<TokenQuery>,
     upgrade: Result<WebSocketUpgrade, axum::extract::ws::rejection::WebSocketUpgradeRejection>,
 ) -> Response {
-    if let Err(refused) = check(&shared, &headers, &query) {
-        return refused;
-    }
+    let host = match check(&shared, &headers, &query) {
+        Ok(host) => host,
+        Err(refused) => return refused,
+    };
     let origin = headers
         .get(header::ORIGIN)
         .and_then(|o| o.to_str().ok())
-        .unwrap_or("");
-    let host = headers
-        .get(header::HOST)
-        .and_then(|h| h.to_str().ok())
         .unwrap_or("");
     let own_origin = format!("{}://{host}", shared.scheme);
     if !origin.eq_ignore_ascii_case(&own_origin) {
