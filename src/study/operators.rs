@@ -617,7 +617,6 @@ pub struct XrDevice {
     clutch_pressed: bool,
     /// The gripper the hand wants: true closed.
     closed: bool,
-    trigger: f64,
     trigger_from: f64,
     trigger_t0: f64,
     /// The master's gripper angle range (the intent is "closed" below its middle).
@@ -646,7 +645,6 @@ impl XrDevice {
             },
             clutch_pressed: false,
             closed: false,
-            trigger: 0.0,
             trigger_from: 0.0,
             trigger_t0: f64::NEG_INFINITY,
             middle_angle_rad: 0.5
@@ -694,7 +692,7 @@ impl XrDevice {
                     translation_m,
                     stamp_secs,
                 } => {
-                    self.trigger = self.trigger_at(t);
+                    let trigger = self.trigger_at(t);
                     let rotation = Matrix3::from_fn(|i, j| rotation_rows[i][j]);
                     let jitter = Vector3::new(
                         self.gaussian(self.noise_rad),
@@ -714,7 +712,7 @@ impl XrDevice {
                         sent_unix_ms: stamp_secs * 1e3,
                         position_m: position,
                         orientation_xyzw: [x, y, z, w],
-                        trigger: self.trigger,
+                        trigger,
                         move_held: !self.clutch_pressed,
                     };
                     out.extend(self.xr.sample(&sample).into_iter().map(|input| (t, input)));
