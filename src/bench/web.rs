@@ -6,7 +6,7 @@
 
 use std::path::Path;
 use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 use serde::Serialize;
 
@@ -106,9 +106,9 @@ pub fn run(driver: &Path, rates_hz: &[f64], session_secs: f64) -> anyhow::Result
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| anyhow::anyhow!("python3 {}: {e}", driver.display()))?;
-        let limit = Instant::now() + Duration::from_secs_f64(session_secs + 60.0);
+        // until the driver ends (at most a minute past its session)
         session.run_for(Duration::from_secs_f64(session_secs + 60.0), |_, _| {
-            Instant::now() > limit || matches!(child.try_wait(), Ok(Some(_)))
+            matches!(child.try_wait(), Ok(Some(_)))
         })?;
         let output = child.wait_with_output()?;
         anyhow::ensure!(
