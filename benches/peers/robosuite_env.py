@@ -10,7 +10,8 @@ It exits at the end of its input.
 
 The workload is robosuite's default: Panda, OSC_POSE, 20 Hz control, no rendering, actions drawn
 uniformly from [-1, 1] with a fixed seed (the arm moves and makes contact); an episode that ends
-is reset outside the timed region.
+is reset outside the timed region, before the reply, so that no work of robosuite's overlaps
+ds4d's next sample.
 """
 
 import json
@@ -57,21 +58,23 @@ def main() -> None:
             wall, cpu = time.perf_counter(), time.process_time()
             for action in actions:
                 env.step(action)
-            reply(
-                {
-                    "env_steps_per_sec": steps / (time.perf_counter() - wall),
-                    "cpu_env_steps_per_sec": steps / (time.process_time() - cpu),
-                }
-            )
+            rates = {
+                "env_steps_per_sec": steps / (time.perf_counter() - wall),
+                "cpu_env_steps_per_sec": steps / (time.process_time() - cpu),
+            }
+            # reset before replying: a reset after the reply (robosuite's hard reset rebuilds the
+            # model, ~0.3 s) would run during ds4d's next sample and slow it on a 2-core machine
             env.reset()
+            reply(rates)
         elif command == "mujoco":
             # MuJoCo's own step on this task's model, from the reset state
             model, data = env.sim.model._model, env.sim.data._data
             start = time.perf_counter()
             for _ in range(1000):
                 mujoco.mj_step(model, data)
-            reply({"mj_step_us": (time.perf_counter() - start) * 1e3})
+            mj_step_us = (time.perf_counter() - start) * 1e3
             env.reset()
+            reply({"mj_step_us": mj_step_us})
         else:
             reply({"error": f"unknown command {command!r}"})
 
