@@ -12,8 +12,10 @@ fn env(task: &str) -> Env {
     Env::new(load_builtin(task).unwrap(), EnvConfig::default(), 0).unwrap()
 }
 
-/// At least `min_successes` of `episodes` consecutive seeds succeed (success held 10 steps).
-fn expert_solves(task: &str, episodes: usize, min_successes: usize) {
+/// At least `min_successes` of `episodes` consecutive seeds succeed (success held 10 steps),
+/// each success within `max_steps` control steps: a demonstration must end well inside
+/// robomimic's 400-step evaluation horizon for a policy imitating it to have time to succeed.
+fn expert_solves(task: &str, episodes: usize, min_successes: usize, max_steps: usize) {
     let mut env = env(task);
     let mut expert = ScriptedExpert::new(Plan::for_task(task).unwrap());
     let (results, wall_secs) = run_batch(&mut env, &mut expert, 100, episodes).unwrap();
@@ -28,36 +30,39 @@ fn expert_solves(task: &str, episodes: usize, min_successes: usize) {
     );
     for r in results.iter().filter(|r| r.success) {
         assert!(
-            r.steps < 1000,
-            "{task}: success must come before the horizon"
+            r.steps <= max_steps,
+            "{task}: a success after {} steps (at most {max_steps}): {results:?}",
+            r.steps
         );
     }
 }
 
 #[test]
 fn scripted_expert_lifts_the_cube() {
-    expert_solves("lift", 5, 5);
+    expert_solves("lift", 5, 5, 150);
 }
 
 #[test]
 fn scripted_expert_stacks_the_cubes() {
-    expert_solves("stack", 4, 4);
+    expert_solves("stack", 4, 4, 250);
 }
 
+/// Within 300 steps: aiming at the compartment's centre (out of reach with the gripper straight
+/// down) the expert waited out two phase limits and took ~410 steps (about 190 now).
 #[test]
 fn scripted_expert_places_the_can_in_its_bin() {
-    expert_solves("pick_place_can", 3, 3);
+    expert_solves("pick_place_can", 3, 3, 300);
 }
 
 #[test]
 fn scripted_expert_fits_the_nuts_on_their_pegs() {
-    expert_solves("nut_assembly_round", 4, 3);
-    expert_solves("nut_assembly_square", 4, 3);
+    expert_solves("nut_assembly_round", 4, 3, 400);
+    expert_solves("nut_assembly_square", 4, 3, 400);
 }
 
 #[test]
 fn scripted_expert_turns_the_handle_and_opens_the_door() {
-    expert_solves("door", 3, 3);
+    expert_solves("door", 3, 3, 250);
 }
 
 /// The latch holds the door: with the lever grasped but not turned, pulling moves the door by

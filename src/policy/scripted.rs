@@ -92,6 +92,14 @@ pub struct ScriptedExpert {
 /// Step limits so a stuck phase never hangs the expert.
 const MAX_PHASE_STEPS: usize = 150;
 
+/// Pick-and-place: where the can is let go, the point of its compartment of bin2 (x 0.1..0.295,
+/// y 0.28..0.525, 1 cm dividers) nearest the robot that keeps the can (radius 0.025) 2 cm
+/// from the dividers. The compartment's centre (0.1975, 0.4025) is out of the Panda's reach
+/// with the gripper straight down at carry height (robosuite's arm stops 2.6 cm short of it
+/// too): aiming there, the expert waited out two phase limits at the edge of its reach,
+/// 300 of a demonstration's ~410 steps, a pause no policy can learn to time.
+const PICK_PLACE_DROP_XY: (f64, f64) = (0.155, 0.335);
+
 impl ScriptedExpert {
     pub fn new(plan: Plan) -> Self {
         Self {
@@ -325,7 +333,7 @@ impl ScriptedExpert {
             return step;
         }
         let rotation = downward(self.yaw);
-        let (target_x, target_y) = (0.1975, 0.4025);
+        let (target_x, target_y) = PICK_PLACE_DROP_XY;
         let carry_z = 1.02;
         let over_target = |z: f64| Se3::new(rotation, Vector3::new(target_x, target_y, z));
         match self.phase {
