@@ -89,8 +89,8 @@ fn bench_env_reports_rates_and_ratios() {
     assert!((report["speedup_vs_robosuite"].as_f64().unwrap() - rate / 153.0).abs() < 1e-9);
     let substep = report["substep_us"].as_f64().unwrap();
     assert!((substep - 1e6 / (rate * 25.0)).abs() < 1e-6);
-    assert_eq!(report["actions"], "expert");
-    // robosuite's peer workload: uniform random delta actions
+    // by default robosuite's peer workload: uniform random delta actions
+    assert_eq!(report["actions"], "random");
     let (code, stdout, _) = ds4d(&[
         "bench",
         "env",
@@ -101,10 +101,10 @@ fn bench_env_reports_rates_and_ratios() {
         "--samples",
         "1",
         "--actions",
-        "random",
+        "expert",
     ]);
     assert_eq!(code, 0);
-    assert!(stdout.contains("(Random actions)"), "{stdout}");
+    assert!(stdout.contains("(Expert actions)"), "{stdout}");
     assert!(
         stdout.contains("robosuite (constant from elsewhere)"),
         "{stdout}"

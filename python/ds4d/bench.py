@@ -113,7 +113,17 @@ def run(task: str, samples: int, steps: int, binary: Path) -> dict[str, Any]:
     native, python, native_cam_us, python_cam_us = [], [], [], []
     for _ in range(samples):
         report = native_json(
-            binary, "bench", "env", "--task", task, "--steps", str(steps), "--samples", "3"
+            binary,
+            "bench",
+            "env",
+            "--task",
+            task,
+            "--steps",
+            str(steps),
+            "--samples",
+            "3",
+            "--actions",
+            "expert",
         )
         native.append(report["env_steps_per_sec"])
         python.append(python_steps_per_s(low_dim, episodes, steps))

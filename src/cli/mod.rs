@@ -529,9 +529,10 @@ pub enum BenchCommand {
         /// are against constants measured on another machine, and say so.
         #[arg(long, value_name = "PYTHON")]
         robosuite_python: Option<std::path::PathBuf>,
-        /// What acts: the scripted expert (contact-heavy), or uniform random delta actions (the
-        /// workload robosuite's side runs).
-        #[arg(long, value_enum, default_value = "expert")]
+        /// What acts: uniform random delta actions (the workload robosuite's side runs, so the
+        /// ratio compares like with like), or the scripted expert (grasps and carries: more
+        /// contacts; robosuite's side still takes random actions).
+        #[arg(long, value_enum, default_value = "random")]
         actions: crate::bench::env::BenchActions,
         #[arg(long)]
         json: bool,
