@@ -77,6 +77,9 @@ def test_specs_cover_the_paper_datasets():
     assert specs["can-operators"].demos == 70 and len(specs["can-operators"].operators) == 7
     assert specs["square-operators"].demos == 200 and len(specs["square-operators"].operators) == 8
     assert all(s.demos == 200 for s in specs.values() if s.source == "scripted")
+    # the expert's revision is part of a scripted spec: the can's expert changed at 2
+    assert specs["can-scripted"].expert_revision == 2 and specs["lift-scripted"].expert_revision
+    assert specs["can-operators"].expert_revision == 0
     assert len(operators_for(11)) == 6
     toml = study_toml(specs["lift-operators"])
     assert toml.count("[[operators]]") == 7 and "trials_per_cell = 34" in toml
@@ -264,6 +267,10 @@ def test_dataset_has_robomimics_masks_and_images(sweep):
     other.mkdir()
     shutil.copy(data / "lift-scripted.hdf5", other)
     (other / "lift-scripted.json").write_text(json.dumps(dict(manifest, env_version="ds4d-0.0.0")))
+    assert load_manifest(other, spec) is None
+    # nor one an older scripted expert made (its demonstrations differ)
+    older = dict(manifest, spec=dict(manifest["spec"], expert_revision=spec.expert_revision - 1))
+    (other / "lift-scripted.json").write_text(json.dumps(older))
     assert load_manifest(other, spec) is None
 
 

@@ -89,6 +89,10 @@ pub struct ScriptedExpert {
     release_rotation: Matrix3<f64>,
 }
 
+// A change of what an expert does changes the demonstrations it records: raise its task's
+// revision in python/ds4d/experiments/datasets.py (SCRIPTED_EXPERT_REVISION), so that the
+// experiment's scripted datasets are made again.
+
 /// Step limits so a stuck phase never hangs the expert.
 const MAX_PHASE_STEPS: usize = 150;
 

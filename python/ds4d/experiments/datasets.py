@@ -40,6 +40,11 @@ CAMERAS = ("agentview", "robot0_eye_in_hand")
 IMAGE_SIZE = 84
 #: Manifest format version (bump when the generation changes).
 MANIFEST_VERSION = 1
+#: Revision of each task's scripted expert (``ds4d::policy::scripted``) that its scripted
+#: dataset is made with, part of the spec: a dataset made by an older expert is made again.
+#: pick_place_can 2: lets go at a reachable point of the compartment (before: ~410-step demos
+#: with a 300-step wait at the edge of the arm's reach).
+SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 1}
 
 
 @dataclass(frozen=True)
@@ -90,6 +95,8 @@ class DatasetSpec:
     seed: int
     images: bool = True
     operators: tuple[str, ...] = field(default=())
+    #: the scripted expert's revision (``SCRIPTED_EXPERT_REVISION``); 0 for operators
+    expert_revision: int = 0
 
     @property
     def file_name(self) -> str:
@@ -122,7 +129,15 @@ def all_specs(
         short = SHORT[task]
         scripted = demos or (SMALL_SCRIPTED_DEMOS if small else SCRIPTED_DEMOS)
         specs.append(
-            DatasetSpec(f"{short}-scripted", task, "scripted", scripted, 100_000 * (k + 1), images)
+            DatasetSpec(
+                f"{short}-scripted",
+                task,
+                "scripted",
+                scripted,
+                100_000 * (k + 1),
+                images,
+                expert_revision=SCRIPTED_EXPERT_REVISION[task],
+            )
         )
         operated = demos or (
             SMALL_OPERATOR_TRIALS * len(OPERATORS) if small else OPERATOR_DEMOS[task]
