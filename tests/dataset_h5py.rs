@@ -296,6 +296,94 @@ fn record_cli_writes_what_robomimic_loads_and_replay_verifies_it() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// The actions and the `action_noise_std` attribute of every demo in `path`.
+fn demo_actions(path: &std::path::Path) -> Vec<(Vec<f64>, Option<f64>)> {
+    let file = hdf5::File::open(path).unwrap();
+    let data = file.group("data").unwrap();
+    let mut names = data.member_names().unwrap();
+    names.sort_by_key(|n| n[5..].parse::<usize>().unwrap());
+    names
+        .iter()
+        .map(|name| {
+            let demo = data.group(name).unwrap();
+            let actions = demo.dataset("actions").unwrap().read_raw::<f64>().unwrap();
+            let noise = demo
+                .attr("action_noise_std")
+                .ok()
+                .map(|a| a.read_scalar::<f64>().unwrap());
+            (actions, noise)
+        })
+        .collect()
+}
+
+/// `ds4d record --action-noise`: the executed (and recorded) arm actions carry the noise, drawn
+/// from the episode's seed (the same seed gives the same demonstration), the gripper entry does
+/// not, each demo says its noise, replay from the recorded actions is exact, and a bad value is
+/// refused before anything is written.
+#[test]
+fn record_with_action_noise_stores_the_executed_actions_and_replays_them() {
+    let _serial = one_at_a_time();
+    let dir = scratch_dir("record-noise");
+    let record = |name: &str, noise: &str| {
+        let path = dir.join(name);
+        let noise = format!("--action-noise={noise}");
+        let (code, stdout, stderr) = ds4d(&[
+            "record",
+            "--task",
+            "lift",
+            "--episodes",
+            "2",
+            "--seed",
+            "11",
+            &noise,
+            "--out",
+            path.to_str().unwrap(),
+        ]);
+        (path, code, format!("{stdout}{stderr}"))
+    };
+    let (clean, code, out) = record("clean.hdf5", "0");
+    assert_eq!(code, 0, "{out}");
+    let (noisy, code, out) = record("noisy.hdf5", "0.1");
+    assert_eq!(code, 0, "{out}");
+    let (again, code, out) = record("again.hdf5", "0.1");
+    assert_eq!(code, 0, "{out}");
+    let clean = demo_actions(&clean);
+    let noisy_demos = demo_actions(&noisy);
+    assert_eq!(noisy_demos, demo_actions(&again), "same seed, same noise");
+    assert!(clean.iter().all(|(_, noise)| noise.is_none()));
+    assert!(noisy_demos.iter().all(|(_, noise)| *noise == Some(0.1)));
+    // the first action is the expert's at the same start state, plus the noise
+    let (clean_first, noisy_first) = (&clean[0].0[..7], &noisy_demos[0].0[..7]);
+    let arm_noise: Vec<f64> = (0..6).map(|i| noisy_first[i] - clean_first[i]).collect();
+    assert!(arm_noise.iter().any(|d| d.abs() > 1e-3), "{arm_noise:?}");
+    assert!(arm_noise.iter().all(|d| d.abs() < 0.6), "{arm_noise:?}");
+    assert_eq!(
+        noisy_first[6], clean_first[6],
+        "the gripper entry is not perturbed"
+    );
+    assert!(noisy_demos[0].0.iter().all(|a| (-1.0..=1.0).contains(a)));
+    let (code, stdout, stderr) = ds4d(&[
+        "dataset",
+        "replay",
+        noisy.to_str().unwrap(),
+        "--verify",
+        "--json",
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let replay = cli_common::json(&stdout);
+    assert_eq!(replay["state_replay_exact"], true);
+    for r in replay["results"].as_array().unwrap() {
+        assert_eq!(r["actions"]["exact"], true, "{r}");
+    }
+    for bad in ["-0.1", "NaN", "1.5"] {
+        let (path, code, out) = record("bad.hdf5", bad);
+        assert_eq!(code, 2, "{bad}: {out}");
+        assert!(out.contains("--action-noise"), "{out}");
+        assert!(!path.exists(), "{bad}: nothing is written");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// `ds4d record --images` writes both 84x84 cameras chunked + gzip; `ds4d dataset render` adds
 /// the same images to a low-dim file from its states (robomimic's dataset_states_to_obs).
 #[cfg(feature = "gui")]

@@ -195,6 +195,12 @@ pub enum Command {
         /// Operator name stored with each episode.
         #[arg(long, default_value = "scripted")]
         operator: String,
+        /// Standard deviation of Gaussian noise added to the expert's six arm action entries
+        /// (normalised units, 0..1) before they are executed and recorded; the closed-loop expert
+        /// corrects it, so the demonstrations include recoveries (MimicGen uses 0.05). Stored
+        /// with each episode as `action_noise_std`.
+        #[arg(long, default_value_t = 0.0)]
+        action_noise: f64,
         #[command(flatten)]
         publish: PublishArgs,
         #[arg(long)]
@@ -712,6 +718,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             size,
             seed,
             operator,
+            action_noise,
             publish,
             json,
         } => record_cmd::record(&record_cmd::RecordRequest {
@@ -723,6 +730,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             size: &size,
             seed,
             operator: &operator,
+            action_noise_std: action_noise,
             publish: publish.options()?,
             lerobot: (format == RecordFormat::Lerobot).then(|| {
                 (video == ExportVideo::H264).then(crate::record::video::H264Settings::default)

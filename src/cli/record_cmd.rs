@@ -6,10 +6,10 @@ use std::path::Path;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::{Context, anyhow, bail};
 
 use super::headless_cmd::task_spec;
-use crate::demo::batch::{BatchProgress, record_scripted};
+use crate::demo::batch::{ActionNoise, BatchProgress, record_scripted};
 use crate::demo::replay::replay_demo;
 use crate::demo::{Recorder, RecorderConfig};
 use crate::env::env_args;
@@ -88,6 +88,8 @@ pub struct RecordRequest<'a> {
     pub size: &'a str,
     pub seed: u64,
     pub operator: &'a str,
+    /// Gaussian noise on the expert's arm actions (0: none), `demo::batch::ActionNoise`.
+    pub action_noise_std: f64,
     /// Publish the recording as the SimulatorNode (ROS 1 on $ROS_MASTER_URI or localhost:11311,
     /// ROS 2 on $ROS_DOMAIN_ID or domain 0, loopback only).
     pub publish: Option<crate::simnode::PublishOptions>,
@@ -202,6 +204,8 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     if request.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
+    let noise =
+        ActionNoise::new(request.action_noise_std).map_err(|e| anyhow!("--action-noise: {e}"))?;
     let size = parse_size(request.size)?;
     let cameras = if request.images {
         camera_list(request.cameras)?
@@ -216,7 +220,8 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
         None
     };
     let args = env_args(&spec, &config, &cameras, (size.1, size.0));
-    let recorder_config = RecorderConfig::for_env(&env, request.operator, "scripted");
+    let mut recorder_config = RecorderConfig::for_env(&env, request.operator, "scripted");
+    recorder_config.action_noise_std = noise.as_ref().map(ActionNoise::std);
     // a LeRobot dataset: recorded as robomimic (durable episode by episode), exported at the end
     let staging = request
         .lerobot
@@ -237,6 +242,7 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     let report = record_scripted(
         &mut env,
         &mut expert,
+        noise,
         recorder,
         request.seed,
         request.episodes,
@@ -709,6 +715,7 @@ pub fn bench_record(
         let report = record_scripted(
             &mut env,
             &mut expert,
+            None,
             recorder,
             (sample * episodes) as u64,
             episodes,

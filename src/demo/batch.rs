@@ -4,6 +4,9 @@
 
 use std::time::Instant;
 
+use rand::SeedableRng;
+use rand_distr::{Distribution, Normal};
+
 use crate::env::{Action, Env};
 use crate::policy::ScriptedExpert;
 
@@ -50,13 +53,67 @@ fn clip(a: [f64; 7]) -> [f64; 7] {
     a.map(|x| x.clamp(-1.0, 1.0))
 }
 
+/// Separates the action-noise stream from the other draws made from an episode's seed.
+const ACTION_NOISE_STREAM: u64 = 0x6163_7469_6f6e_6e7a;
+
+/// Gaussian noise on the six arm entries of a scripted expert's delta actions, drawn from the
+/// episode's seed (MimicGen's practice for generated demonstrations: the expert, closed-loop,
+/// corrects it, so the demonstrations show recoveries from states a noise-free expert never
+/// visits). The noisy action is the one executed and recorded.
+#[derive(Clone, Debug)]
+pub struct ActionNoise {
+    normal: Normal<f64>,
+    rng: rand_chacha::ChaCha8Rng,
+}
+
+impl ActionNoise {
+    /// `None` for a standard deviation of 0; an error for a negative or non-finite one, or one
+    /// above 1 (the whole normalised action range).
+    pub fn new(std: f64) -> Result<Option<Self>, String> {
+        if !std.is_finite() || !(0.0..=1.0).contains(&std) {
+            return Err(format!(
+                "the action noise must be a standard deviation from 0 to 1 (normalised action units), not {std}"
+            ));
+        }
+        if std == 0.0 {
+            return Ok(None);
+        }
+        let normal = Normal::new(0.0, std).map_err(|e| e.to_string())?;
+        Ok(Some(Self {
+            normal,
+            rng: rand_chacha::ChaCha8Rng::seed_from_u64(ACTION_NOISE_STREAM),
+        }))
+    }
+
+    pub fn std(&self) -> f64 {
+        self.normal.std_dev()
+    }
+
+    /// Restarts the stream for the episode of `seed`.
+    pub fn reset(&mut self, seed: u64) {
+        self.rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ ACTION_NOISE_STREAM);
+    }
+
+    /// `action` with noise on its arm entries (the gripper entry unchanged), clipped to [-1, 1].
+    pub fn apply(&mut self, action: [f64; 7]) -> [f64; 7] {
+        let mut noisy = action;
+        for x in noisy.iter_mut().take(6) {
+            *x += self.normal.sample(&mut self.rng);
+        }
+        clip(noisy)
+    }
+}
+
 /// Records `episodes` episodes of `expert` from seeds `first_seed`, `first_seed + 1`, ...; each
-/// ends at success held (a demo) or the horizon (a rejected attempt). `progress` is called after
+/// ends at success held (a demo) or the horizon (a rejected attempt). With `noise`, the expert's
+/// actions are perturbed before they are executed (and recorded). `progress` is called after
 /// every episode, `after_step` after every control step with the episode's index (a
 /// SimulatorNode publishes from it).
+#[allow(clippy::too_many_arguments)]
 pub fn record_scripted(
     env: &mut Env,
     expert: &mut ScriptedExpert,
+    mut noise: Option<ActionNoise>,
     mut recorder: Recorder,
     first_seed: u64,
     episodes: usize,
@@ -72,18 +129,24 @@ pub fn record_scripted(
         let seed = first_seed + k as u64;
         env.reset(seed)?;
         expert.reset();
+        if let Some(noise) = noise.as_mut() {
+            noise.reset(seed);
+        }
         recorder.start()?;
         loop {
             recorder.observe_before(env)?;
             let t = Instant::now();
             let action = expert.act(env);
-            let delta = clip(match action {
+            let mut delta = clip(match action {
                 Action::Delta(a) => a,
                 Action::Absolute {
                     world_from_gripper_goal,
                     gripper,
                 } => env.delta_action_toward(&world_from_gripper_goal, gripper),
             });
+            if let Some(noise) = noise.as_mut() {
+                delta = noise.apply(delta);
+            }
             let t_env = Instant::now();
             policy_s += (t_env - t).as_secs_f64();
             // the recorded action is the executed one

@@ -55,6 +55,8 @@ pub struct RecorderConfig {
     pub interface: String,
     /// Teleoperation motion scale (the seed paper's lambda), when the interface has one.
     pub motion_scale: Option<f64>,
+    /// The noise a scripted expert's executed actions carry (`EpisodeMeta::action_noise_std`).
+    pub action_noise_std: Option<f64>,
     /// Names of the raw input stream's columns; the first is the receive time (seconds, on the
     /// clock of `record_step`'s `wall_time_s`).
     pub input_columns: Vec<String>,
@@ -73,6 +75,7 @@ impl RecorderConfig {
             operator: operator.into(),
             interface: interface.into(),
             motion_scale: None,
+            action_noise_std: None,
             input_columns: vec!["t_s".into()],
             success_hold_steps: env.spec().success_hold_steps.max(1) as usize,
             horizon_steps: env.spec().horizon_steps.max(1) as usize,
@@ -590,6 +593,7 @@ impl Recorder {
                 &self.config.interface,
             );
             meta.motion_scale = self.config.motion_scale;
+            meta.action_noise_std = self.config.action_noise_std;
             meta.control_rate_hz = self.config.control_rate_hz;
             meta.started_unix_s = unix_now_s();
             let columns: Vec<&str> = self

@@ -624,6 +624,9 @@ impl DatasetWriter {
             "lambda",
             meta.motion_scale.unwrap_or(f64::NAN),
         )?;
+        if let Some(std) = meta.action_noise_std {
+            write_scalar_attr(path, &group, "action_noise_std", std)?;
+        }
         write_scalar_attr(path, &group, "started_unix_s", meta.started_unix_s)?;
         write_scalar_attr(path, &group, "ended_unix_s", meta.ended_unix_s)?;
         write_scalar_attr(path, &group, "control_rate_hz", meta.control_rate_hz)?;

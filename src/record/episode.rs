@@ -84,6 +84,9 @@ pub struct EpisodeMeta {
     pub interface: String,
     /// Teleoperation motion scale, when the interface has one.
     pub motion_scale: Option<f64>,
+    /// Standard deviation of the Gaussian noise added to a scripted expert's six arm action
+    /// entries before they were executed (and recorded as executed), when there was any.
+    pub action_noise_std: Option<f64>,
     pub started_unix_s: f64,
     pub ended_unix_s: f64,
     pub control_rate_hz: f64,
@@ -106,6 +109,7 @@ impl EpisodeMeta {
             operator: operator.into(),
             interface: interface.into(),
             motion_scale: None,
+            action_noise_std: None,
             started_unix_s: 0.0,
             ended_unix_s: 0.0,
             control_rate_hz: 20.0,

@@ -1,6 +1,7 @@
 """``python -m ds4d.experiments``: the Table 2 experiment's commands.
 
-datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--ds4d BIN]
+datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--action-noise STD]
+    [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
 table2 --out DIR [--datasets DIR] [--budget quick|long|paper|smoke] [--address RAY_ADDRESS]
     [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
@@ -23,7 +24,12 @@ from ds4d.experiments.cells import BUDGETS
 def _datasets(args: argparse.Namespace) -> int:
     from ds4d.experiments.datasets import all_specs, find_ds4d, generate_all
 
-    specs = all_specs(small=args.small, demos=args.demos, images=not args.no_images)
+    specs = all_specs(
+        small=args.small,
+        demos=args.demos,
+        images=not args.no_images,
+        action_noise=args.action_noise,
+    )
     if args.only:
         specs = [s for s in specs if any(fnmatch.fnmatchcase(s.name, p) for p in args.only)]
         if not specs:
@@ -108,6 +114,13 @@ def main(argv: list[str] | None = None) -> int:
         help="dataset names or patterns (lift-scripted, lift-*)",
     )
     p.add_argument("--no-images", action="store_true", help="low-dim observations only")
+    p.add_argument(
+        "--action-noise",
+        type=float,
+        default=0.0,
+        metavar="STD",
+        help="noise on the scripted expert's executed arm actions (ds4d record --action-noise)",
+    )
     p.add_argument("--force", action="store_true", help="regenerate complete datasets too")
     p.add_argument("--ds4d", help="the ds4d binary (default: $DS4D_BIN, target/release/ds4d)")
     p.set_defaults(func=_datasets)

@@ -97,6 +97,9 @@ class DatasetSpec:
     operators: tuple[str, ...] = field(default=())
     #: the scripted expert's revision (``SCRIPTED_EXPERT_REVISION``); 0 for operators
     expert_revision: int = 0
+    #: scripted: the std of the Gaussian noise on the expert's executed arm actions
+    #: (``ds4d record --action-noise``), 0 for none
+    action_noise: float = 0.0
 
     @property
     def file_name(self) -> str:
@@ -105,6 +108,8 @@ class DatasetSpec:
     def describe_source(self) -> str:
         """The source as tables and figures name it."""
         if self.source == "scripted":
+            if self.action_noise > 0:
+                return f"scripted expert (action noise {self.action_noise:g})"
             return "scripted expert"
         return f"SIMULATED MTM operators (n={len(self.operators)}; model stand-ins, not people)"
 
@@ -120,10 +125,14 @@ SMALL_OPERATOR_TRIALS = 3  # per operator
 
 
 def all_specs(
-    small: bool = False, demos: int | None = None, images: bool = True
+    small: bool = False,
+    demos: int | None = None,
+    images: bool = True,
+    action_noise: float = 0.0,
 ) -> list[DatasetSpec]:
     """Every dataset of the experiment (``small``: 20 scripted demos and 3 trials per simulated
-    operator, for trying the pipeline; ``demos`` overrides every count)."""
+    operator, for trying the pipeline; ``demos`` overrides every count; ``action_noise``: the
+    scripted expert's, see ``DatasetSpec``)."""
     specs = []
     for k, task in enumerate(TASKS):
         short = SHORT[task]
@@ -137,6 +146,7 @@ def all_specs(
                 100_000 * (k + 1),
                 images,
                 expert_revision=SCRIPTED_EXPERT_REVISION[task],
+                action_noise=action_noise,
             )
         )
         operated = demos or (
@@ -317,6 +327,8 @@ def _record_scripted(ds4d_bin: str, spec: DatasetSpec, out: Path, log: Path) -> 
         cmd = [ds4d_bin, "record", "--task", spec.task, "--policy", "scripted"]
         cmd += ["--episodes", str(n), "--seed", str(spec.seed + attempts), "--out", str(out)]
         cmd += ["--operator", "scripted"]
+        if spec.action_noise > 0:
+            cmd += ["--action-noise", repr(spec.action_noise)]
         if spec.images:
             cmd += ["--images", "--cameras", ",".join(CAMERAS)]
             cmd += ["--size", f"{IMAGE_SIZE}x{IMAGE_SIZE}"]
