@@ -80,14 +80,13 @@ def test_specs_cover_the_paper_datasets():
     # the expert's revision is part of a scripted spec: the can's expert changed at 2
     assert specs["can-scripted"].expert_revision == 2 and specs["lift-scripted"].expert_revision
     assert specs["can-operators"].expert_revision == 0
-    # noise on the expert's actions (0.1 by default) is part of a scripted spec and of its
+    # noise on the expert's actions (none by default) is part of a scripted spec and of its
     # description
-    clean = {s.name: s for s in all_specs(action_noise=0.0)}
-    assert specs["can-scripted"].action_noise == 0.1 and clean["can-scripted"].action_noise == 0
-    assert specs["can-scripted"].describe_source() == "scripted expert (action noise 0.1)"
-    assert clean["can-scripted"].describe_source() == "scripted expert"
-    assert specs["can-operators"].action_noise == 0
-    assert specs["square-scripted"].action_noise == 0.05
+    noisy = {s.name: s for s in all_specs(action_noise=0.1)}
+    assert noisy["can-scripted"].action_noise == 0.1 and specs["can-scripted"].action_noise == 0
+    assert noisy["can-scripted"].describe_source() == "scripted expert (action noise 0.1)"
+    assert specs["can-scripted"].describe_source() == "scripted expert"
+    assert noisy["can-operators"].action_noise == 0
     assert len(operators_for(11)) == 6
     toml = study_toml(specs["lift-operators"])
     assert toml.count("[[operators]]") == 7 and "trials_per_cell = 34" in toml

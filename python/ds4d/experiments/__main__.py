@@ -117,10 +117,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument(
         "--action-noise",
         type=float,
-        default=None,
+        default=0.0,
         metavar="STD",
-        help="noise on the scripted expert's executed arm actions for every task (ds4d record "
-        "--action-noise; default: per task, lift and can 0.1, square 0.05; 0 for none)",
+        help="noise on the scripted expert's executed arm actions (ds4d record --action-noise; "
+        "default 0: none)",
     )
     p.add_argument("--force", action="store_true", help="regenerate complete datasets too")
     p.add_argument("--ds4d", help="the ds4d binary (default: $DS4D_BIN, target/release/ds4d)")

@@ -45,14 +45,6 @@ MANIFEST_VERSION = 1
 #: pick_place_can 2: lets go at a reachable point of the compartment (before: ~410-step demos
 #: with a 300-step wait at the edge of the arm's reach).
 SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 1}
-#: The noise on the scripted expert's executed arm actions in each task's scripted dataset
-#: (``ds4d record --action-noise``; MimicGen uses 0.05). A noise-free expert visits one thin
-#: tube of states and a policy that leaves it has never seen a correction: on scripted Can,
-#: low-dim BC at the quick budget (seed 1) reached 8 / 10 / 12 / 30 % at epochs 50 / 100 / 150 /
-#: 200 without noise and 20 / 38 % at 50 / 100 with 0.1. The square nut's expert, which lines
-#: the hole up with the peg within millimetres, takes 356 steps a demo at 0.1 (236 at 0.05, near
-#: robomimic's 400-step evaluation horizon), so it gets 0.05.
-SCRIPTED_ACTION_NOISE = {"lift": 0.1, "pick_place_can": 0.1, "nut_assembly_square": 0.05}
 
 
 @dataclass(frozen=True)
@@ -136,11 +128,11 @@ def all_specs(
     small: bool = False,
     demos: int | None = None,
     images: bool = True,
-    action_noise: float | None = None,
+    action_noise: float = 0.0,
 ) -> list[DatasetSpec]:
     """Every dataset of the experiment (``small``: 20 scripted demos and 3 trials per simulated
     operator, for trying the pipeline; ``demos`` overrides every count; ``action_noise``: the
-    scripted expert's for every task, instead of ``SCRIPTED_ACTION_NOISE``)."""
+    noise on the scripted expert's executed arm actions, ``ds4d record --action-noise``)."""
     specs = []
     for k, task in enumerate(TASKS):
         short = SHORT[task]
@@ -154,7 +146,7 @@ def all_specs(
                 100_000 * (k + 1),
                 images,
                 expert_revision=SCRIPTED_EXPERT_REVISION[task],
-                action_noise=SCRIPTED_ACTION_NOISE[task] if action_noise is None else action_noise,
+                action_noise=action_noise,
             )
         )
         operated = demos or (
