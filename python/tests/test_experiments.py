@@ -344,6 +344,11 @@ def test_second_run_reuses_finished_cells(sweep):
             assert path.read_text() == before[key], f"{key} ran again"
     rerun = json.loads(files[missing].read_text())
     assert rerun["finished_at"] >= json.loads(before[missing])["finished_at"]
+    # the earlier attempt's robomimic folder (logs, checkpoints) is kept beside the new one
+    run_name = missing.replace("/", "_")
+    kept = list((out / "runs").glob(f"{run_name}.before-*/*/logs/log.txt"))
+    assert len(kept) == 1, sorted(p.name for p in (out / "runs").iterdir())
+    assert list((out / "runs" / run_name).glob("*/logs/log.txt"))
     # and a different budget is refused in the same folder
     proc = subprocess.run(
         [sys.executable, "-m", "ds4d.experiments", "table2", "--out", str(out)]

@@ -72,8 +72,16 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
         else Budget(**payload["budget"])
     )
     runs_dir = Path(payload["out"]) / "runs"
-    # robomimic asks (input()) before replacing a run folder: a stale one is an interrupted run
-    shutil.rmtree(runs_dir / cell.run_name, ignore_errors=True)
+    # robomimic asks (input()) before replacing a run folder. One that is there is an earlier
+    # attempt (an interrupted sweep, or Ray retrying a worker it lost): moved aside, not deleted,
+    # so its logs and checkpoints (the evaluations it reached) survive the new attempt
+    earlier = runs_dir / cell.run_name
+    if earlier.exists():
+        stamp = time.strftime("%Y%m%d%H%M%S", time.localtime(earlier.stat().st_mtime))
+        aside = runs_dir / f"{cell.run_name}.before-{stamp}"
+        if aside.exists():
+            shutil.rmtree(aside)
+        earlier.rename(aside)
     config = cell_config(cell, payload["dataset_path"], str(runs_dir), budget)
 
     curve: list[dict[str, Any]] = []
