@@ -121,9 +121,10 @@ def test_budgets_say_what_they_are():
     quick = BUDGETS["quick"].for_cell("lowdim", "bc_rnn")
     assert quick["train"]["num_epochs"] < 2000
     assert "NOT the paper's" in BUDGETS["quick"].label()
-    # long: BC-RNN trained six times longer than quick (quick's 50 epochs reach 54-64 % on Lift)
+    # long: BC-RNN trained four times longer than quick (quick's 50 epochs reach 54-64 % on
+    # Lift), short enough for one 2-core session to finish a cell (its result is what persists)
     long = BUDGETS["long"].for_cell("lowdim", "bc_rnn")
-    assert long["train"]["num_epochs"] == 300
+    assert long["train"]["num_epochs"] == 200
     assert "NOT the paper's" in BUDGETS["long"].label()
     assert BUDGETS["smoke"].for_cell("image", "bcq")["experiment"]["rollout"]["n"] == 2
 

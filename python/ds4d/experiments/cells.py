@@ -127,14 +127,14 @@ BUDGETS: dict[str, Budget] = {
     ),
     "long": Budget(
         "long",
-        "a background session on a 2-core CPU: low-dim BC 600 epochs, BCQ 300, BC-RNN 300 "
-        "(about 100 min a BC-RNN cell), 100 steps each, rollouts every 50; image as quick; 50 "
+        "one background session on a 2-core CPU: low-dim BC 400 epochs, BCQ 200, BC-RNN 200 "
+        "(about 80 min a BC-RNN cell), 100 steps each, rollouts every 50; image as quick; 50 "
         "rollouts of horizon 400",
         {
             "lowdim": {
-                "bc": _schedule(600, 50),
-                "bcq": _schedule(300, 50),
-                "bc_rnn": _schedule(300, 50),
+                "bc": _schedule(400, 50),
+                "bcq": _schedule(200, 50),
+                "bc_rnn": _schedule(200, 50),
             },
             "image": {
                 "*": _merge(_schedule(2, 2, steps=50), {"train": {"num_data_workers": 0}}),
