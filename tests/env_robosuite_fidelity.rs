@@ -4,11 +4,12 @@
 //! `initial_joint`): one test per setting, each in closed loop where the setting acts.
 
 use ds4d::env::{
-    Action, Env, EnvConfig, ROBOSUITE_ARM_ARMATURE, ROBOSUITE_ARM_DAMPING,
-    ROBOSUITE_ARM_FRICTION_LOSS_NM, START_FINGER_Q_M,
+    Action, Env, EnvConfig, GripperAction, ROBOSUITE_ARM_ARMATURE, ROBOSUITE_ARM_DAMPING,
+    ROBOSUITE_ARM_FRICTION_LOSS_NM, ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP, START_FINGER_Q_M,
 };
 use ds4d::model::algo::frames_forward_kinematics;
 use ds4d::model::{Data, GRIP_SITE_FRAME, Model};
+use ds4d::policy::{Plan, ScriptedExpert};
 use ds4d::record::ObsValue;
 use ds4d::tasks::load_builtin;
 use nalgebra::Vector3;
@@ -413,5 +414,115 @@ fn the_latch_frees_the_door_once_the_handle_turns_robosuites_1_23_rad() {
             at_1_24 > 0.39,
             "the latch must be free at 1.24 rad: {at_1_24}"
         );
+    }
+}
+
+fn lift_with(gripper_action: GripperAction, seed: u64) -> Env {
+    let config = EnvConfig {
+        gripper_action,
+        ..EnvConfig::default()
+    };
+    Env::new(load_builtin("lift").unwrap(), config, seed).unwrap()
+}
+
+fn gripper_only(value: f64) -> Action {
+    Action::Delta([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, value])
+}
+
+#[test]
+fn robosuites_gripper_action_moves_the_command_by_its_sign_a_hundredth_per_substep() {
+    // robosuite 1.5 PandaGripper.format_action: current_action += [-1, 1] * 0.01 * sign(a),
+    // clipped to [-1, 1], at every one of the 25 substeps of a control step; the fingers'
+    // targets are ctrlrange's middle +- half its span times current_action (0 .. 0.04 m each)
+    assert_eq!(ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP, 0.01);
+    let width_of = |closed: f64| 0.08 * 0.5 * (1.0 - closed);
+    let mut env = lift_with(GripperAction::Robosuite, 5);
+    let start = 1.0 - 2.0 * (2.0 * START_FINGER_Q_M) / 0.08;
+    assert!((env.gripper_target_width_m() - width_of(start)).abs() < 1e-12);
+    // +0.1: a quarter of the range toward closed per control step, whatever the magnitude
+    env.step(&gripper_only(0.1)).unwrap();
+    let after_one = start + 0.25;
+    assert!((env.gripper_target_width_m() - width_of(after_one)).abs() < 1e-9);
+    // zero holds
+    env.step(&gripper_only(0.0)).unwrap();
+    assert!((env.gripper_target_width_m() - width_of(after_one)).abs() < 1e-9);
+    // fully closed after 4 more steps (0.208 + 4 x 0.25 >= 1), and it stays at the limit
+    for _ in 0..4 {
+        env.step(&gripper_only(0.3)).unwrap();
+    }
+    assert_eq!(env.gripper_target_width_m(), 0.0);
+    env.step(&gripper_only(1.0)).unwrap();
+    assert_eq!(env.gripper_target_width_m(), 0.0);
+    // one step of -0.05 opens the target by a quarter of the range only: 10 mm
+    env.step(&gripper_only(-0.05)).unwrap();
+    assert!((env.gripper_target_width_m() - width_of(0.75)).abs() < 1e-9);
+    // ds4d's default: the value is the opening target itself
+    let mut target = lift(5);
+    target.step(&gripper_only(0.1)).unwrap();
+    assert!((target.gripper_target_width_m() - width_of(0.1)).abs() < 1e-12);
+    assert_eq!(GripperAction::default(), GripperAction::OpeningTarget);
+    assert_eq!(
+        GripperAction::from_name("robosuite"),
+        Some(GripperAction::Robosuite)
+    );
+    assert_eq!(
+        GripperAction::from_name("target"),
+        Some(GripperAction::OpeningTarget)
+    );
+    assert_eq!(GripperAction::from_name("sign"), None);
+}
+
+/// The cube's height above its start after the scripted expert lifted it 5 cm, `steps` control
+/// steps asked the gripper for `glitch` (a learned policy's stray output) and ten more asked it
+/// to close.
+fn cube_height_after_a_gripper_glitch(mode: GripperAction, glitch: f64, steps: usize) -> f64 {
+    let mut env = lift_with(mode, 11);
+    let mut expert = ScriptedExpert::new(Plan::Lift);
+    let start_z = obs_vector(&env, "object")[2];
+    let mut lifted = false;
+    for _ in 0..200 {
+        let action = expert.act(&env);
+        env.step(&action).unwrap();
+        if obs_vector(&env, "object")[2] > start_z + 0.05 {
+            lifted = true;
+            break;
+        }
+    }
+    assert!(lifted, "the expert lifts the cube 5 cm");
+    for _ in 0..steps {
+        env.step(&gripper_only(glitch)).unwrap();
+    }
+    for _ in 0..10 {
+        env.step(&gripper_only(1.0)).unwrap();
+    }
+    obs_vector(&env, "object")[2] - start_z
+}
+
+#[test]
+fn a_stray_open_command_drops_a_held_cube_with_the_opening_target_not_with_robosuites_gripper() {
+    // Seen in rollouts of BC-RNN policies trained on scripted Can data: at every 10th step
+    // (the RNN's state reset) the gripper output strays (-0.43 once, while closing on the
+    // can). robosuite's gripper moves its target a quarter of the range per such step and
+    // the fingers, short of it on the object, keep squeezing; ds4d's opening target opens.
+    // Measured (6 seeds each, Lift and Can): robosuite's gripper held through 1 or 2 steps
+    // of -0.2, -0.43 or -1; the opening target dropped the cube after one step of -1 and
+    // cube and can after two of -0.43, and let them slip 8-20 mm after one of -0.43.
+    for (glitch, steps) in [(-1.0, 1), (-0.43, 2)] {
+        let kept = cube_height_after_a_gripper_glitch(GripperAction::Robosuite, glitch, steps);
+        assert!(
+            kept > 0.05,
+            "robosuite's gripper, {steps} x {glitch}: {kept:.3} m"
+        );
+        let dropped =
+            cube_height_after_a_gripper_glitch(GripperAction::OpeningTarget, glitch, steps);
+        assert!(
+            dropped < 0.0,
+            "opening target, {steps} x {glitch}: {dropped:.3} m"
+        );
+    }
+    // a stray value of the right sign (0.2 while holding) lets go in neither
+    for mode in [GripperAction::Robosuite, GripperAction::OpeningTarget] {
+        let height = cube_height_after_a_gripper_glitch(mode, 0.2, 2);
+        assert!(height > 0.04, "{mode:?}: {height:.3} m");
     }
 }

@@ -9,7 +9,7 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyTuple};
 
 use ds4d::demo::cameras::EnvCameras;
-use ds4d::env::{Action, Env, EnvConfig, StepInfo};
+use ds4d::env::{Action, Env, EnvConfig, GripperAction, StepInfo};
 use ds4d::record::Observation;
 use ds4d::render::RenderError;
 use ds4d::tasks::{RewardShaping, load_builtin_or_file};
@@ -221,9 +221,12 @@ impl PyEnv {
     /// dataset cameras (e.g. `("agentview", "robot0_eye_in_hand")`) rendered into every
     /// observation as `<camera>_image` at `camera_size` (height, width). `reward_shaping`: the
     /// task's staged reward instead of the sparse success reward. `horizon`: steps per
-    /// episode (default: the task's).
+    /// episode (default: the task's). `gripper_action`: what the action's gripper value
+    /// commands: `"target"` (ds4d's finger-opening target, proportional to the value) or
+    /// `"robosuite"` (robosuite 1.5's Panda gripper: the value's sign moves the command 0.01
+    /// of its range per 2 ms substep, zero holds).
     #[new]
-    #[pyo3(signature = (task, seed=0, cameras=Vec::new(), camera_size=(84, 84), reward_shaping=false, horizon=None))]
+    #[pyo3(signature = (task, seed=0, cameras=Vec::new(), camera_size=(84, 84), reward_shaping=false, horizon=None, gripper_action="target"))]
     fn new(
         py: Python<'_>,
         task: &str,
@@ -232,7 +235,13 @@ impl PyEnv {
         camera_size: (u32, u32),
         reward_shaping: bool,
         horizon: Option<u32>,
+        gripper_action: &str,
     ) -> PyResult<Self> {
+        let gripper_action = GripperAction::from_name(gripper_action).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "gripper_action must be \"target\" or \"robosuite\", got {gripper_action:?}"
+            ))
+        })?;
         let mut spec = load_builtin_or_file(task).map_err(task_error)?;
         if let Some(horizon) = horizon {
             if horizon == 0 {
@@ -252,6 +261,7 @@ impl PyEnv {
             } else {
                 RewardShaping::Sparse
             },
+            gripper_action,
             ..EnvConfig::default()
         };
         let name = spec.name.clone();

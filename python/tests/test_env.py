@@ -132,6 +132,8 @@ def test_bad_arguments_raise_value_error():
         ds4d.Env("lift", cameras=("agentview",), camera_size=(0, 84))
     with pytest.raises(ValueError, match="horizon must be at least 1"):
         ds4d.Env("lift", horizon=0)
+    with pytest.raises(ValueError, match='gripper_action must be "target" or "robosuite"'):
+        ds4d.Env("lift", gripper_action="sign")
     with pytest.raises(ValueError, match="could not convert string to float"):
         ds4d.Env("lift").step("forward")
     with pytest.raises(ValueError, match=r"action must have shape \(7,\), got \(\)"):
@@ -148,6 +150,39 @@ def test_bad_arguments_raise_value_error():
     with pytest.raises(ValueError, match="bad image size"):
         env.render(height=0, width=10)
     assert env.step(np.zeros(7))[3]["steps"] == 1
+
+
+def test_robosuites_gripper_action_takes_the_sign_a_quarter_range_per_step():
+    # the gripper command moves 0.01 of its range per 2 ms substep toward the action's sign:
+    # from the 41.7 mm start, +0.1 once closes the fingers' target by 10 mm; 0 holds it
+    start = np.array(ds4d.Env("lift").reset()["robot0_gripper_qpos"])
+    env = ds4d.Env("lift", gripper_action="robosuite")
+    assert np.allclose(env.reset()["robot0_gripper_qpos"], start)
+    for _ in range(8):
+        obs = env.step([0, 0, 0, 0, 0, 0, 0.1])[0]
+    closed = obs["robot0_gripper_qpos"]
+    assert closed[0] < 0.001 and closed[1] > -0.001
+    for _ in range(4):
+        obs = env.step([0, 0, 0, 0, 0, 0, 0.0])[0]
+    assert np.allclose(obs["robot0_gripper_qpos"], closed, atol=2e-4)
+    # ds4d's default takes 0.1 as a target opening of 0.9 x 80 mm: each finger 18 mm out
+    proportional = ds4d.Env("lift")
+    proportional.reset()
+    for _ in range(8):
+        obs = proportional.step([0, 0, 0, 0, 0, 0, 0.1])[0]
+    assert 0.017 < obs["robot0_gripper_qpos"][0] < 0.019
+    # the rule travels in env_args (only when it is not the default), and robomimic's env
+    # made from those env_args (a checkpoint's env_metadata) takes it back
+    from ds4d.robomimic.env import EnvDS4D
+
+    assert "gripper_action" not in proportional.env_args()["env_kwargs"]
+    args = env.env_args()
+    assert args["env_kwargs"]["gripper_action"] == "robosuite"
+    again = EnvDS4D(args["env_name"], **args["env_kwargs"])
+    again.reset()
+    for _ in range(8):
+        obs, *_ = again.step(np.array([0, 0, 0, 0, 0, 0, 0.1]))
+    assert obs["robot0_gripper_qpos"][0] < 0.001
 
 
 def test_a_task_file_by_path(tmp_path):

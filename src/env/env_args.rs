@@ -5,7 +5,7 @@
 
 use serde_json::{Value, json};
 
-use super::{CONTROL_RATE_HZ, EnvConfig};
+use super::{CONTROL_RATE_HZ, EnvConfig, GripperAction};
 use crate::tasks::{RewardShaping, TaskSpec};
 
 /// robomimic's env type for robosuite environments (`EnvType.ROBOSUITE_TYPE`).
@@ -48,7 +48,7 @@ pub fn env_args(
     } else {
         vec!["agentview".into(), "robot0_eye_in_hand".into()]
     };
-    json!({
+    let mut args = json!({
         "env_name": robosuite_env_name(&spec.name),
         "env_version": env_version(),
         "type": ROBOSUITE_ENV_TYPE,
@@ -86,5 +86,11 @@ pub fn env_args(
             "reward_shaping": matches!(config.reward_shaping, RewardShaping::Shaped),
             "reward_scale": config.reward_scale,
         }
-    })
+    });
+    // ds4d's own kwarg, written only when it is not the default, so that files of the default
+    // gripper stay as they were; EnvDS4D reads it back (robosuite's own gripper is this rule)
+    if config.gripper_action != GripperAction::OpeningTarget {
+        args["env_kwargs"]["gripper_action"] = json!(config.gripper_action.name());
+    }
+    args
 }

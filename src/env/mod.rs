@@ -80,7 +80,45 @@ pub struct EnvConfig {
     pub joint_noise_rad: f64,
     pub reward_shaping: RewardShaping,
     pub reward_scale: f64,
+    /// What an action's gripper value means (see [`GripperAction`]).
+    pub gripper_action: GripperAction,
 }
+
+/// What the seventh action value (the gripper, -1 open .. +1 closed) commands.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum GripperAction {
+    /// ds4d's: a finger-opening target proportional to the value (-1 fully open, +1 closed),
+    /// reached as fast as the finger servo goes; a teleoperated pinch maps onto it directly.
+    #[default]
+    OpeningTarget,
+    /// robosuite 1.5's Panda gripper (`PandaGripper.format_action`): only the value's sign
+    /// counts; at every 2 ms substep the gripper's command moves
+    /// [`ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP`] of its -1 .. +1 range toward closed (positive)
+    /// or open (negative), and a zero holds it. A +0.1 closes fully within 8 control steps,
+    /// and one step of a wrong sign moves the fingers' target by a quarter of the range.
+    Robosuite,
+}
+
+impl GripperAction {
+    /// `"target"` or `"robosuite"`.
+    pub fn from_name(name: &str) -> Option<GripperAction> {
+        match name {
+            "target" => Some(GripperAction::OpeningTarget),
+            "robosuite" => Some(GripperAction::Robosuite),
+            _ => None,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GripperAction::OpeningTarget => "target",
+            GripperAction::Robosuite => "robosuite",
+        }
+    }
+}
+
+/// robosuite's `PandaGripper.speed`: the share of the command's range moved per substep.
+pub const ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP: f64 = 0.01;
 
 impl Default for EnvConfig {
     fn default() -> Self {
@@ -108,6 +146,7 @@ impl Default for EnvConfig {
             joint_noise_rad: 0.02,
             reward_shaping: RewardShaping::Shaped,
             reward_scale: 1.0,
+            gripper_action: GripperAction::OpeningTarget,
         }
     }
 }
@@ -155,6 +194,10 @@ pub struct Env {
     steps: usize,
     /// Target finger opening, m.
     gripper_width_m: f64,
+    /// `GripperAction::Robosuite`: the last action's gripper value, and the command it
+    /// integrates (-1 open .. +1 closed; robosuite's `current_action`).
+    gripper_action_value: f64,
+    gripper_integrated: f64,
     last_action_abs: [f64; 7],
     efforts: Vec<f64>,
     obs: Observations,
@@ -220,6 +263,8 @@ impl Env {
             seed,
             steps: 0,
             gripper_width_m: 0.08,
+            gripper_action_value: 0.0,
+            gripper_integrated: 0.0,
             last_action_abs: [0.0; 7],
             efforts: vec![0.0; 9],
             obs,
@@ -251,6 +296,8 @@ impl Env {
         self.osc.set_rest_posture(start_arm)?;
         // the fingers hold their start opening until the first action
         self.gripper_width_m = 2.0 * START_FINGER_Q_M;
+        self.gripper_action_value = 0.0;
+        self.gripper_integrated = self.gripper.action_from_width(self.gripper_width_m);
         self.success.reset();
         self.steps = 0;
         self.control_substeps = 0;
@@ -432,7 +479,12 @@ impl Env {
                 gripper
             }
         };
-        self.gripper_width_m = self.gripper.width_from_action(gripper_command);
+        match self.config.gripper_action {
+            GripperAction::OpeningTarget => {
+                self.gripper_width_m = self.gripper.width_from_action(gripper_command);
+            }
+            GripperAction::Robosuite => self.gripper_action_value = gripper_command,
+        }
         self.control_substeps = 0;
         self.control_step_diverged = false;
         Ok(())
@@ -457,6 +509,9 @@ impl Env {
             .map_err(|e| EnvError::InvalidAction(e.to_string()))?;
         self.gripper_width_m = gripper_width_m.clamp(0.0, self.config.gripper.max_width_m);
         let gripper = self.gripper.action_from_width(self.gripper_width_m);
+        // an explicit opening holds; a later action integrates from it
+        self.gripper_integrated = gripper;
+        self.gripper_action_value = 0.0;
         self.last_action_abs = absolute_action(world_from_gripper_goal, gripper);
         Ok(())
     }
@@ -524,6 +579,20 @@ impl Env {
     }
 
     fn substep(&mut self) -> Result<(), EnvError> {
+        if self.config.gripper_action == GripperAction::Robosuite {
+            // np.sign: a zero holds (f64::signum would give +1)
+            let sign = if self.gripper_action_value > 0.0 {
+                1.0
+            } else if self.gripper_action_value < 0.0 {
+                -1.0
+            } else {
+                0.0
+            };
+            self.gripper_integrated = (self.gripper_integrated
+                + ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP * sign)
+                .clamp(-1.0, 1.0);
+            self.gripper_width_m = self.gripper.width_from_action(self.gripper_integrated);
+        }
         let q = self.world.robot_q();
         let qd = self.world.robot_qd();
         let torques = *self.osc.compute_torques(q, qd)?;

@@ -47,7 +47,7 @@ _ROBOSUITE_KWARGS = {
     "render_gpu_device_id",
 }
 # ds4d's own: a task file path for tasks that are not built in, the first episode's seed
-_DS4D_KWARGS = {"ds4d_task", "seed"}
+_DS4D_KWARGS = {"ds4d_task", "seed", "gripper_action"}
 
 
 def _first(value: Any) -> int:
@@ -109,6 +109,7 @@ class EnvDS4D(EB.EnvBase):
             camera_size=size,
             reward_shaping=bool(kwargs.get("reward_shaping", False)),
             horizon=int(horizon) if horizon is not None else None,
+            gripper_action=str(kwargs.get("gripper_action", "target")),
         )
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, dict]:
