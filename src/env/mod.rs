@@ -194,9 +194,10 @@ pub struct Env {
     steps: usize,
     /// Target finger opening, m.
     gripper_width_m: f64,
-    /// `GripperAction::Robosuite`: the last action's gripper value, and the command it
-    /// integrates (-1 open .. +1 closed; robosuite's `current_action`).
-    gripper_action_value: f64,
+    /// `GripperAction::Robosuite`: the sign of the last action's gripper value (np.sign: 0
+    /// holds), and the command it integrates (-1 open .. +1 closed; robosuite's
+    /// `current_action`).
+    gripper_action_sign: f64,
     gripper_integrated: f64,
     last_action_abs: [f64; 7],
     efforts: Vec<f64>,
@@ -263,7 +264,7 @@ impl Env {
             seed,
             steps: 0,
             gripper_width_m: 0.08,
-            gripper_action_value: 0.0,
+            gripper_action_sign: 0.0,
             gripper_integrated: 0.0,
             last_action_abs: [0.0; 7],
             efforts: vec![0.0; 9],
@@ -296,7 +297,7 @@ impl Env {
         self.osc.set_rest_posture(start_arm)?;
         // the fingers hold their start opening until the first action
         self.gripper_width_m = 2.0 * START_FINGER_Q_M;
-        self.gripper_action_value = 0.0;
+        self.gripper_action_sign = 0.0;
         self.gripper_integrated = self.gripper.action_from_width(self.gripper_width_m);
         self.success.reset();
         self.steps = 0;
@@ -483,7 +484,14 @@ impl Env {
             GripperAction::OpeningTarget => {
                 self.gripper_width_m = self.gripper.width_from_action(gripper_command);
             }
-            GripperAction::Robosuite => self.gripper_action_value = gripper_command,
+            // np.sign: a zero holds (f64::signum would give +1)
+            GripperAction::Robosuite => {
+                self.gripper_action_sign = if gripper_command == 0.0 {
+                    0.0
+                } else {
+                    gripper_command.signum()
+                };
+            }
         }
         self.control_substeps = 0;
         self.control_step_diverged = false;
@@ -511,7 +519,7 @@ impl Env {
         let gripper = self.gripper.action_from_width(self.gripper_width_m);
         // an explicit opening holds; a later action integrates from it
         self.gripper_integrated = gripper;
-        self.gripper_action_value = 0.0;
+        self.gripper_action_sign = 0.0;
         self.last_action_abs = absolute_action(world_from_gripper_goal, gripper);
         Ok(())
     }
@@ -580,16 +588,8 @@ impl Env {
 
     fn substep(&mut self) -> Result<(), EnvError> {
         if self.config.gripper_action == GripperAction::Robosuite {
-            // np.sign: a zero holds (f64::signum would give +1)
-            let sign = if self.gripper_action_value > 0.0 {
-                1.0
-            } else if self.gripper_action_value < 0.0 {
-                -1.0
-            } else {
-                0.0
-            };
             self.gripper_integrated = (self.gripper_integrated
-                + ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP * sign)
+                + ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP * self.gripper_action_sign)
                 .clamp(-1.0, 1.0);
             self.gripper_width_m = self.gripper.width_from_action(self.gripper_integrated);
         }
