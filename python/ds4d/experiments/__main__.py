@@ -134,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         choices=sorted(BUDGETS),
         default="quick",
         help="quick (this 2-core machine, the default), long (a background session here: "
-        "BC-RNN 300 epochs), paper (robomimic's epochs) or smoke (a pipeline check)",
+        "BC-RNN 200 epochs), paper (robomimic's epochs) or smoke (a pipeline check)",
     )
     p.add_argument("--address", help="an existing Ray cluster (default: a local Ray)")
     p.add_argument(
