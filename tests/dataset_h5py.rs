@@ -384,6 +384,72 @@ fn record_with_action_noise_stores_the_executed_actions_and_replays_them() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// `ds4d record --gripper-action robosuite`: the expert's gripper actions are robosuite's grasp
+/// toggle (+1 / -1), the file's env_kwargs name the rule (EnvDS4D and `dataset replay`
+/// read it back), and replaying the recorded actions under it is exact and succeeds; under the
+/// opening target the same actions would not be the same episode.
+#[test]
+fn record_with_robosuites_gripper_rule_stores_sign_actions_and_replays_them_under_it() {
+    let _serial = one_at_a_time();
+    let dir = scratch_dir("record-gripper-rule");
+    let path = dir.join("rs.hdf5");
+    let (code, stdout, stderr) = ds4d(&[
+        "record",
+        "--task",
+        "lift",
+        "--episodes",
+        "2",
+        "--seed",
+        "3",
+        "--gripper-action",
+        "robosuite",
+        "--out",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let demos = demo_actions(&path);
+    assert_eq!(demos.len(), 2);
+    for (actions, _) in &demos {
+        let gripper: Vec<f64> = actions.chunks(7).map(|a| a[6]).collect();
+        assert!(
+            gripper.iter().all(|g| [-1.0, 1.0].contains(g)),
+            "{gripper:?}"
+        );
+        assert!(gripper.contains(&1.0), "the expert closes");
+    }
+    let file = hdf5::File::open(&path).unwrap();
+    let env_args: String = file
+        .group("data")
+        .unwrap()
+        .attr("env_args")
+        .unwrap()
+        .read_scalar::<hdf5::types::VarLenUnicode>()
+        .unwrap()
+        .to_string();
+    drop(file);
+    let env_args: serde_json::Value = serde_json::from_str(&env_args).unwrap();
+    assert_eq!(env_args["env_kwargs"]["gripper_action"], "robosuite");
+    let (code, stdout, stderr) = ds4d(&["dataset", "replay", path.to_str().unwrap(), "--json"]);
+    assert_eq!(code, 0, "{stdout}{stderr}");
+    let replay = cli_common::json(&stdout);
+    for r in replay["results"].as_array().unwrap() {
+        assert_eq!(r["actions"]["exact"], true, "{r}");
+        assert_eq!(r["actions"]["success"], true, "{r}");
+    }
+    let (code, _, stderr) = ds4d(&[
+        "record",
+        "--task",
+        "lift",
+        "--gripper-action",
+        "sign",
+        "--out",
+        dir.join("x.hdf5").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("--gripper-action"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 /// `ds4d record --images` writes both 84x84 cameras chunked + gzip; `ds4d dataset render` adds
 /// the same images to a low-dim file from its states (robomimic's dataset_states_to_obs).
 #[cfg(feature = "gui")]

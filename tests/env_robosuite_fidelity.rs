@@ -526,3 +526,53 @@ fn a_stray_open_command_drops_a_held_cube_with_the_opening_target_not_with_robos
         assert!(height > 0.04, "{mode:?}: {height:.3} m");
     }
 }
+
+#[test]
+fn the_scripted_experts_act_with_robosuites_sign_actions_under_its_gripper_rule_and_succeed() {
+    // robosuite's human datasets hold +1 / -1 gripper actions (its devices toggle the grasp);
+    // under GripperAction::Robosuite the experts' opening targets become that toggle
+    // (Env::gripper_action_toward): a partial opening (lift's 7 cm, stack's 6.5) opens fully
+    let env = lift_with(GripperAction::Robosuite, 0);
+    assert_eq!(env.gripper_action_toward(1.0), 1.0);
+    assert_eq!(env.gripper_action_toward(0.2), 1.0);
+    assert_eq!(env.gripper_action_toward(-1.0), -1.0);
+    assert_eq!(env.gripper_action_toward(-0.75), -1.0);
+    assert_eq!(env.gripper_action_toward(0.0), 0.0);
+    assert_eq!(env.gripper_action_toward(f64::NAN), 0.0);
+    assert_eq!(lift(0).gripper_action_toward(0.3), 0.3);
+    for (task, plan) in [
+        ("lift", Plan::Lift),
+        ("stack", Plan::Stack),
+        ("pick_place_can", Plan::PickPlace),
+    ] {
+        let config = EnvConfig {
+            gripper_action: GripperAction::Robosuite,
+            ..EnvConfig::default()
+        };
+        for seed in 0..3 {
+            let mut env = Env::new(load_builtin(task).unwrap(), config.clone(), seed).unwrap();
+            let mut expert = ScriptedExpert::new(plan);
+            let mut values = std::collections::BTreeSet::new();
+            let mut succeeded = false;
+            for _ in 0..500 {
+                let action = expert.act(&env);
+                let Action::Delta(a) = action else {
+                    panic!("the experts act through delta actions")
+                };
+                values.insert((a[6] * 10.0) as i64);
+                let info = env.step(&action).unwrap();
+                assert!(!info.diverged, "{task} seed {seed} diverged");
+                if info.success_held {
+                    succeeded = true;
+                    break;
+                }
+            }
+            assert!(succeeded, "{task} seed {seed}: no success in 500 steps");
+            assert!(
+                values.iter().all(|v| [-10, 10].contains(v)),
+                "{task} seed {seed}: gripper actions {values:?} (tenths)"
+            );
+            assert!(values.contains(&10), "{task} seed {seed} never closed");
+        }
+    }
+}

@@ -82,11 +82,18 @@ def test_specs_cover_the_paper_datasets():
     assert specs["can-operators"].expert_revision == 0
     # noise on the expert's actions (none by default) is part of a scripted spec and of its
     # description
-    noisy = {s.name: s for s in all_specs(action_noise=0.1)}
+    noisy = {s.name: s for s in all_specs(action_noise=0.1, gripper_action="target")}
     assert noisy["can-scripted"].action_noise == 0.1 and specs["can-scripted"].action_noise == 0
     assert noisy["can-scripted"].describe_source() == "scripted expert (action noise 0.1)"
-    assert specs["can-scripted"].describe_source() == "scripted expert"
     assert noisy["can-operators"].action_noise == 0
+    # the scripted datasets record robosuite's sign gripper actions by default; the operators'
+    # teleoperated pinch is an opening target
+    assert specs["can-scripted"].gripper_action == "robosuite"
+    assert specs["can-scripted"].describe_source() == "scripted expert (robosuite's gripper rule)"
+    assert specs["can-operators"].gripper_action == "target"
+    assert noisy["can-scripted"].gripper_action == "target"
+    with pytest.raises(ValueError, match="gripper_action"):
+        all_specs(gripper_action="sign")
     assert len(operators_for(11)) == 6
     toml = study_toml(specs["lift-operators"])
     assert toml.count("[[operators]]") == 7 and "trials_per_cell = 34" in toml

@@ -46,6 +46,25 @@ pub enum ExportFormat {
     Lerobot,
 }
 
+/// What an action's gripper value means (`env::GripperAction`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GripperActionArg {
+    /// ds4d's opening target: the value sets the finger opening (-1 open .. +1 closed).
+    Target,
+    /// robosuite's Panda gripper: the value's sign moves the command a quarter of its range
+    /// per control step, a zero holds (the experts act with +1 / -1 / 0).
+    Robosuite,
+}
+
+impl GripperActionArg {
+    pub fn rule(self) -> crate::env::GripperAction {
+        match self {
+            GripperActionArg::Target => crate::env::GripperAction::OpeningTarget,
+            GripperActionArg::Robosuite => crate::env::GripperAction::Robosuite,
+        }
+    }
+}
+
 /// What `record` writes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum RecordFormat {
@@ -154,6 +173,10 @@ pub enum Command {
         /// Seed of the first episode; episode k uses seed + k.
         #[arg(long, default_value_t = 0)]
         seed: u64,
+        /// What the action's gripper value means: ds4d's opening target, or robosuite's sign
+        /// rule (written into the dataset's env_kwargs as `gripper_action`).
+        #[arg(long, value_enum, default_value_t = GripperActionArg::Target)]
+        gripper_action: GripperActionArg,
         #[arg(long)]
         json: bool,
     },
@@ -201,6 +224,10 @@ pub enum Command {
         /// with each episode as `action_noise_std`.
         #[arg(long, default_value_t = 0.0)]
         action_noise: f64,
+        /// What the action's gripper value means: ds4d's opening target, or robosuite's sign
+        /// rule (written into the dataset's env_kwargs as `gripper_action`).
+        #[arg(long, value_enum, default_value_t = GripperActionArg::Target)]
+        gripper_action: GripperActionArg,
         #[command(flatten)]
         publish: PublishArgs,
         #[arg(long)]
@@ -704,8 +731,9 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             policy: PolicyKind::Scripted,
             episodes,
             seed,
+            gripper_action,
             json,
-        } => headless_cmd::run(&task, episodes, seed, json),
+        } => headless_cmd::run(&task, episodes, seed, gripper_action.rule(), json),
         Command::Record {
             task,
             policy: PolicyKind::Scripted,
@@ -719,6 +747,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             operator,
             action_noise,
+            gripper_action,
             publish,
             json,
         } => record_cmd::record(&record_cmd::RecordRequest {
@@ -731,6 +760,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             operator: &operator,
             action_noise_std: action_noise,
+            gripper_action: gripper_action.rule(),
             publish: publish.options()?,
             lerobot: (format == RecordFormat::Lerobot).then(|| {
                 (video == ExportVideo::H264).then(crate::record::video::H264Settings::default)

@@ -13,6 +13,7 @@ use crate::demo::batch::{ActionNoise, BatchProgress, record_scripted};
 use crate::demo::replay::replay_demo;
 use crate::demo::{Recorder, RecorderConfig};
 use crate::env::env_args;
+use crate::env::env_args::gripper_action_of;
 use crate::env::{Env, EnvConfig};
 use crate::policy::{Plan, ScriptedExpert};
 use crate::record::dataset::{WriterOptions, demo_names, read_demo, read_summary};
@@ -90,6 +91,8 @@ pub struct RecordRequest<'a> {
     pub operator: &'a str,
     /// Gaussian noise on the expert's arm actions (0: none), `demo::batch::ActionNoise`.
     pub action_noise_std: f64,
+    /// What the recorded actions' gripper value means.
+    pub gripper_action: crate::env::GripperAction,
     /// Publish the recording as the SimulatorNode (ROS 1 on $ROS_MASTER_URI or localhost:11311,
     /// ROS 2 on $ROS_DOMAIN_ID or domain 0, loopback only).
     pub publish: Option<crate::simnode::PublishOptions>,
@@ -212,7 +215,10 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     } else {
         Vec::new()
     };
-    let config = EnvConfig::default();
+    let config = EnvConfig {
+        gripper_action: request.gripper_action,
+        ..EnvConfig::default()
+    };
     let mut env = Env::new(spec.clone(), config.clone(), request.seed)?;
     let source = if request.images {
         Some(camera_source(&env, &cameras, size)?)
@@ -547,7 +553,11 @@ pub fn replay(
     let override_task = task.map(task_spec).transpose()?;
     check_env_version(path)?;
     let names = demo_names(path)?;
-    let config = EnvConfig::default();
+    let config = EnvConfig {
+        gripper_action: gripper_action_of(&read_summary(path)?.env_args)
+            .map_err(|e| anyhow!("{}: {e}", path.display()))?,
+        ..EnvConfig::default()
+    };
     let mut bar = Progress::new("replay", names.len());
     let started = Instant::now();
     let mut results = Vec::new();

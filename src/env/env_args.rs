@@ -94,3 +94,17 @@ pub fn env_args(
     }
     args
 }
+
+/// The gripper rule a dataset's `env_args` name (`env_kwargs.gripper_action`; absent: the
+/// opening target, ds4d's default). An unknown name is an error naming it.
+pub fn gripper_action_of(env_args: &Value) -> Result<GripperAction, String> {
+    match &env_args["env_kwargs"]["gripper_action"] {
+        Value::Null => Ok(GripperAction::OpeningTarget),
+        Value::String(name) => GripperAction::from_name(name).ok_or_else(|| {
+            format!("env_kwargs.gripper_action '{name}' is neither 'target' nor 'robosuite'")
+        }),
+        other => Err(format!(
+            "env_kwargs.gripper_action is {other}, not a name ('target' or 'robosuite')"
+        )),
+    }
+}

@@ -432,6 +432,27 @@ impl Env {
         ]
     }
 
+    /// The action's gripper value for the opening `target` (an action value, -1 open .. +1
+    /// closed) under this env's rule: the target itself with [`GripperAction::OpeningTarget`];
+    /// with [`GripperAction::Robosuite`] robosuite's grasp toggle, the target's sign (+1 closes,
+    /// -1 opens fully, 0 holds), as robosuite's keyboard and SpaceMouse record it. A partial
+    /// opening becomes a full one: a hold (0) in the data would teach a policy outputs near 0,
+    /// whose signs are noise, and every such step moves the fingers a quarter of the range. A
+    /// scripted expert written for opening targets acts through this under either rule; a
+    /// non-finite target gives 0.
+    pub fn gripper_action_toward(&self, target: f64) -> f64 {
+        if !target.is_finite() {
+            return 0.0;
+        }
+        let target = target.clamp(-1.0, 1.0);
+        match self.config.gripper_action {
+            GripperAction::OpeningTarget => target,
+            // np.sign
+            GripperAction::Robosuite if target == 0.0 => 0.0,
+            GripperAction::Robosuite => target.signum(),
+        }
+    }
+
     /// One control step: the action sets the goal, then 25 physics substeps with the
     /// controllers recomputing torques at each. A diverged simulation resets the episode.
     ///

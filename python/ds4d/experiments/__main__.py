@@ -1,7 +1,7 @@
 """``python -m ds4d.experiments``: the Table 2 experiment's commands.
 
 datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--action-noise STD]
-    [--ds4d BIN]
+    [--gripper-action robosuite|target] [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
 table2 --out DIR [--datasets DIR] [--budget quick|long|paper|smoke] [--address RAY_ADDRESS]
     [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
@@ -29,6 +29,7 @@ def _datasets(args: argparse.Namespace) -> int:
         demos=args.demos,
         images=not args.no_images,
         action_noise=args.action_noise,
+        gripper_action=args.gripper_action,
     )
     if args.only:
         specs = [s for s in specs if any(fnmatch.fnmatchcase(s.name, p) for p in args.only)]
@@ -121,6 +122,13 @@ def main(argv: list[str] | None = None) -> int:
         metavar="STD",
         help="noise on the scripted expert's executed arm actions (ds4d record --action-noise; "
         "default 0: none)",
+    )
+    p.add_argument(
+        "--gripper-action",
+        choices=("robosuite", "target"),
+        default="robosuite",
+        help="the scripted datasets' gripper rule (ds4d record --gripper-action; default "
+        "robosuite: robosuite's sign rule, rollouts read it from env_args)",
     )
     p.add_argument("--force", action="store_true", help="regenerate complete datasets too")
     p.add_argument("--ds4d", help="the ds4d binary (default: $DS4D_BIN, target/release/ds4d)")

@@ -100,6 +100,12 @@ class DatasetSpec:
     #: scripted: the std of the Gaussian noise on the expert's executed arm actions
     #: (``ds4d record --action-noise``), 0 for none
     action_noise: float = 0.0
+    #: what the recorded actions' gripper value means (``ds4d record --gripper-action``):
+    #: ``"robosuite"`` (robosuite's sign rule, the scripted datasets' default: one stray step of
+    #: a learned policy's gripper output moves the fingers a quarter of the range instead of
+    #: dropping the object) or ``"target"`` (ds4d's opening target; the simulated operators'
+    #: teleoperated pinch is recorded as one)
+    gripper_action: str = "target"
 
     @property
     def file_name(self) -> str:
@@ -108,9 +114,12 @@ class DatasetSpec:
     def describe_source(self) -> str:
         """The source as tables and figures name it."""
         if self.source == "scripted":
+            notes = []
             if self.action_noise > 0:
-                return f"scripted expert (action noise {self.action_noise:g})"
-            return "scripted expert"
+                notes.append(f"action noise {self.action_noise:g}")
+            if self.gripper_action == "robosuite":
+                notes.append("robosuite's gripper rule")
+            return "scripted expert" + (f" ({', '.join(notes)})" if notes else "")
         return f"SIMULATED MTM operators (n={len(self.operators)}; model stand-ins, not people)"
 
 
@@ -122,6 +131,8 @@ OPERATOR_DEMOS = {"lift": 238, "pick_place_can": 70, "nut_assembly_square": 200}
 SCRIPTED_DEMOS = 200
 SMALL_SCRIPTED_DEMOS = 20
 SMALL_OPERATOR_TRIALS = 3  # per operator
+#: ``ds4d record --gripper-action``'s rules
+GRIPPER_ACTIONS = ("robosuite", "target")
 
 
 def all_specs(
@@ -129,10 +140,14 @@ def all_specs(
     demos: int | None = None,
     images: bool = True,
     action_noise: float = 0.0,
+    gripper_action: str = "robosuite",
 ) -> list[DatasetSpec]:
     """Every dataset of the experiment (``small``: 20 scripted demos and 3 trials per simulated
     operator, for trying the pipeline; ``demos`` overrides every count; ``action_noise``: the
-    noise on the scripted expert's executed arm actions, ``ds4d record --action-noise``)."""
+    noise on the scripted expert's executed arm actions, ``ds4d record --action-noise``;
+    ``gripper_action``: the scripted datasets' gripper rule, ``ds4d record --gripper-action``)."""
+    if gripper_action not in GRIPPER_ACTIONS:
+        raise ValueError(f"gripper_action {gripper_action!r} is not one of {GRIPPER_ACTIONS}")
     specs = []
     for k, task in enumerate(TASKS):
         short = SHORT[task]
@@ -147,6 +162,7 @@ def all_specs(
                 images,
                 expert_revision=SCRIPTED_EXPERT_REVISION[task],
                 action_noise=action_noise,
+                gripper_action=gripper_action,
             )
         )
         operated = demos or (
@@ -253,6 +269,7 @@ def check_dataset(path: Path, images: bool) -> dict[str, Any]:
             "obs_keys": obs_keys,
             "env_name": env_args.get("env_name"),
             "env_version": env_args.get("env_version"),
+            "gripper_action": env_args.get("env_kwargs", {}).get("gripper_action", "target"),
             "operators": operators,
         }
 
@@ -326,7 +343,7 @@ def _record_scripted(ds4d_bin: str, spec: DatasetSpec, out: Path, log: Path) -> 
         n = spec.demos - have
         cmd = [ds4d_bin, "record", "--task", spec.task, "--policy", "scripted"]
         cmd += ["--episodes", str(n), "--seed", str(spec.seed + attempts), "--out", str(out)]
-        cmd += ["--operator", "scripted"]
+        cmd += ["--operator", "scripted", "--gripper-action", spec.gripper_action]
         if spec.action_noise > 0:
             cmd += ["--action-noise", repr(spec.action_noise)]
         if spec.images:
@@ -432,6 +449,11 @@ def generate(
             cmd = [ds4d_bin, "dataset", "render", str(out), "--cameras", ",".join(CAMERAS)]
             _run(cmd + ["--size", f"{IMAGE_SIZE}x{IMAGE_SIZE}"], log)
     summary = check_dataset(out, spec.images)
+    if summary["gripper_action"] != spec.gripper_action:
+        raise RuntimeError(
+            f"{out}: recorded with the gripper rule {summary['gripper_action']!r}, "
+            f"its spec asks for {spec.gripper_action!r}"
+        )
     if spec.source == "operators" and summary["demos"] < spec.demos:
         extra["short_by"] = spec.demos - summary["demos"]
     manifest = {

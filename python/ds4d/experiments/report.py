@@ -115,7 +115,8 @@ def table_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "dataset_file": dataset,
                 "task": task,
                 "obs": obs,
-                "source": _source_label(source),
+                # the dataset's own description (its gripper rule, noise) where the cell has it
+                "source": group[0].get("dataset_source") or _source_label(source),
                 "subset": subset or "all",
                 "demos": group[0].get("dataset_demos"),
                 "algo": ALGO_LABELS.get(algo, algo),
