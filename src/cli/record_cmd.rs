@@ -267,8 +267,12 @@ pub fn record(request: &RecordRequest) -> anyhow::Result<ExitCode> {
     )?;
     if let Some(status) = publisher_status(&publisher) {
         eprintln!(
-            "SimulatorNode: {} frames and {} camera frames published ({}); cameras: {}",
-            status.frames_published, status.images_published, status.detail, status.cameras
+            "SimulatorNode: {} frames and {} camera frames published ({}); cameras: {}{}",
+            status.frames_published,
+            status.images_published,
+            status.detail,
+            status.cameras,
+            missed_camera_ticks(&status)
         );
     }
     let failed_writes: Vec<&str> = report
@@ -798,4 +802,15 @@ pub fn bench_record(
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// ", N camera periods missed (...)" when the cameras could not keep their rate, else "".
+pub fn missed_camera_ticks(status: &crate::simnode::SimNodeStatus) -> String {
+    if status.camera_ticks_missed == 0 {
+        return String::new();
+    }
+    format!(
+        "; {} camera periods missed (the machine could not draw at the camera rate)",
+        status.camera_ticks_missed
+    )
 }

@@ -540,7 +540,7 @@ pub fn headless(
     }
     if let Some(node) = &sim_node {
         println!(
-            "  SimulatorNode {} frames and {} camera frames published ({}{}); cameras: {}",
+            "  SimulatorNode {} frames and {} camera frames published ({}{}); cameras: {}{}",
             node.frames_published,
             node.images_published,
             if node.connected {
@@ -553,7 +553,8 @@ pub fn headless(
             } else {
                 format!(": {}", node.detail)
             },
-            node.cameras
+            node.cameras,
+            super::record_cmd::missed_camera_ticks(node)
         );
     }
     let c = &s.samples.input;

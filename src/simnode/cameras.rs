@@ -182,14 +182,25 @@ async fn run(
         cameras.adapter_description()
     );
     shared.set_cameras(drawing.clone());
-    let mut ticks = tokio::time::interval(Duration::from_secs_f64(1.0 / config.camera_rate_hz));
+    let period_s = 1.0 / config.camera_rate_hz;
+    let mut ticks = tokio::time::interval(Duration::from_secs_f64(period_s));
     ticks.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut last_stamp = None;
     let mut failing = false;
+    let mut last_tick: Option<std::time::Instant> = None;
     loop {
         tokio::select! {
             _ = stop.changed() => return,
             _ = ticks.tick() => {}
+        }
+        // with MissedTickBehavior::Delay a late tick comes once, then the period restarts: the
+        // periods that passed in between had no drawing (counted, so a slow machine says so)
+        let now = std::time::Instant::now();
+        if let Some(previous) = last_tick.replace(now) {
+            let periods = ((now - previous).as_secs_f64() / period_s).round() as u64;
+            if periods > 1 && shared.connected.load(std::sync::atomic::Ordering::Relaxed) {
+                shared.count_missed_camera_ticks(periods - 1);
+            }
         }
         // nobody to publish to (the ROS master is away): nothing is drawn
         if !shared.connected.load(std::sync::atomic::Ordering::Relaxed) {

@@ -66,6 +66,10 @@ pub struct SimNodeStatus {
     pub detail: String,
     /// Camera frames published (every camera's image and info once each).
     pub images_published: u64,
+    /// Camera periods (1 / `camera_rate_hz`) in which no drawing started because the last one
+    /// was still running or the drawing thread (nice +10) was not scheduled: the machine could
+    /// not hold the camera rate. 0 when it kept up.
+    pub camera_ticks_missed: u64,
     /// The cameras' state: off, drawing, or why they could not start.
     pub cameras: String,
 }

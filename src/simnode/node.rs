@@ -144,6 +144,7 @@ pub(crate) struct Shared {
     pub(crate) connected: AtomicBool,
     pub(crate) published: AtomicU64,
     images_published: AtomicU64,
+    camera_ticks_missed: AtomicU64,
     detail: Mutex<String>,
     cameras: Mutex<String>,
 }
@@ -155,6 +156,10 @@ impl Shared {
 
     pub(crate) fn count_images(&self) {
         self.images_published.fetch_add(1, Ordering::Relaxed);
+    }
+
+    pub(crate) fn count_missed_camera_ticks(&self, ticks: u64) {
+        self.camera_ticks_missed.fetch_add(ticks, Ordering::Relaxed);
     }
 
     pub(crate) fn set_cameras(&self, detail: String) {
@@ -395,6 +400,7 @@ impl SimulatorNode {
                 .unwrap_or_else(|e| e.into_inner())
                 .clone(),
             images_published: self.shared.images_published.load(Ordering::Relaxed),
+            camera_ticks_missed: self.shared.camera_ticks_missed.load(Ordering::Relaxed),
             cameras: self
                 .shared
                 .cameras
