@@ -270,6 +270,74 @@ fn study_simulate_master_operators_clutch_through_long_reaches() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `[study] gripper_action = "robosuite"`: the simulated MTM operators' pinch becomes
+/// robosuite's grasp toggle, the demonstrations hold +1 / -1 gripper actions and say the rule
+/// in their env_args (what rollouts of a policy trained on them read back), and the operators
+/// still finish.
+#[test]
+fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_asks() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-toggle-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    let study = SMALL_STUDY
+        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
+        .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n");
+    assert!(study.contains("gripper_action") && !study.contains("keyboard"));
+    std::fs::write(&config, study).unwrap();
+    let out = dir.join("run");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 4);
+    let file = out.join("demos_lift.hdf5");
+    let summary = ds4d::record::dataset::read_summary(&file).unwrap();
+    assert_eq!(
+        summary.env_args["env_kwargs"]["gripper_action"], "robosuite",
+        "{}",
+        summary.env_args
+    );
+    for r in &rows {
+        assert!(r.metrics.success, "{r:?}");
+        let (_, group) = r.demonstration.split_once(':').unwrap();
+        let demo =
+            ds4d::record::dataset::read_demo(&file, group.trim_start_matches("/data/")).unwrap();
+        let gripper: Vec<f64> = demo.actions.iter().map(|a| a[6]).collect();
+        assert!(
+            gripper.iter().all(|g| *g == 1.0 || *g == -1.0),
+            "{gripper:?}"
+        );
+        assert!(
+            gripper.contains(&1.0) && gripper.contains(&-1.0),
+            "{gripper:?}"
+        );
+    }
+    // a rule that does not exist is refused, naming the field
+    std::fs::write(
+        &config,
+        SMALL_STUDY.replace("[study]\n", "[study]\ngripper_action = \"sign\"\n"),
+    )
+    .unwrap();
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.join("bad").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("gripper_action"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn study_simulate_writes_the_table_figures_and_demonstrations() {
     let dir = std::env::temp_dir().join(format!("ds4d-study-cli-{}", std::process::id()));

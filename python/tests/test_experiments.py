@@ -86,12 +86,15 @@ def test_specs_cover_the_paper_datasets():
     assert noisy["can-scripted"].action_noise == 0.1 and specs["can-scripted"].action_noise == 0
     assert noisy["can-scripted"].describe_source() == "scripted expert (action noise 0.1)"
     assert noisy["can-operators"].action_noise == 0
-    # the scripted datasets record robosuite's sign gripper actions by default; the operators'
-    # teleoperated pinch is an opening target
+    # the datasets record robosuite's sign gripper actions by default (the expert's openings and
+    # the operators' pinch as its grasp toggle), and their study file asks for it
     assert specs["can-scripted"].gripper_action == "robosuite"
     assert specs["can-scripted"].describe_source() == "scripted expert (robosuite's gripper rule)"
-    assert specs["can-operators"].gripper_action == "target"
+    assert specs["can-operators"].gripper_action == "robosuite"
+    assert "robosuite's gripper rule" in specs["can-operators"].describe_source()
+    assert 'gripper_action = "robosuite"' in study_toml(specs["can-operators"])
     assert noisy["can-scripted"].gripper_action == "target"
+    assert 'gripper_action = "target"' in study_toml(noisy["can-operators"])
     with pytest.raises(ValueError, match="gripper_action"):
         all_specs(gripper_action="sign")
     assert len(operators_for(11)) == 6

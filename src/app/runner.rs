@@ -130,7 +130,11 @@ impl Runner {
             }
             None => load_task(&options.task)?,
         };
-        let env_config = EnvConfig::default();
+        // a study's own gripper rule (`[study] gripper_action`), else ds4d's opening target
+        let env_config = match &study {
+            Some(study) => crate::study::simulate::study_env_config(&study.options.config),
+            None => EnvConfig::default(),
+        };
         let env = Env::new(spec, env_config.clone(), options.seed)?;
         let (input, keyboard) =
             input::open_input(options.input, &options.teleop, options.sensitivity)

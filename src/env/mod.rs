@@ -523,6 +523,10 @@ impl Env {
     /// every physics substep): the gripper frame's world goal and the finger opening (m,
     /// clamped to the gripper's range). The last absolute action follows it. A non-finite goal
     /// or width is refused and the previous goal stays.
+    ///
+    /// Under [`GripperAction::Robosuite`] the opening is robosuite's grasp toggle instead: an
+    /// opening below half the range closes (+1), the rest opens (-1), from this substep on,
+    /// integrated as a sign action is; the last absolute action carries the sign.
     pub fn set_goal_now(
         &mut self,
         world_from_gripper_goal: &Se3,
@@ -536,6 +540,16 @@ impl Env {
         self.osc
             .set_goal(*world_from_gripper_goal)
             .map_err(|e| EnvError::InvalidAction(e.to_string()))?;
+        if self.config.gripper_action == GripperAction::Robosuite {
+            let toggle = if gripper_width_m < 0.5 * self.config.gripper.max_width_m {
+                1.0
+            } else {
+                -1.0
+            };
+            self.gripper_action_sign = toggle;
+            self.last_action_abs = absolute_action(world_from_gripper_goal, toggle);
+            return Ok(());
+        }
         self.gripper_width_m = gripper_width_m.clamp(0.0, self.config.gripper.max_width_m);
         let gripper = self.gripper.action_from_width(self.gripper_width_m);
         // an explicit opening holds; a later action integrates from it

@@ -496,6 +496,14 @@ fn output_error(path: &Path, e: impl std::fmt::Display) -> SimulateError {
 
 /// Runs every trial of the schedule; writes inputs, datasets and `trials.csv` into `out`.
 /// `progress` sees each row as it is done.
+/// The env a study's trials run in: ds4d's defaults with the study's gripper rule.
+pub fn study_env_config(config: &StudyConfig) -> EnvConfig {
+    EnvConfig {
+        gripper_action: config.study.gripper_action.rule(),
+        ..EnvConfig::default()
+    }
+}
+
 pub fn simulate_study(
     config: &StudyConfig,
     study_dir: &Path,
@@ -534,7 +542,7 @@ pub fn simulate_study(
         };
         if !envs.contains_key(&planned.task) {
             let spec = load_task(&planned.task, study_dir).map_err(trial_error)?;
-            let env = Env::new(spec, EnvConfig::default(), planned.layout_seed)
+            let env = Env::new(spec, study_env_config(config), planned.layout_seed)
                 .map_err(|e| trial_error(e.to_string()))?;
             envs.insert(planned.task.clone(), env);
         }
@@ -575,7 +583,7 @@ pub fn simulate_study(
             // robomimic and ds4d.robomimic read a study's dataset as they read `ds4d record`'s
             let mut env_args = env_args(
                 envs[&planned.task].spec(),
-                &EnvConfig::default(),
+                &study_env_config(config),
                 &[],
                 (84, 84),
             );

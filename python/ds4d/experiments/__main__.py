@@ -127,8 +127,9 @@ def main(argv: list[str] | None = None) -> int:
         "--gripper-action",
         choices=("robosuite", "target"),
         default="robosuite",
-        help="the scripted datasets' gripper rule (ds4d record --gripper-action; default "
-        "robosuite: robosuite's sign rule, rollouts read it from env_args)",
+        help="the datasets' gripper rule (ds4d record --gripper-action, the studies' "
+        "[study] gripper_action; default robosuite: robosuite's sign rule, the expert's "
+        "openings and the operators' pinch as its grasp toggle; rollouts read it from env_args)",
     )
     p.add_argument("--force", action="store_true", help="regenerate complete datasets too")
     p.add_argument("--ds4d", help="the ds4d binary (default: $DS4D_BIN, target/release/ds4d)")

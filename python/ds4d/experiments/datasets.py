@@ -100,11 +100,11 @@ class DatasetSpec:
     #: scripted: the std of the Gaussian noise on the expert's executed arm actions
     #: (``ds4d record --action-noise``), 0 for none
     action_noise: float = 0.0
-    #: what the recorded actions' gripper value means (``ds4d record --gripper-action``):
-    #: ``"robosuite"`` (robosuite's sign rule, the scripted datasets' default: one stray step of
-    #: a learned policy's gripper output moves the fingers a quarter of the range instead of
-    #: dropping the object) or ``"target"`` (ds4d's opening target; the simulated operators'
-    #: teleoperated pinch is recorded as one)
+    #: what the recorded actions' gripper value means (``ds4d record --gripper-action``, a
+    #: study's ``[study] gripper_action``): ``"robosuite"`` (robosuite's sign rule, the
+    #: experiment's default: the expert's openings and the operators' pinch as its grasp toggle,
+    #: +1 / -1; one stray step of a learned policy's gripper output moves the fingers a quarter
+    #: of the range instead of dropping the object) or ``"target"`` (ds4d's opening target)
     gripper_action: str = "target"
 
     @property
@@ -120,7 +120,10 @@ class DatasetSpec:
             if self.gripper_action == "robosuite":
                 notes.append("robosuite's gripper rule")
             return "scripted expert" + (f" ({', '.join(notes)})" if notes else "")
-        return f"SIMULATED MTM operators (n={len(self.operators)}; model stand-ins, not people)"
+        rule = ", robosuite's gripper rule" if self.gripper_action == "robosuite" else ""
+        return (
+            f"SIMULATED MTM operators (n={len(self.operators)}; model stand-ins, not people{rule})"
+        )
 
 
 #: Paper counts: 200 scripted demos per task; the seed paper's human counts for the operators
@@ -145,7 +148,8 @@ def all_specs(
     """Every dataset of the experiment (``small``: 20 scripted demos and 3 trials per simulated
     operator, for trying the pipeline; ``demos`` overrides every count; ``action_noise``: the
     noise on the scripted expert's executed arm actions, ``ds4d record --action-noise``;
-    ``gripper_action``: the scripted datasets' gripper rule, ``ds4d record --gripper-action``)."""
+    ``gripper_action``: every dataset's gripper rule, ``ds4d record --gripper-action`` and the
+    studies' ``[study] gripper_action``)."""
     if gripper_action not in GRIPPER_ACTIONS:
         raise ValueError(f"gripper_action {gripper_action!r} is not one of {GRIPPER_ACTIONS}")
     specs = []
@@ -177,6 +181,7 @@ def all_specs(
                 2026 + k,
                 images,
                 operators_for(operated),
+                gripper_action=gripper_action,
             )
         )
     return specs
@@ -368,6 +373,7 @@ def study_toml(spec: DatasetSpec) -> str:
         'order = "fixed"',
         "give_up_after_secs = 60.0",
         f"first_layout_seed = {spec.seed * 1000}",
+        f'gripper_action = "{spec.gripper_action}"',
         "",
         "[rest]",
         "every_trials = 0",
