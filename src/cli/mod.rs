@@ -52,7 +52,7 @@ pub enum GripperActionArg {
     /// ds4d's opening target: the value sets the finger opening (-1 open .. +1 closed).
     Target,
     /// robosuite's Panda gripper: the value's sign moves the command a quarter of its range
-    /// per control step, a zero holds (the experts act with +1 / -1 / 0).
+    /// per control step, a zero holds (the experts act with its grasp toggle, +1 / -1).
     Robosuite,
 }
 
