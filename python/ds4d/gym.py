@@ -90,6 +90,7 @@ class Ds4dEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
         render_mode: str | None = "rgb_array",
         render_size: tuple[int, int] = (256, 256),
         horizon: int | None = None,
+        gripper_action: str = "target",
     ) -> None:
         if obs_type not in OBS_TYPES:
             raise ValueError(f"obs_type must be one of {OBS_TYPES}, got {obs_type!r}")
@@ -104,6 +105,7 @@ class Ds4dEnv(gymnasium.Env[dict[str, Any], np.ndarray]):
             camera_size=tuple(camera_size),
             reward_shaping=reward_shaping,
             horizon=horizon,
+            gripper_action=gripper_action,
         )
         self.obs_type = obs_type
         self.cameras = cameras

@@ -437,6 +437,12 @@ impl PyEnv {
         self.core.env.seed()
     }
 
+    /// What the action's gripper value means: `"target"` or `"robosuite"`.
+    #[getter]
+    fn gripper_action(&self) -> &'static str {
+        self.core.env.gripper_action().name()
+    }
+
     /// Control steps taken in this episode.
     #[getter]
     fn steps(&self) -> usize {

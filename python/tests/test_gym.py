@@ -257,6 +257,27 @@ def test_bad_arguments_raise_value_error() -> None:
     for kwargs in ({"obs_type": "pixels"}, {**PIXELS, "cameras": ()}, {"cameras": ("nope",)}):
         with pytest.raises(ValueError):
             gymnasium.make("ds4d/Lift-v0", **{"obs_type": "pixels_agent_pos", **kwargs})
+    with pytest.raises(ValueError, match="gripper_action"):
+        gymnasium.make("ds4d/Lift-v0", gripper_action="sign")
+
+
+def test_robosuites_gripper_rule_passes_through() -> None:
+    # robosuite's rule: +0.1 moves the fingers' target a quarter of the range toward closed;
+    # the opening target half-closes them at once
+    fingers = {}
+    for rule in ("target", "robosuite"):
+        env = gymnasium.make("ds4d/Lift-v0", render_mode=None, gripper_action=rule)
+        assert env.unwrapped.ds4d_env.gripper_action == rule
+        env.reset(seed=3)
+        action = np.zeros(7, np.float32)
+        action[6] = 0.1
+        for _ in range(3):
+            env.step(action)
+        qpos = env.unwrapped.ds4d_env.observation()["robot0_gripper_qpos"]
+        fingers[rule] = abs(float(qpos[0]))
+        env.close()
+    # 3 x 0.25 from the start's -0.04 is 0.71 closed: 5.8 mm a finger; 0.1 closed: 18 mm
+    assert fingers["robosuite"] < 0.012 < fingers["target"], fingers
 
 
 @pytest.mark.parametrize("context", ["fork", "spawn"])

@@ -318,6 +318,11 @@ impl Env {
         self.seed
     }
 
+    /// What this env's actions' gripper value means.
+    pub fn gripper_action(&self) -> GripperAction {
+        self.config.gripper_action
+    }
+
     pub fn steps(&self) -> usize {
         self.steps
     }
