@@ -334,6 +334,13 @@ def test_second_run_reuses_finished_cells(sweep):
     before = {key: path.read_text() for key, path in files.items()}
     missing = "lift-scripted-lowdim/bc/seed1"
     files[missing].unlink()  # an interrupted sweep: this cell never finished
+    # a cell trained on another version of its dataset (here: another count of demos) is set
+    # aside and runs again
+    stale = "lift-scripted-lowdim/bcq/seed1"
+    stale_result = json.loads(before[stale])
+    assert stale_result["dataset_spec"]["name"] == "lift-scripted"
+    stale_result["dataset_spec"]["demos"] = 999
+    files[stale].write_text(json.dumps(stale_result))
     again = _cli(
         "table2",
         "--out",
@@ -349,12 +356,19 @@ def test_second_run_reuses_finished_cells(sweep):
         "--only",
         *SWEEP_ONLY,
     )
-    assert f"{len(SWEEP_CELLS) - 1} finished before, 1 to run" in again.stdout, again.stdout
+    assert f"{len(SWEEP_CELLS) - 2} finished before, 2 to run" in again.stdout, again.stdout
+    assert f"{stale}: trained on another version of lift-scripted (demos differ)" in again.stdout
+    assert (
+        json.loads(next((out / "stale").rglob("seed1.*.json")).read_text())["dataset_spec"]["demos"]
+        == 999
+    )
     for key, path in files.items():
-        if key != missing:
+        if key not in (missing, stale):
             assert path.read_text() == before[key], f"{key} ran again"
-    rerun = json.loads(files[missing].read_text())
-    assert rerun["finished_at"] >= json.loads(before[missing])["finished_at"]
+    for key in (missing, stale):
+        rerun = json.loads(files[key].read_text())
+        assert rerun["finished_at"] >= json.loads(before[key])["finished_at"]
+        assert rerun["dataset_spec"]["demos"] == 10
     # the earlier attempt's robomimic folder (logs, checkpoints) is kept beside the new one
     run_name = missing.replace("/", "_")
     kept = list((out / "runs").glob(f"{run_name}.before-*/*/logs/log.txt"))

@@ -127,6 +127,7 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
         "dataset_path": payload["dataset_path"],
         "dataset_source": payload.get("dataset_source"),
         "dataset_demos": payload.get("dataset_demos"),
+        "dataset_spec": payload.get("dataset_spec"),
         "env_version": ds4d.env_version(),
         "curve": curve,
         "success_max": max(successes) if successes else None,
@@ -201,6 +202,8 @@ def run_sweep(
         )
     by_name = {m["spec"]["name"]: m for m in manifests}
     cells = plan_cells(manifests, seeds=seeds, only=only)
+    for cell in cells:
+        _set_aside_if_stale(out, cell, by_name[cell.dataset], echo)
     pending = [c for c in cells if not result_path(out, c).exists()]
     current = current_env_version()
     stale = sorted({c.dataset for c in pending if by_name[c.dataset].get("env_version") != current})
@@ -222,6 +225,33 @@ def run_sweep(
     paths = write_report(out, budget)
     echo(f"report: {', '.join(str(p) for p in paths)}")
     return failures
+
+
+def _set_aside_if_stale(out: Path, cell: Cell, manifest: dict[str, Any], echo=print) -> None:
+    """A finished cell trained on another version of its dataset (its spec: source, demos,
+    seed, expert revision, noise, gripper rule) is not a result of this one: its file moves to
+    ``OUT/stale/`` (kept, out of the report) and the cell runs again. Cells written before
+    results carried their dataset's spec are kept as they are."""
+    path = result_path(out, cell)
+    if not path.exists():
+        return
+    try:
+        stored = json.loads(path.read_text()).get("dataset_spec")
+    except (OSError, json.JSONDecodeError):
+        return
+    if stored is None or stored == manifest.get("spec"):
+        return
+    stamp = time.strftime("%Y%m%d%H%M%S", time.localtime(path.stat().st_mtime))
+    aside = out / "stale" / f"{cell.key}.{stamp}.json"
+    aside.parent.mkdir(parents=True, exist_ok=True)
+    path.rename(aside)
+    changed = sorted(
+        k for k in set(stored) | set(manifest["spec"]) if stored.get(k) != manifest["spec"].get(k)
+    )
+    echo(
+        f"{cell.key}: trained on another version of {cell.dataset} ({', '.join(changed)} "
+        f"differ): moved to {aside}, runs again"
+    )
 
 
 def _run_on_ray(
@@ -271,6 +301,7 @@ def _run_on_ray(
                 "dataset_path": manifest["path"],
                 "dataset_source": manifest.get("source"),
                 "dataset_demos": manifest.get("demos"),
+                "dataset_spec": manifest.get("spec"),
                 "threads": THREADS_PER_CELL,
             }
             ref = remote.options(num_cpus=1, num_gpus=gpus).remote(payload)
