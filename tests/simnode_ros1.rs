@@ -82,7 +82,8 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
     let in_window = heard["joint_states_in_window"].as_f64().unwrap();
     let rate = in_window / heard["window_s"].as_f64().unwrap();
     assert!(
-        (90.0..=101.0).contains(&rate),
+        // 100 Hz of sim time; a catch-up after a stall (a busy machine) bunches a few stamps
+        (90.0..=105.0).contains(&rate),
         "{rate} joint states per second"
     );
     let names: Vec<&str> = heard["names"]

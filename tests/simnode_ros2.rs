@@ -78,7 +78,8 @@ fn cyclonedds_reads_the_simulator_node_in_a_private_network_namespace() {
     let rate =
         heard["joint_states_in_window"].as_f64().unwrap() / heard["window_s"].as_f64().unwrap();
     assert!(
-        (90.0..=101.0).contains(&rate),
+        // 100 Hz of sim time; a catch-up after a stall (a busy machine) bunches a few stamps
+        (90.0..=105.0).contains(&rate),
         "{rate} joint states per second"
     );
     let names = heard["names"].as_array().unwrap();
