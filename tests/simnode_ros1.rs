@@ -141,17 +141,11 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
             session.env(),
             10.0,
             (256, 256),
-            status.camera_ticks_missed,
+            &status,
         );
         println!(
             "images: (camera, bytes differing from the render of the published state, mean abs \
              difference from the final state's dataset render) {differences:?}"
-        );
-        // 10 Hz over the 5 s run, or the periods a busy machine missed said by the node
-        assert!(
-            status.images_published + status.camera_ticks_missed >= 40
-                && status.images_published >= 10,
-            "{status:?}"
         );
     }
     let _ = std::fs::remove_dir_all(&ros_home);

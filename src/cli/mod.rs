@@ -46,23 +46,13 @@ pub enum ExportFormat {
     Lerobot,
 }
 
-/// What an action's gripper value means (`env::GripperAction`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum GripperActionArg {
-    /// ds4d's opening target: the value sets the finger opening (-1 open .. +1 closed).
-    Target,
-    /// robosuite's Panda gripper: the value's sign moves the command a quarter of its range
-    /// per control step, a zero holds (the experts act with its grasp toggle, +1 / -1).
-    Robosuite,
-}
-
-impl GripperActionArg {
-    pub fn rule(self) -> crate::env::GripperAction {
-        match self {
-            GripperActionArg::Target => crate::env::GripperAction::OpeningTarget,
-            GripperActionArg::Robosuite => crate::env::GripperAction::Robosuite,
-        }
-    }
+/// `--gripper-action`: `target` or `robosuite` (`env::GripperAction`'s names).
+fn gripper_action_parser() -> impl clap::builder::TypedValueParser<Value = crate::env::GripperAction>
+{
+    use clap::builder::TypedValueParser;
+    // the parser admits only the two names, each of which from_name knows
+    clap::builder::PossibleValuesParser::new(["target", "robosuite"])
+        .map(|name| crate::env::GripperAction::from_name(&name).unwrap_or_default())
 }
 
 /// What `record` writes.
@@ -173,10 +163,12 @@ pub enum Command {
         /// Seed of the first episode; episode k uses seed + k.
         #[arg(long, default_value_t = 0)]
         seed: u64,
-        /// What the action's gripper value means: ds4d's opening target, or robosuite's sign
-        /// rule (written into the dataset's env_kwargs as `gripper_action`).
-        #[arg(long, value_enum, default_value_t = GripperActionArg::Target)]
-        gripper_action: GripperActionArg,
+        /// What the action's gripper value means: ds4d's opening target (`target`), or
+        /// robosuite's sign rule (`robosuite`: the value's sign moves the command a quarter of
+        /// its range per control step, the experts act with its grasp toggle, +1 / -1; written
+        /// into the dataset's env_kwargs as `gripper_action`).
+        #[arg(long, value_parser = gripper_action_parser(), default_value = "target")]
+        gripper_action: crate::env::GripperAction,
         #[arg(long)]
         json: bool,
     },
@@ -224,10 +216,12 @@ pub enum Command {
         /// with each episode as `action_noise_std`.
         #[arg(long, default_value_t = 0.0)]
         action_noise: f64,
-        /// What the action's gripper value means: ds4d's opening target, or robosuite's sign
-        /// rule (written into the dataset's env_kwargs as `gripper_action`).
-        #[arg(long, value_enum, default_value_t = GripperActionArg::Target)]
-        gripper_action: GripperActionArg,
+        /// What the action's gripper value means: ds4d's opening target (`target`), or
+        /// robosuite's sign rule (`robosuite`: the value's sign moves the command a quarter of
+        /// its range per control step, the experts act with its grasp toggle, +1 / -1; written
+        /// into the dataset's env_kwargs as `gripper_action`).
+        #[arg(long, value_parser = gripper_action_parser(), default_value = "target")]
+        gripper_action: crate::env::GripperAction,
         #[command(flatten)]
         publish: PublishArgs,
         #[arg(long)]
@@ -733,7 +727,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             gripper_action,
             json,
-        } => headless_cmd::run(&task, episodes, seed, gripper_action.rule(), json),
+        } => headless_cmd::run(&task, episodes, seed, gripper_action, json),
         Command::Record {
             task,
             policy: PolicyKind::Scripted,
@@ -760,7 +754,7 @@ pub fn run(cli: Cli) -> anyhow::Result<ExitCode> {
             seed,
             operator: &operator,
             action_noise_std: action_noise,
-            gripper_action: gripper_action.rule(),
+            gripper_action,
             publish: publish.options()?,
             lerobot: (format == RecordFormat::Lerobot).then(|| {
                 (video == ExportVideo::H264).then(crate::record::video::H264Settings::default)

@@ -142,11 +142,7 @@ pub fn record_scripted(
                 Action::Absolute {
                     world_from_gripper_goal,
                     gripper,
-                } => {
-                    let mut delta = env.delta_action_toward(&world_from_gripper_goal, gripper);
-                    delta[6] = env.gripper_action_toward(gripper);
-                    delta
-                }
+                } => env.delta_action_toward(&world_from_gripper_goal, gripper),
             });
             if let Some(noise) = noise.as_mut() {
                 delta = noise.apply(delta);

@@ -85,17 +85,19 @@ pub struct EnvConfig {
 }
 
 /// What the seventh action value (the gripper, -1 open .. +1 closed) commands.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
 pub enum GripperAction {
     /// ds4d's: a finger-opening target proportional to the value (-1 fully open, +1 closed),
     /// reached as fast as the finger servo goes; a teleoperated pinch maps onto it directly.
     #[default]
+    #[serde(rename = "target")]
     OpeningTarget,
     /// robosuite 1.5's Panda gripper (`PandaGripper.format_action`): only the value's sign
     /// counts; at every 2 ms substep the gripper's command moves
     /// [`ROBOSUITE_GRIPPER_SPEED_PER_SUBSTEP`] of its -1 .. +1 range toward closed (positive)
     /// or open (negative), and a zero holds it. A +0.1 closes fully within 8 control steps,
     /// and one step of a wrong sign moves the fingers' target by a quarter of the range.
+    #[serde(rename = "robosuite")]
     Robosuite,
 }
 
@@ -416,7 +418,8 @@ impl Env {
     }
 
     /// The normalised delta action that commands `world_from_gripper_goal` from the current
-    /// pose (clipped to [-1, 1]: a goal further than one step away is approached step by step).
+    /// pose (clipped to [-1, 1]: a goal further than one step away is approached step by step),
+    /// the gripper opening `gripper` as this env's rule's action (`gripper_action_toward`).
     pub fn delta_action_toward(&self, world_from_gripper_goal: &Se3, gripper: f64) -> [f64; 7] {
         let current = self.obs.world_from_gripper;
         let c = &self.config.osc;
@@ -433,7 +436,7 @@ impl Env {
             clip(dr.x),
             clip(dr.y),
             clip(dr.z),
-            clip(gripper),
+            self.gripper_action_toward(gripper),
         ]
     }
 

@@ -634,14 +634,13 @@ fn reached(
 
 /// A delta action toward `goal`: proportional (0.6 of the remaining error per step), capped at
 /// `speed` (normalised), so the gripper arrives without overshoot.
-/// The gripper value is an opening target, acted on through `Env::gripper_action_toward` (under
-/// robosuite's gripper rule a sign action toward it).
+/// The gripper value is an opening target (`Env::delta_action_toward` turns it into the env's
+/// rule's action).
 fn toward(env: &Env, goal: &Se3, gripper: f64, speed: f64) -> [f64; 7] {
     let mut a = env.delta_action_toward(goal, gripper);
     for x in a.iter_mut().take(6) {
         *x = (*x * 0.6).clamp(-speed, speed);
     }
-    a[6] = env.gripper_action_toward(gripper);
     a
 }
 

@@ -116,25 +116,7 @@ pub struct StudySection {
     /// pinch's opening as it is) or `"robosuite"` (robosuite's sign rule: the pinch as its grasp
     /// toggle, +1 below half open, -1 above; `Env::set_goal_now`).
     #[serde(default)]
-    pub gripper_action: StudyGripperAction,
-}
-
-/// `[study] gripper_action`.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum StudyGripperAction {
-    #[default]
-    Target,
-    Robosuite,
-}
-
-impl StudyGripperAction {
-    pub fn rule(self) -> crate::env::GripperAction {
-        match self {
-            StudyGripperAction::Target => crate::env::GripperAction::OpeningTarget,
-            StudyGripperAction::Robosuite => crate::env::GripperAction::Robosuite,
-        }
-    }
+    pub gripper_action: crate::env::GripperAction,
 }
 
 fn default_order() -> Order {

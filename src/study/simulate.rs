@@ -499,7 +499,7 @@ fn output_error(path: &Path, e: impl std::fmt::Display) -> SimulateError {
 /// The env a study's trials run in: ds4d's defaults with the study's gripper rule.
 pub fn study_env_config(config: &StudyConfig) -> EnvConfig {
     EnvConfig {
-        gripper_action: config.study.gripper_action.rule(),
+        gripper_action: config.study.gripper_action,
         ..EnvConfig::default()
     }
 }

@@ -522,8 +522,15 @@ pub fn check_published_images(
     final_env: &ds4d::env::Env,
     rate_hz: f64,
     (width, height): (u32, u32),
-    camera_ticks_missed: u64,
+    status: &ds4d::simnode::SimNodeStatus,
 ) -> Vec<(String, usize, f64)> {
+    // 10 Hz over the callers' runs (5 s or more), or the periods a busy machine missed said by
+    // the node
+    let camera_ticks_missed = status.camera_ticks_missed;
+    assert!(
+        status.images_published + camera_ticks_missed >= 40 && status.images_published >= 10,
+        "{status:?}"
+    );
     let cameras = ["agentview", "robot0_eye_in_hand"];
     let names: Vec<String> = cameras.iter().map(|c| c.to_string()).collect();
     let mut drawer = ds4d::simnode::cameras::FrameCameras::new(&names, width, height).unwrap();
