@@ -437,6 +437,19 @@ impl PyEnv {
         self.core.env.seed()
     }
 
+    /// The seed the next `reset()` without a seed uses (the constructor's seed, then one past
+    /// the last episode's). Settable, to put an evaluation back at its place in the sequence
+    /// (a resumed training run); the current episode is not changed.
+    #[getter]
+    fn next_seed(&self) -> u64 {
+        self.core.next_seed
+    }
+
+    #[setter]
+    fn set_next_seed(&mut self, seed: u64) {
+        self.core.next_seed = seed;
+    }
+
     /// What the action's gripper value means: `"target"` or `"robosuite"`.
     #[getter]
     fn gripper_action(&self) -> &'static str {

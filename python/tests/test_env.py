@@ -85,6 +85,14 @@ def test_properties_and_reset_sequence():
     assert env.seed == 8
     assert not np.array_equal(first, second)
     assert np.array_equal(env.reset(seed=7)["object"], first)
+    # the sequence's place can be read and set (a resumed evaluation), the episode unchanged
+    assert env.next_seed == 8
+    env.next_seed = 8
+    assert env.seed == 7
+    assert np.array_equal(env.reset()["object"], second) and env.next_seed == 9
+    with pytest.raises(OverflowError):
+        env.next_seed = -1
+    env.reset(seed=7)
     done = False
     for _ in range(30):
         _obs, reward, done, info = env.step(np.zeros(7))
