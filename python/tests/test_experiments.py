@@ -136,6 +136,10 @@ def test_budgets_say_what_they_are():
     long = BUDGETS["long"].for_cell("lowdim", "bc_rnn")
     assert long["train"]["num_epochs"] == 200
     assert "NOT the paper's" in BUDGETS["long"].label()
+    # extended: 600 epochs for every low-dim algorithm, over sessions (cells resume)
+    for algo in ("bc", "bc_rnn", "bcq"):
+        assert BUDGETS["extended"].for_cell("lowdim", algo)["train"]["num_epochs"] == 600
+    assert "resumes" in BUDGETS["extended"].label()
     assert BUDGETS["smoke"].for_cell("image", "bcq")["experiment"]["rollout"]["n"] == 2
 
 
@@ -369,10 +373,17 @@ def test_second_run_reuses_finished_cells(sweep):
         rerun = json.loads(files[key].read_text())
         assert rerun["finished_at"] >= json.loads(before[key])["finished_at"]
         assert rerun["dataset_spec"]["demos"] == 10
-    # the earlier attempt's robomimic folder (logs, checkpoints) is kept beside the new one
-    run_name = missing.replace("/", "_")
+    # the cell whose result file was lost had finished training: its run's resume state gives
+    # the same curve back without training again, from the same run folder
+    lost, rerun = json.loads(before[missing]), json.loads(files[missing].read_text())
+    assert rerun["resumed_from_epoch"] == 2 and rerun["run_dir"] == lost["run_dir"]
+    assert [e["Success_Rate"] for e in rerun["curve"]] == [e["Success_Rate"] for e in lost["curve"]]
+    # the stale cell trained afresh: its old robomimic folder (logs, checkpoints, resume state)
+    # is kept beside the new one
+    run_name = stale.replace("/", "_")
     kept = list((out / "runs").glob(f"{run_name}.before-*/*/logs/log.txt"))
     assert len(kept) == 1, sorted(p.name for p in (out / "runs").iterdir())
+    assert json.loads(files[stale].read_text())["resumed_from_epoch"] == 0
     assert list((out / "runs" / run_name).glob("*/logs/log.txt"))
     # and a different budget is refused in the same folder
     proc = subprocess.run(

@@ -3,7 +3,7 @@
 datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--action-noise STD]
     [--gripper-action robosuite|target] [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
-table2 --out DIR [--datasets DIR] [--budget quick|long|paper|smoke] [--address RAY_ADDRESS]
+table2 --out DIR [--datasets DIR] [--budget quick|long|extended|paper|smoke] [--address RAY_ADDRESS]
     [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
     runs every cell without a result (one Ray task each) and writes the report
 report --out DIR

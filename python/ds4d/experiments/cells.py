@@ -21,8 +21,9 @@ after 25 epochs against 90% without (ds4d 0.2.0, 20 rollouts); ``mg``'s learning
 
 The budget then changes only how long a cell trains and how often it is evaluated:
 ``paper`` changes nothing (2000 epochs of 100 steps for low-dim, 600 of 500 for images, 50
-rollouts every 50 / 20 epochs); ``quick`` fits a 2-core CPU machine; ``smoke`` checks the
-pipeline in seconds (tests).
+rollouts every 50 / 20 epochs); ``quick`` fits a 2-core CPU machine; ``long`` one background
+session of it; ``extended`` (600 low-dim epochs) several, its cells resuming where a session
+stopped them; ``smoke`` checks the pipeline in seconds (tests).
 """
 
 from __future__ import annotations
@@ -136,6 +137,19 @@ BUDGETS: dict[str, Budget] = {
                 "bcq": _schedule(200, 50),
                 "bc_rnn": _schedule(200, 50),
             },
+            "image": {
+                "*": _merge(_schedule(2, 2, steps=50), {"train": {"num_data_workers": 0}}),
+            },
+        },
+    ),
+    "extended": Budget(
+        "extended",
+        "several background sessions on a 2-core CPU (a cell stopped with its session resumes "
+        "from its last epoch): low-dim BC, BCQ and BC-RNN 600 epochs of 100 steps (about 4.5 h "
+        "a BC-RNN cell, two at a time), rollouts every 50; image as quick; 50 rollouts of "
+        "horizon 400",
+        {
+            "lowdim": {"*": _schedule(600, 50)},
             "image": {
                 "*": _merge(_schedule(2, 2, steps=50), {"train": {"num_data_workers": 0}}),
             },

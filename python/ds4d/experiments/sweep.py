@@ -1,7 +1,8 @@
-"""The sweep: every cell is one Ray task that trains with robomimic's ``train()`` (rollouts in
-ds4d) and returns its learning curve; the driver writes one JSON file per finished cell
-(atomically, ``OUT/cells/<row>/<algo>/seed<N>.json``) and the report after each one. A cell
-with a result file is never run again, so an interrupted sweep resumes where it stopped.
+"""The sweep: every cell is one Ray task that trains with robomimic's training loop (rollouts in
+ds4d; ``ds4d.robomimic.loop``, which resumes) and returns its learning curve; the driver writes
+one JSON file per finished cell (atomically, ``OUT/cells/<row>/<algo>/seed<N>.json``) and the
+report after each one. A cell with a result file is never run again, and a cell stopped part
+way continues from its last finished epoch, so an interrupted sweep resumes where it stopped.
 
 Without an address Ray starts on this machine (``num_cpus`` workers at once); with one the
 same command runs on an existing cluster (``ray start --head`` on one machine, ``ray start
@@ -17,7 +18,6 @@ import json
 import os
 import shutil
 import socket
-import sys
 import time
 import traceback
 from pathlib import Path
@@ -26,7 +26,7 @@ from typing import Any
 from ds4d.experiments.cells import BUDGETS, Budget, Cell, cell_config, plan_cells
 from ds4d.experiments.datasets import current_env_version, load_manifests
 
-#: Torch threads per cell (robomimic's train() asks for 2; the sweep runs cells side by side).
+#: Torch threads per cell (the sweep runs cells side by side; robomimic's own train() asks for 2).
 THREADS_PER_CELL = 1
 
 
@@ -46,22 +46,18 @@ def result_path(out: Path, cell: Cell) -> Path:
     return out / "cells" / f"{cell.key}.json"
 
 
-def _number(value: Any) -> float | None:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return None
-
-
 def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
-    """Trains one cell (in a Ray worker of its own) and returns its result: the per-epoch
-    rollout statistics as robomimic computed them (``TrainUtils.rollout_with_stats``, recorded
-    as ``train()`` calls it), the best and last success rate, times and where the run is."""
-    import robomimic.utils.train_utils as TrainUtils
+    """Trains one cell (in a Ray worker of its own) with robomimic's training loop made
+    resumable (``ds4d.robomimic.loop``): a cell stopped part way (an interrupted sweep, a lost
+    worker, a session that ended) continues from its last finished epoch when the sweep runs
+    again. Returns its result: the per-epoch rollout statistics as robomimic computes them
+    (``TrainUtils.rollout_with_stats``), the best and last success rate, times (over every
+    attempt) and where the run is."""
+    import robomimic.utils.torch_utils as TorchUtils
     import torch
 
     import ds4d
-    from ds4d.robomimic.train import run
+    from ds4d.robomimic.loop import train
 
     threads = int(payload.get("threads", THREADS_PER_CELL))
     torch.set_num_threads(threads)
@@ -72,51 +68,12 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
         else Budget(**payload["budget"])
     )
     runs_dir = Path(payload["out"]) / "runs"
-    # robomimic asks (input()) before replacing a run folder. One that is there is an earlier
-    # attempt (an interrupted sweep, or Ray retrying a worker it lost): moved aside, not deleted,
-    # so its logs and checkpoints (the evaluations it reached) survive the new attempt
-    earlier = runs_dir / cell.run_name
-    if earlier.exists():
-        stamp = time.strftime("%Y%m%d%H%M%S", time.localtime(earlier.stat().st_mtime))
-        aside = runs_dir / f"{cell.run_name}.before-{stamp}"
-        if aside.exists():
-            shutil.rmtree(aside)
-        earlier.rename(aside)
     config = cell_config(cell, payload["dataset_path"], str(runs_dir), budget)
-
-    curve: list[dict[str, Any]] = []
-    original_rollouts = TrainUtils.rollout_with_stats
-    original_threads = torch.set_num_threads
-
-    def recorded_rollouts(*args: Any, **kwargs: Any):
-        logs, videos = original_rollouts(*args, **kwargs)
-        for env_name, stats in logs.items():
-            entry = {
-                "epoch": kwargs.get("epoch"),
-                "env": env_name,
-                "episodes": kwargs.get("num_episodes"),
-            }
-            numbers = {k: _number(v) for k, v in stats.items()}
-            entry.update({k: v for k, v in numbers.items() if v is not None})
-            entry["wall_s"] = time.time() - start
-            curve.append(entry)
-        return logs, videos
-
-    TrainUtils.rollout_with_stats = recorded_rollouts
-    # robomimic's train() calls torch.set_num_threads(2); hold it to the cell's share
-    torch.set_num_threads = lambda n: original_threads(min(int(n), threads))
-    stdout, stderr = sys.stdout, sys.stderr
-    start = time.time()
-    try:
-        run(config)
-    finally:
-        TrainUtils.rollout_with_stats = original_rollouts
-        torch.set_num_threads = original_threads
-        sys.stdout, sys.stderr = stdout, stderr
-    wall = time.time() - start
+    device = TorchUtils.get_torch_device(try_to_use_cuda=config.train.cuda)
+    run = train(config, device)
+    curve = run["curve"]
     successes = [e["Success_Rate"] for e in curve if "Success_Rate" in e]
-    run_dirs = sorted((runs_dir / cell.run_name).glob("*/logs"))
-    run_dir = run_dirs[-1].parent if run_dirs else runs_dir / cell.run_name
+    run_dir = Path(run["run_dir"])
     best = max(range(len(successes)), key=lambda i: successes[i]) if successes else None
     return {
         "cell": cell.to_dict(),
@@ -134,12 +91,13 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
         "success_last": successes[-1] if successes else None,
         "best_epoch": curve[best]["epoch"] if best is not None else None,
         "num_epochs": int(config.train.num_epochs),
+        "resumed_from_epoch": run["resumed_from_epoch"],
         "epoch_every_n_steps": int(config.experiment.epoch_every_n_steps),
         "batch_size": int(config.train.batch_size),
         "rollout_n": int(config.experiment.rollout.n),
         "rollout_horizon": int(config.experiment.rollout.horizon),
         "rollout_rate": int(config.experiment.rollout.rate),
-        "wall_s": wall,
+        "wall_s": run["elapsed_s"],
         # Time_Episode: all of an evaluation's episodes, in minutes (robomimic's unit)
         "rollout_s": float(sum(60.0 * e.get("Time_Episode", 0.0) for e in curve)),
         "run_dir": str(run_dir),
@@ -248,6 +206,13 @@ def _set_aside_if_stale(out: Path, cell: Cell, manifest: dict[str, Any], echo=pr
     changed = sorted(
         k for k in set(stored) | set(manifest["spec"]) if stored.get(k) != manifest["spec"].get(k)
     )
+    # its robomimic folder (and resume state) is the old dataset's: kept beside, not resumed
+    run = out / "runs" / cell.run_name
+    if run.exists():
+        run_aside = run.with_name(f"{run.name}.before-{stamp}")
+        if run_aside.exists():
+            shutil.rmtree(run_aside)
+        run.rename(run_aside)
     echo(
         f"{cell.key}: trained on another version of {cell.dataset} ({', '.join(changed)} "
         f"differ): moved to {aside}, runs again"

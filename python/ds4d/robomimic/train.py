@@ -1,11 +1,16 @@
 """Train with robomimic 0.3, rolling out in ds4d:
 
     python -m ds4d.robomimic.train --config CFG.json [--dataset FILE] [--name N] [--debug]
+                                   [--resumable]
 
 The same arguments and steps as robomimic's ``scripts/train.py`` (its config factory, the
 external JSON over the algorithm's defaults, its ``train()``), after ``ds4d.robomimic.register()``
 so that the rollouts, success rates and videos of a ds4d dataset come from ds4d. One difference:
 robomimic's ``main`` prints a failed run and exits 0; here the error propagates (exit status 1).
+
+With ``--resumable`` the same steps run in ``ds4d.robomimic.loop``, which writes a resume state
+after every epoch: the same command run again after an interruption continues from the last
+finished epoch (and a finished run continues when the config asks for more epochs).
 """
 
 from __future__ import annotations
@@ -61,13 +66,22 @@ def build_config(
     return config
 
 
-def run(config) -> None:
-    """robomimic's ``train(config, device)`` with ds4d registered."""
+def run(config, resumable: bool = False) -> None:
+    """robomimic's ``train(config, device)`` with ds4d registered; with ``resumable``, the
+    resumable loop of ``ds4d.robomimic.loop``."""
     import robomimic.utils.torch_utils as TorchUtils
-    from robomimic.scripts.train import train
 
     register()
     device = TorchUtils.get_torch_device(try_to_use_cuda=config.train.cuda)
+    if resumable:
+        from ds4d.robomimic.loop import train as train_resumable
+
+        result = train_resumable(config, device)
+        if result["resumed_from_epoch"]:
+            print(f"resumed after epoch {result['resumed_from_epoch']}")
+        return
+    from robomimic.scripts.train import train
+
     train(config, device=device)
 
 
@@ -78,13 +92,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--name", help="experiment name (overrides the config's)")
     parser.add_argument("--dataset", help="dataset path (overrides the config's)")
     parser.add_argument("--debug", action="store_true", help="robomimic's short debug run")
+    parser.add_argument(
+        "--resumable",
+        action="store_true",
+        help="write a resume state every epoch and continue from it when run again",
+    )
     args = parser.parse_args(argv)
     try:
         config = build_config(args.config, args.algo, args.dataset, args.name, debug=args.debug)
     except (OSError, ValueError, KeyError) as error:
         print(f"ds4d.robomimic.train: {error}", file=sys.stderr)
         return 2
-    run(config)
+    run(config, resumable=args.resumable)
     print("finished run successfully!")
     return 0
 
