@@ -338,6 +338,50 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The simulated MTM operators pick the can up from bin1 and drop it into its compartment of
+/// bin2 (clutching through the long reach at motion scale 1), under robosuite's gripper rule as
+/// the Table 2 experiment's `can-operators` dataset records them: every trial succeeds and is a
+/// demonstration that ends in success.
+#[test]
+fn study_simulate_master_operators_pick_and_place_the_can() {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-can-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    let study = SMALL_STUDY
+        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
+        .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n")
+        .replace("give_up_after_secs = 40.0", "give_up_after_secs = 60.0")
+        .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n")
+        .replace("name = \"lift\"", "name = \"pick_place_can\"");
+    assert!(study.contains("pick_place_can") && !study.contains("keyboard"));
+    std::fs::write(&config, study).unwrap();
+    let out = dir.join("run");
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{stderr}");
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 4);
+    let file = out.join("demos_pick_place_can.hdf5");
+    for r in &rows {
+        assert!(r.metrics.success, "{r:?}");
+        let seconds = r.metrics.completion_time_s.unwrap();
+        assert!(seconds > 3.0 && seconds < 60.0, "{r:?}");
+        let (_, group) = r.demonstration.split_once(':').unwrap();
+        let demo =
+            ds4d::record::dataset::read_demo(&file, group.trim_start_matches("/data/")).unwrap();
+        assert!(demo.actions.len() > 60, "{}", demo.actions.len());
+        assert!(demo.success, "{group}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn study_simulate_writes_the_table_figures_and_demonstrations() {
     let dir = std::env::temp_dir().join(format!("ds4d-study-cli-{}", std::process::id()));

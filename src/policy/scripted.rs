@@ -102,7 +102,7 @@ const MAX_PHASE_STEPS: usize = 150;
 /// with the gripper straight down at carry height (robosuite's arm stops 2.6 cm short of it
 /// too): aiming there, the expert waited out two phase limits at the edge of its reach,
 /// 300 of a demonstration's ~410 steps, a pause no policy can learn to time.
-const PICK_PLACE_DROP_XY: (f64, f64) = (0.155, 0.335);
+pub const PICK_PLACE_DROP_XY: (f64, f64) = (0.155, 0.335);
 
 impl ScriptedExpert {
     pub fn new(plan: Plan) -> Self {

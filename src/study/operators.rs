@@ -33,6 +33,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::config::SimulatedOperatorConfig;
 use crate::env::Env;
+use crate::policy::scripted::PICK_PLACE_DROP_XY;
 use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle, rotation_about_axis};
 use crate::teleop::delta::keyboard::Key;
 use crate::teleop::web::protocol::{XrInput, XrSample};
@@ -97,15 +98,17 @@ pub struct TaskPlan {
 enum TaskKind {
     Lift,
     Stack,
+    PickPlaceCan,
 }
 
 impl TaskPlan {
-    /// The plan for a task name; `None` for tasks without one (simulated operators only do
-    /// lift and stack).
+    /// The plan for a task name; `None` for tasks without one (simulated operators do lift,
+    /// stack and pick-and-place can).
     pub fn for_task(task: &str) -> Option<Self> {
         let task = match task {
             "lift" => TaskKind::Lift,
             "stack" => TaskKind::Stack,
+            "pick_place_can" => TaskKind::PickPlaceCan,
             _ => return None,
         };
         Some(Self {
@@ -117,7 +120,7 @@ impl TaskPlan {
         })
     }
 
-    pub const TASKS: [&'static str; 2] = ["lift", "stack"];
+    pub const TASKS: [&'static str; 3] = ["lift", "stack", "pick_place_can"];
 
     fn pose(env: &Env, name: &str) -> Se3 {
         env.spec()
@@ -147,21 +150,37 @@ impl TaskPlan {
         let object = match self.task {
             TaskKind::Lift => "cube",
             TaskKind::Stack => "cubeA",
+            TaskKind::PickPlaceCan => "can",
         };
-        let grasp = Self::pose(env, object);
+        let mut grasp = Self::pose(env, object);
+        if self.task == TaskKind::PickPlaceCan {
+            // the can's origin is 6 cm above its bottom: the fingers close 1 cm above it,
+            // 3 cm below its top (as the scripted expert grips it)
+            grasp.translation.z += 0.01;
+        }
         let gripper = env.world_from_gripper();
         if self.yaw.is_nan() {
-            // the cube face nearest the gripper's current yaw (least wrist turn)
-            let cube_yaw = yaw_of(&grasp.rotation);
             let current = yaw_of(&gripper.rotation);
-            let k = ((current - cube_yaw) / std::f64::consts::FRAC_PI_2).round();
-            self.yaw = cube_yaw + k * std::f64::consts::FRAC_PI_2;
+            self.yaw = if self.task == TaskKind::PickPlaceCan {
+                // a cylinder: any yaw grips it, so the wrist stays as it is
+                current
+            } else {
+                // the cube face nearest the gripper's current yaw (least wrist turn)
+                let cube_yaw = yaw_of(&grasp.rotation);
+                let k = ((current - cube_yaw) / std::f64::consts::FRAC_PI_2).round();
+                cube_yaw + k * std::f64::consts::FRAC_PI_2
+            };
         }
-        // a person sees a grasp that did not take: the object stayed behind
+        // a person sees a grasp that did not take: the object stayed behind (not once it has
+        // been let go on purpose: the stacked cube, the can dropped into its bin)
         if self.phase >= 2 && !Self::grasped(env, object) {
             let above = gripper.translation.z - grasp.translation.z;
-            let still_carrying = self.task == TaskKind::Stack && self.phase >= 5;
-            if above > 0.03 && !still_carrying {
+            let released = match self.task {
+                TaskKind::Lift => false,
+                TaskKind::Stack => self.phase >= 5,
+                TaskKind::PickPlaceCan => self.phase >= 4,
+            };
+            if above > 0.03 && !released {
                 self.phase = 0;
                 self.regrasps += 1;
                 self.yaw = f64::NAN;
@@ -210,10 +229,34 @@ impl TaskPlan {
                 Some(goal(place, 0.006, false, 0.4))
             }
             (TaskKind::Stack, 5) => Some(goal(gripper.translation + up(0.05), 0.03, false, 0.0)),
+            // the can: up to the carry height (over bin2's walls), across to the point of its
+            // compartment the arm reaches with the gripper straight down, down, let go
+            (TaskKind::PickPlaceCan, 2) => Some(goal(
+                Vector3::new(grasp.translation.x, grasp.translation.y, CAN_CARRY_Z_M),
+                0.03,
+                true,
+                0.0,
+            )),
+            (TaskKind::PickPlaceCan, 3) => {
+                let (x, y) = PICK_PLACE_DROP_XY;
+                Some(goal(Vector3::new(x, y, CAN_CARRY_Z_M), 0.015, true, 0.0))
+            }
+            (TaskKind::PickPlaceCan, 4) => {
+                let (x, y) = PICK_PLACE_DROP_XY;
+                Some(goal(Vector3::new(x, y, CAN_RELEASE_Z_M), 0.01, false, 0.4))
+            }
+            (TaskKind::PickPlaceCan, 5) => {
+                Some(goal(gripper.translation + up(0.08), 0.03, false, 0.0))
+            }
             _ => None,
         }
     }
 }
+
+/// Pick-and-place can: the gripper's height while carrying the can (as the scripted expert's)
+/// and where it lets go over the target compartment.
+const CAN_CARRY_Z_M: f64 = 1.02;
+const CAN_RELEASE_Z_M: f64 = 0.93;
 
 /// What a simulated operator sees at one moment.
 #[derive(Clone, Copy, Debug)]
