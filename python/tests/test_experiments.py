@@ -79,7 +79,9 @@ def test_specs_cover_the_paper_datasets():
     assert all(s.demos == 200 for s in specs.values() if s.source == "scripted")
     # the expert's revision is part of a scripted spec: the can's expert changed at 2
     assert specs["can-scripted"].expert_revision == 2 and specs["lift-scripted"].expert_revision
-    assert specs["can-operators"].expert_revision == 0
+    # the simulated operators' plan revisions: Lift's first plan, the can's first (stop 26)
+    assert specs["lift-operators"].expert_revision == 0
+    assert specs["can-operators"].expert_revision == 1
     # noise on the expert's actions (none by default) is part of a scripted spec and of its
     # description
     noisy = {s.name: s for s in all_specs(action_noise=0.1, gripper_action="target")}

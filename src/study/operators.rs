@@ -196,6 +196,11 @@ impl TaskPlan {
         };
         let up = |z: f64| Vector3::new(0.0, 0.0, z);
         match (self.task, self.phase) {
+            // over the object before going down: a cube has 2 cm of clearance each side of
+            // the open fingers, the can 1.5 (a finger landing on its rim tips it over)
+            (TaskKind::PickPlaceCan, 0) => {
+                Some(goal(grasp.translation + up(0.08), 0.008, false, 0.0))
+            }
             (_, 0) => Some(goal(grasp.translation + up(0.08), 0.015, false, 0.0)),
             (_, 1) => {
                 self.offset = Vector3::zeros();
@@ -253,9 +258,12 @@ impl TaskPlan {
     }
 }
 
-/// Pick-and-place can: the gripper's height while carrying the can (as the scripted expert's)
-/// and where it lets go over the target compartment.
-const CAN_CARRY_Z_M: f64 = 1.02;
+/// Pick-and-place can: the gripper's height while carrying the can and where it lets go over
+/// the target compartment. A person carries it well clear of the bins' walls (tops at 0.90 m):
+/// 1.10 leaves the can's bottom 13 cm above them, so a reach's endpoint scatter (6-10 % of a
+/// 0.5 m reach) does not catch it on a wall, as it did at the scripted expert's 1.02 (3 of
+/// the 8 failed trials of 70 in the first can-operators dataset; 2 of 70 fail now).
+const CAN_CARRY_Z_M: f64 = 1.10;
 const CAN_RELEASE_Z_M: f64 = 0.93;
 
 /// What a simulated operator sees at one moment.

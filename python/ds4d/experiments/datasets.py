@@ -45,6 +45,10 @@ MANIFEST_VERSION = 1
 #: pick_place_can 2: lets go at a reachable point of the compartment (before: ~410-step demos
 #: with a 300-step wait at the edge of the arm's reach).
 SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 1}
+#: Revision of the simulated operators' plan for each task (``ds4d::study::operators``), part
+#: of an operators dataset's spec the same way. pick_place_can 1: the first plan for the can
+#: (carried at 1.10 m, aligned within 8 mm before the descent); square: no plan yet.
+OPERATOR_PLAN_REVISION = {"lift": 0, "pick_place_can": 1, "nut_assembly_square": 0}
 
 
 @dataclass(frozen=True)
@@ -95,7 +99,8 @@ class DatasetSpec:
     seed: int
     images: bool = True
     operators: tuple[str, ...] = field(default=())
-    #: the scripted expert's revision (``SCRIPTED_EXPERT_REVISION``); 0 for operators
+    #: the scripted expert's revision (``SCRIPTED_EXPERT_REVISION``), or the simulated
+    #: operators' plan's (``OPERATOR_PLAN_REVISION``)
     expert_revision: int = 0
     #: scripted: the std of the Gaussian noise on the expert's executed arm actions
     #: (``ds4d record --action-noise``), 0 for none
@@ -181,6 +186,7 @@ def all_specs(
                 2026 + k,
                 images,
                 operators_for(operated),
+                expert_revision=OPERATOR_PLAN_REVISION[task],
                 gripper_action=gripper_action,
             )
         )
