@@ -347,6 +347,7 @@ def test_second_run_reuses_finished_cells(sweep):
     assert stale_result["dataset_spec"]["name"] == "lift-scripted"
     stale_result["dataset_spec"]["demos"] = 999
     files[stale].write_text(json.dumps(stale_result))
+    # this time one cell at a time with both threads
     again = _cli(
         "table2",
         "--out",
@@ -358,6 +359,8 @@ def test_second_run_reuses_finished_cells(sweep):
         "--seeds",
         "1",
         "--num-cpus",
+        "2",
+        "--threads-per-cell",
         "2",
         "--only",
         *SWEEP_ONLY,
@@ -375,6 +378,7 @@ def test_second_run_reuses_finished_cells(sweep):
         rerun = json.loads(files[key].read_text())
         assert rerun["finished_at"] >= json.loads(before[key])["finished_at"]
         assert rerun["dataset_spec"]["demos"] == 10
+        assert rerun["torch_threads"] == 2
     # the cell whose result file was lost had finished training: its run's resume state gives
     # the same curve back without training again, from the same run folder
     lost, rerun = json.loads(before[missing]), json.loads(files[missing].read_text())

@@ -4,7 +4,7 @@ datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--acti
     [--gripper-action robosuite|target] [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
 table2 --out DIR [--datasets DIR] [--budget quick|long|extended|paper|smoke] [--address RAY_ADDRESS]
-    [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N]
+    [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N] [--threads-per-cell N]
     runs every cell without a result (one Ray task each) and writes the report
 report --out DIR
     rewrites table2.md, table2.csv and the figures from the finished cells
@@ -69,6 +69,7 @@ def _table2(args: argparse.Namespace) -> int:
         seeds=args.seeds,
         num_cpus=args.num_cpus,
         gpus_per_cell=args.gpus_per_cell,
+        threads_per_cell=args.threads_per_cell,
     )
     if failures:
         print(f"{failures} cells failed: their tracebacks are in {out / 'failed'}", file=sys.stderr)
@@ -157,6 +158,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seeds", type=int, default=3, help="seeds per cell (1..N, default 3)")
     p.add_argument(
         "--num-cpus", type=int, help="cells at once on a local Ray (default: the CPU count)"
+    )
+    p.add_argument(
+        "--threads-per-cell",
+        type=int,
+        default=1,
+        help="torch threads (and Ray CPUs) per cell (default 1: cells side by side; the "
+        "CPU count: one cell at a time, finishing sooner)",
     )
     p.add_argument(
         "--gpus-per-cell",

@@ -144,11 +144,15 @@ def run_sweep(
     num_cpus: int | None = None,
     gpus_per_cell: float | None = None,
     echo=print,
+    threads_per_cell: int = THREADS_PER_CELL,
 ) -> int:
     """Runs every cell that has no result yet, writes the report; returns the number of cells
-    that failed (their errors in ``OUT/failed/``)."""
+    that failed (their errors in ``OUT/failed/``). Each cell gets ``threads_per_cell`` torch
+    threads and as many of Ray's CPUs."""
     from ds4d.experiments.report import write_report
 
+    if threads_per_cell < 1:
+        raise SystemExit(f"--threads-per-cell must be at least 1, not {threads_per_cell}")
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     _check_budget(out, budget)
@@ -178,7 +182,7 @@ def run_sweep(
     failures = 0
     if pending:
         failures = _run_on_ray(
-            out, pending, by_name, budget, address, num_cpus, gpus_per_cell, echo
+            out, pending, by_name, budget, address, num_cpus, gpus_per_cell, echo, threads_per_cell
         )
     paths = write_report(out, budget)
     echo(f"report: {', '.join(str(p) for p in paths)}")
@@ -228,12 +232,13 @@ def _run_on_ray(
     num_cpus: int | None,
     gpus_per_cell: float | None,
     echo,
+    threads: int = THREADS_PER_CELL,
 ) -> int:
     import ray
 
     from ds4d.experiments.report import write_report
 
-    env_vars = {"OMP_NUM_THREADS": str(THREADS_PER_CELL), "MKL_NUM_THREADS": str(THREADS_PER_CELL)}
+    env_vars = {"OMP_NUM_THREADS": str(threads), "MKL_NUM_THREADS": str(threads)}
     if address:
         ray.init(address=address, runtime_env={"env_vars": env_vars}, log_to_driver=False)
     else:
@@ -242,7 +247,8 @@ def _run_on_ray(
         os.environ.setdefault("RAY_worker_niceness", "0")
         # a local cluster on loopback only: no listener of Ray's is reachable from the LAN
         ray.init(
-            num_cpus=num_cpus or os.cpu_count(),
+            # at least one cell's threads, or nothing could be scheduled
+            num_cpus=max(num_cpus or os.cpu_count() or 1, threads),
             _node_ip_address="127.0.0.1",
             include_dashboard=False,
             log_to_driver=False,
@@ -267,9 +273,9 @@ def _run_on_ray(
                 "dataset_source": manifest.get("source"),
                 "dataset_demos": manifest.get("demos"),
                 "dataset_spec": manifest.get("spec"),
-                "threads": THREADS_PER_CELL,
+                "threads": threads,
             }
-            ref = remote.options(num_cpus=1, num_gpus=gpus).remote(payload)
+            ref = remote.options(num_cpus=threads, num_gpus=gpus).remote(payload)
             refs[ref] = cell
         done = failures = 0
         while refs:
