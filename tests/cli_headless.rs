@@ -3,6 +3,7 @@
 mod cli_common;
 
 use cli_common::ds4d;
+use std::path::PathBuf;
 use std::process::Command;
 
 #[test]
@@ -171,6 +172,30 @@ kind = "keyboard"
 name = "lift"
 "#;
 
+/// Writes `study` to `study.toml` in a fresh temporary folder (`ds4d-study-<tag>-<pid>`), runs
+/// `ds4d study simulate --config <it> --out <folder>/run <extra>`, which must succeed, and
+/// returns the folder, the run's output folder and the command's stdout.
+fn simulate_study(tag: &str, study: &str, extra: &[&str]) -> (PathBuf, PathBuf, String) {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    std::fs::write(&config, study).unwrap();
+    let out = dir.join("run");
+    let mut args = vec![
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let (code, stdout, stderr) = ds4d(&args);
+    assert_eq!(code, 0, "{stderr}");
+    (dir, out, stdout)
+}
+
 fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
     let file = std::io::BufReader::new(std::fs::File::open(path).unwrap());
     let mut reader = png::Decoder::new(file).read_info().unwrap();
@@ -186,25 +211,12 @@ fn decode_png(path: &std::path::Path) -> (u32, u32, Vec<u8>) {
 /// right after a clutch sweeps across the workspace instead of clutching once more).
 #[test]
 fn study_simulate_master_operators_clutch_through_long_reaches() {
-    let dir = std::env::temp_dir().join(format!("ds4d-study-reach-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("study.toml");
     let study = SMALL_STUDY
         .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
         .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n");
     assert!(!study.contains("keyboard") && study.contains("scale = 1.0"));
-    std::fs::write(&config, study).unwrap();
-    let out = dir.join("run");
-    let (code, _, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stderr}");
+    let (dir, out, _) = simulate_study("reach", &study, &[]);
+    let config = dir.join("study.toml");
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 4);
     for r in &rows {
@@ -276,25 +288,12 @@ fn study_simulate_master_operators_clutch_through_long_reaches() {
 /// still finish.
 #[test]
 fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_asks() {
-    let dir = std::env::temp_dir().join(format!("ds4d-study-toggle-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("study.toml");
     let study = SMALL_STUDY
         .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
         .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n");
     assert!(study.contains("gripper_action") && !study.contains("keyboard"));
-    std::fs::write(&config, study).unwrap();
-    let out = dir.join("run");
-    let (code, _, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stderr}");
+    let (dir, out, _) = simulate_study("toggle", &study, &[]);
+    let config = dir.join("study.toml");
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 4);
     let file = out.join("demos_lift.hdf5");
@@ -344,10 +343,6 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
 /// demonstration that ends in success.
 #[test]
 fn study_simulate_master_operators_pick_and_place_the_can() {
-    let dir = std::env::temp_dir().join(format!("ds4d-study-can-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("study.toml");
     let study = SMALL_STUDY
         .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
         .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n")
@@ -355,17 +350,7 @@ fn study_simulate_master_operators_pick_and_place_the_can() {
         .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n")
         .replace("name = \"lift\"", "name = \"pick_place_can\"");
     assert!(study.contains("pick_place_can") && !study.contains("keyboard"));
-    std::fs::write(&config, study).unwrap();
-    let out = dir.join("run");
-    let (code, _, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stderr}");
+    let (dir, out, _) = simulate_study("can", &study, &[]);
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 4);
     let file = out.join("demos_pick_place_can.hdf5");
@@ -384,22 +369,8 @@ fn study_simulate_master_operators_pick_and_place_the_can() {
 
 #[test]
 fn study_simulate_writes_the_table_figures_and_demonstrations() {
-    let dir = std::env::temp_dir().join(format!("ds4d-study-cli-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let (dir, out, stdout) = simulate_study("cli", SMALL_STUDY, &["--json"]);
     let config = dir.join("study.toml");
-    std::fs::write(&config, SMALL_STUDY).unwrap();
-    let out = dir.join("run");
-    let (code, stdout, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--json",
-    ]);
-    assert_eq!(code, 0, "{stderr}");
     let summary: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(summary["trials"], 8);
     assert!(
@@ -609,10 +580,6 @@ fn study_plan_lists_the_seeded_order_and_bad_files_name_the_field() {
 /// tracking jitter). Every trial is recorded like the master's and Table 1 has the five rows.
 #[test]
 fn study_simulate_runs_table_1s_five_interfaces_with_phone_and_vr() {
-    let dir = std::env::temp_dir().join(format!("ds4d-study-five-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("study.toml");
     let study = SMALL_STUDY
         .replace("trials_per_cell = 2", "trials_per_cell = 1")
         .replace(
@@ -621,17 +588,7 @@ fn study_simulate_runs_table_1s_five_interfaces_with_phone_and_vr() {
              [[interfaces]]\nid = \"vr\"\nkind = \"vr\"\n\
              [[interfaces]]\nid = \"phone\"\nkind = \"phone\"\n[[tasks]]",
         );
-    std::fs::write(&config, study).unwrap();
-    let out = dir.join("run");
-    let (code, _, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert_eq!(code, 0, "{stderr}");
+    let (dir, out, _) = simulate_study("five", &study, &[]);
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 10);
     for r in &rows {
