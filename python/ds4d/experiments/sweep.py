@@ -16,7 +16,6 @@ from __future__ import annotations
 import datetime
 import json
 import os
-import shutil
 import socket
 import time
 import traceback
@@ -25,6 +24,7 @@ from typing import Any
 
 from ds4d.experiments.cells import BUDGETS, Budget, Cell, cell_config, plan_cells
 from ds4d.experiments.datasets import current_env_version, load_manifests
+from ds4d.robomimic.loop import move_aside
 
 #: Torch threads per cell (the sweep runs cells side by side; robomimic's own train() asks for 2).
 THREADS_PER_CELL = 1
@@ -213,10 +213,7 @@ def _set_aside_if_stale(out: Path, cell: Cell, manifest: dict[str, Any], echo=pr
     # its robomimic folder (and resume state) is the old dataset's: kept beside, not resumed
     run = out / "runs" / cell.run_name
     if run.exists():
-        run_aside = run.with_name(f"{run.name}.before-{stamp}")
-        if run_aside.exists():
-            shutil.rmtree(run_aside)
-        run.rename(run_aside)
+        move_aside(run)
     echo(
         f"{cell.key}: trained on another version of {cell.dataset} ({', '.join(changed)} "
         f"differ): moved to {aside}, runs again"

@@ -174,7 +174,17 @@ def load_resume_state(base: Path) -> dict[str, Any] | None:
     return state
 
 
-def _move_aside(base: Path) -> Path:
+def _record_step_log(data_logger, step_log: dict[str, Any], kind: str, epoch: int) -> None:
+    """An epoch's training or validation log under robomimic's names (``Train/Loss``,
+    ``Timing_Stats/Train_Epoch``...)."""
+    for k, v in step_log.items():
+        name = f"Timing_Stats/{kind}_{k[5:]}" if k.startswith("Time_") else f"{kind}/{k}"
+        data_logger.record(name, v, epoch)
+
+
+def move_aside(base: Path) -> Path:
+    """Renames a run's folder to ``<name>.before-<its mtime>`` (replacing an older one of that
+    name) and returns the new path: kept, out of the way of a fresh run."""
     stamp = time.strftime("%Y%m%d%H%M%S", time.localtime(base.stat().st_mtime))
     aside = base.with_name(f"{base.name}.before-{stamp}")
     if aside.exists():
@@ -219,7 +229,7 @@ def train(
         print(f"{base}: its resume state is another config's or dataset's; starting over")
         state = None
     if state is None and base.exists():
-        aside = _move_aside(base)
+        aside = move_aside(base)
         print(f"{base}: an earlier run without a usable resume state, moved to {aside.name}")
     if state is None:
         run_dir = _new_run_dirs(base)
@@ -318,24 +328,23 @@ def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts
     obs_normalization_stats = None
     if config.train.hdf5_normalize_obs:
         obs_normalization_stats = trainset.get_obs_normalization_stats()
-    train_loader = DataLoader(
-        dataset=trainset,
-        sampler=train_sampler,
-        batch_size=config.train.batch_size,
-        shuffle=(train_sampler is None),
-        num_workers=config.train.num_data_workers,
-        drop_last=True,
-    )
+
+    def loader(dataset, sampler, workers: int):
+        return DataLoader(
+            dataset=dataset,
+            sampler=sampler,
+            batch_size=config.train.batch_size,
+            shuffle=(sampler is None),
+            num_workers=workers,
+            drop_last=True,
+        )
+
+    train_loader = loader(trainset, train_sampler, config.train.num_data_workers)
     valid_loader = None
     if config.experiment.validate:
-        valid_sampler = validset.get_dataset_sampler()
-        valid_loader = DataLoader(
-            dataset=validset,
-            sampler=valid_sampler,
-            batch_size=config.train.batch_size,
-            shuffle=(valid_sampler is None),
-            num_workers=min(config.train.num_data_workers, 1),
-            drop_last=True,
+        # robomimic caps the validation loader at one worker
+        valid_loader = loader(
+            validset, validset.get_dataset_sampler(), min(config.train.num_data_workers, 1)
         )
 
     if state is None:
@@ -412,9 +421,7 @@ def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts
             ckpt_reason = "time"
         print(f"Train Epoch {epoch}")
         print(json.dumps(step_log, sort_keys=True, indent=4))
-        for k, v in step_log.items():
-            name = f"Timing_Stats/Train_{k[5:]}" if k.startswith("Time_") else f"Train/{k}"
-            data_logger.record(name, v, epoch)
+        _record_step_log(data_logger, step_log, "Train", epoch)
 
         if valid_loader is not None:
             with torch.no_grad():
@@ -425,9 +432,7 @@ def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts
                     validate=True,
                     num_steps=valid_steps,
                 )
-            for k, v in step_log.items():
-                name = f"Timing_Stats/Valid_{k[5:]}" if k.startswith("Time_") else f"Valid/{k}"
-                data_logger.record(name, v, epoch)
+            _record_step_log(data_logger, step_log, "Valid", epoch)
             print(f"Validation Epoch {epoch}")
             print(json.dumps(step_log, sort_keys=True, indent=4))
             if "Loss" in step_log and (
