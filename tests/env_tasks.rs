@@ -60,6 +60,56 @@ fn scripted_expert_fits_the_nuts_on_their_pegs() {
     expert_solves("nut_assembly_square", 4, 3, 400);
 }
 
+/// The square nut's handle sticks out of the ring by 3.55 cm and a fingertip is ~2 cm wide: the
+/// expert grips the middle of that part. Gripping the handle box's centre (robosuite's handle
+/// site, 0.054 m from the nut's centre), a few millimetres of tracking error toward the ring put
+/// the fingers on the ring's bar and the hand stalled 2 cm above the handle, at every regrasp:
+/// these seeds (robomimic's gripper rule, as the Table 2 datasets are recorded) failed so in the
+/// scripted Square dataset. Now the first grasp holds the handle in both fingers and the nut goes
+/// onto its peg well inside the 400-step evaluation horizon.
+#[test]
+fn square_nut_expert_grips_the_handle_clear_of_the_ring() {
+    use ds4d::env::GripperAction;
+    use ds4d::tasks::TaskScene;
+    let config = EnvConfig {
+        gripper_action: GripperAction::Robosuite,
+        ..EnvConfig::default()
+    };
+    let mut env = Env::new(load_builtin("nut_assembly_square").unwrap(), config, 0).unwrap();
+    let nut = env.spec().body_id("square_nut").unwrap();
+    let mut expert = ScriptedExpert::new(Plan::for_task("nut_assembly_square").unwrap());
+    for seed in [300_013, 300_029, 300_040, 300_059, 300_067, 300_134] {
+        env.reset(seed).unwrap();
+        expert.reset();
+        let mut grasped_at = None;
+        let mut succeeded_at = None;
+        for step in 1..=400 {
+            let action = expert.act(&env);
+            let info = env.step(&action).unwrap();
+            if grasped_at.is_none() && expert.phase() == 3 {
+                assert!(
+                    env.scene().is_grasped(nut),
+                    "seed {seed}: the expert rises at step {step} without the nut in both fingers"
+                );
+                grasped_at = Some(step);
+            }
+            if info.success_held {
+                succeeded_at = Some(step);
+                break;
+            }
+        }
+        let grasped_at = grasped_at.unwrap_or_else(|| panic!("seed {seed}: no grasp"));
+        assert!(
+            grasped_at < 100,
+            "seed {seed}: grasped at step {grasped_at}"
+        );
+        assert!(
+            succeeded_at.is_some(),
+            "seed {seed}: not on the peg in 400 steps"
+        );
+    }
+}
+
 #[test]
 fn scripted_expert_turns_the_handle_and_opens_the_door() {
     expert_solves("door", 3, 3, 250);

@@ -104,6 +104,10 @@ const MAX_PHASE_STEPS: usize = 150;
 /// 300 of a demonstration's ~410 steps, a pause no policy can learn to time.
 pub const PICK_PLACE_DROP_XY: (f64, f64) = (0.155, 0.335);
 
+/// Where the fingers close on the can, m above its origin: the origin is 6 cm above the can's
+/// bottom, so this grips 3 cm below its top (shared with the simulated operators' plan).
+pub const CAN_GRASP_ABOVE_ORIGIN_M: f64 = 0.01;
+
 impl ScriptedExpert {
     pub fn new(plan: Plan) -> Self {
         Self {
@@ -329,8 +333,7 @@ impl ScriptedExpert {
     fn pick_place(&mut self, env: &Env) -> (Se3, f64) {
         let can = Self::pose(env, "can");
         self.set_open_width(0.08);
-        // the can's origin is 0.06 above its bottom; grip 3 cm below its top (0.04 above the origin)
-        let grasp = can.translation + Vector3::new(0.0, 0.0, 0.01);
+        let grasp = can.translation + Vector3::new(0.0, 0.0, CAN_GRASP_ABOVE_ORIGIN_M);
         if let Some(step) =
             self.grasp_phases(env, grasp, yaw_of(&env.world_from_gripper().rotation), 0.1)
         {
@@ -351,7 +354,7 @@ impl ScriptedExpert {
     fn nut(&mut self, env: &Env) -> (Se3, f64) {
         let square = env.spec().object("square_nut").is_some();
         let (nut_name, peg_name, handle_m) = if square {
-            ("square_nut", "peg_square", 0.054)
+            ("square_nut", "peg_square", SQUARE_NUT_GRASP_X_M)
         } else {
             ("round_nut", "peg_round", 0.06)
         };
@@ -581,6 +584,14 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
 }
 
 /// Half the height of the nut assembly pegs, m.
+/// Where the expert grips the square nut's handle, m along it from the nut's centre: the middle
+/// of the part that sticks out of the ring (the ring's outer edge is at 0.04375, the handle's
+/// end at 0.07925). At the handle box's centre (0.054, robosuite's handle site) a fingertip,
+/// ~1 cm either side of the grip point, cleared the ring by under a millimetre: a few mm of
+/// tracking error toward the ring put the fingers on the ring's bar and the hand stalled 2 cm
+/// above the handle, at every regrasp (15 of the 16 failed attempts of the scripted Square
+/// dataset, 200 of 216 succeeded; gripping here, 215 of the same 216 seeds succeed).
+const SQUARE_NUT_GRASP_X_M: f64 = 0.0615;
 const NUT_PEG_HALF_HEIGHT_M: f64 = 0.1;
 /// Half the thickness of the nuts, m.
 const NUT_HALF_THICKNESS_M: f64 = 0.01;

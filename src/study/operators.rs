@@ -33,7 +33,7 @@ use rand_distr::{Distribution, Normal};
 
 use super::config::SimulatedOperatorConfig;
 use crate::env::Env;
-use crate::policy::scripted::PICK_PLACE_DROP_XY;
+use crate::policy::scripted::{CAN_GRASP_ABOVE_ORIGIN_M, PICK_PLACE_DROP_XY};
 use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle, rotation_about_axis};
 use crate::teleop::delta::keyboard::Key;
 use crate::teleop::web::protocol::{XrInput, XrSample};
@@ -154,9 +154,8 @@ impl TaskPlan {
         };
         let mut grasp = Self::pose(env, object);
         if self.task == TaskKind::PickPlaceCan {
-            // the can's origin is 6 cm above its bottom: the fingers close 1 cm above it,
-            // 3 cm below its top (as the scripted expert grips it)
-            grasp.translation.z += 0.01;
+            // where the scripted expert grips it
+            grasp.translation.z += CAN_GRASP_ABOVE_ORIGIN_M;
         }
         let gripper = env.world_from_gripper();
         if self.yaw.is_nan() {

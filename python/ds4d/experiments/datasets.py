@@ -43,8 +43,10 @@ MANIFEST_VERSION = 1
 #: Revision of each task's scripted expert (``ds4d::policy::scripted``) that its scripted
 #: dataset is made with, part of the spec: a dataset made by an older expert is made again.
 #: pick_place_can 2: lets go at a reachable point of the compartment (before: ~410-step demos
-#: with a 300-step wait at the edge of the arm's reach).
-SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 1}
+#: with a 300-step wait at the edge of the arm's reach). nut_assembly_square 2: grips the
+#: handle's part outside the ring (before: its centre, where the fingers could land on the ring
+#: and stall; 200 of 216 attempts succeeded, now 215 of 216).
+SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 2}
 #: Revision of the simulated operators' plan for each task (``ds4d::study::operators``), part
 #: of an operators dataset's spec the same way. pick_place_can 1: the first plan for the can
 #: (carried at 1.10 m, aligned within 8 mm before the descent); square: no plan yet.
