@@ -128,8 +128,8 @@ BUDGETS: dict[str, Budget] = {
     ),
     "long": Budget(
         "long",
-        "one background session on a 2-core CPU: low-dim BC 400 epochs, BCQ 200, BC-RNN 200 "
-        "(85-95 min a BC-RNN cell), 100 steps each, rollouts every 50; image as quick; 50 "
+        "background runs on a 2-core CPU (a cell resumes where it stopped): low-dim BC 400 "
+        "epochs, BCQ 200, BC-RNN 200, 100 steps each, rollouts every 50; image as quick; 50 "
         "rollouts of horizon 400",
         {
             "lowdim": {
