@@ -1,7 +1,8 @@
 """The Table 2 experiment (``ds4d.experiments``): datasets with robomimic's masks, the cells'
 robomimic configs (the paper's settings), a smoke-budget sweep through a local Ray on a tiny
 scripted Lift dataset (every cell file, table2.md/csv and the figures appear; a second run
-reuses the finished cells and reruns only a missing one), the figures read back."""
+reuses the finished cells and reruns only a missing one), the same command on a Ray cluster
+started beforehand (``--address``), the figures read back."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import os
 import shutil
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -401,3 +403,61 @@ def test_second_run_reuses_finished_cells(sweep):
         timeout=60,
     )
     assert proc.returncode != 0 and "budget 'smoke'" in (proc.stderr + proc.stdout)
+
+
+# a Ray head in a private network namespace (only loopback: nothing of Ray's reaches the LAN)
+# and PID namespace (its `ray stop` sees only that cluster, and nothing outlives the namespace)
+CLUSTER_SCRIPT = """
+set -e
+ip link set lo up
+"$RAY" start --head --port 6391 --num-cpus 1 --include-dashboard=false --disable-usage-stats \
+    --temp-dir "$RAY_TMP" > "$RAY_TMP/head.log" 2>&1 || { cat "$RAY_TMP/head.log"; exit 3; }
+rc=0
+"$PY" -m ds4d.experiments table2 --out "$OUT" --datasets "$DATA" --budget smoke --seeds 1 \
+    --address 127.0.0.1:6391 --only lift-scripted-lowdim/bc || rc=$?
+"$RAY" stop --force > /dev/null 2>&1 || true
+exit $rc
+"""
+
+
+@needs_binary
+@pytest.mark.skipif(
+    shutil.which("unshare") is None or shutil.which("ip") is None or os.geteuid() != 0,
+    reason="needs unshare and ip (util-linux, iproute2) as root for private namespaces",
+)
+def test_sweep_runs_on_an_existing_ray_cluster(sweep, tmp_path):
+    """``table2 --address``: the cells run as tasks of a cluster that ``ray start --head`` began
+    beforehand (one node of one CPU, here), not of a Ray the command starts itself."""
+    data, _, _ = sweep
+    out = tmp_path / "on-cluster"
+    # Ray's socket paths must stay under the kernel's 107 characters: a short folder in /tmp
+    ray_tmp = Path(tempfile.mkdtemp(prefix="ds4d-ray-", dir="/tmp"))
+    env = dict(
+        os.environ,
+        DS4D_BIN=DS4D_BIN,
+        PYTHONUNBUFFERED="1",
+        RAY=str(Path(sys.executable).with_name("ray")),
+        PY=sys.executable,
+        RAY_TMP=str(ray_tmp),
+        OUT=str(out),
+        DATA=str(data),
+    )
+    env.pop("RAY_ADDRESS", None)
+    try:
+        proc = subprocess.run(
+            ["unshare", "--net", "--pid", "--fork", "--mount-proc", "bash", "-c", CLUSTER_SCRIPT],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
+    finally:
+        shutil.rmtree(ray_tmp, ignore_errors=True)
+    log = f"exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
+    assert proc.returncode == 0, log
+    assert "Connected to Ray cluster" in proc.stderr, log
+    assert "Started a local Ray instance" not in proc.stderr, log
+    assert "1 to run" in proc.stdout, log
+    result = json.loads((out / "cells" / "lift-scripted-lowdim" / "bc" / "seed1.json").read_text())
+    assert result["budget"] == "smoke" and [e["epoch"] for e in result["curve"]] == [1, 2]
+    assert "Lift (low-dim)" in (out / "table2.md").read_text()
