@@ -414,7 +414,7 @@ ip link set lo up
     --temp-dir "$RAY_TMP" > "$RAY_TMP/head.log" 2>&1 || { cat "$RAY_TMP/head.log"; exit 3; }
 rc=0
 "$PY" -m ds4d.experiments table2 --out "$OUT" --datasets "$DATA" --budget smoke --seeds 1 \
-    --address 127.0.0.1:6391 --only lift-scripted-lowdim/bc || rc=$?
+    --address 127.0.0.1:6391 --only lift-scripted-lowdim/bc can-lowdim/bcq || rc=$?
 "$RAY" stop --force > /dev/null 2>&1 || true
 exit $rc
 """
@@ -427,7 +427,8 @@ exit $rc
 )
 def test_sweep_runs_on_an_existing_ray_cluster(sweep, tmp_path):
     """``table2 --address``: the cells run as tasks of a cluster that ``ray start --head`` began
-    beforehand (one node of one CPU, here), not of a Ray the command starts itself."""
+    beforehand (one node of one CPU, here), not of a Ray the command starts itself; an
+    ``--only`` naming no cell of the datasets present is said, not skipped in silence."""
     data, _, _ = sweep
     out = tmp_path / "on-cluster"
     # Ray's socket paths must stay under the kernel's 107 characters: a short folder in /tmp
@@ -458,6 +459,9 @@ def test_sweep_runs_on_an_existing_ray_cluster(sweep, tmp_path):
     assert "Connected to Ray cluster" in proc.stderr, log
     assert "Started a local Ray instance" not in proc.stderr, log
     assert "1 to run" in proc.stdout, log
+    # a pattern that names no cell of the datasets present (no Can dataset here) is reported
+    assert "--only can-lowdim/bcq names no cell of the datasets in" in proc.stdout, log
+    assert "(lift-scripted)" in proc.stdout, log
     result = json.loads((out / "cells" / "lift-scripted-lowdim" / "bc" / "seed1.json").read_text())
     assert result["budget"] == "smoke" and [e["epoch"] for e in result["curve"]] == [1, 2]
     assert "Lift (low-dim)" in (out / "table2.md").read_text()

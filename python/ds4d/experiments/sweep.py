@@ -164,6 +164,14 @@ def run_sweep(
         )
     by_name = {m["spec"]["name"]: m for m in manifests}
     cells = plan_cells(manifests, seeds=seeds, only=only)
+    unmatched = [p for p in only if not any(c.matches([p]) for c in cells)]
+    if unmatched:
+        # a cell is planned only over the datasets present: say so rather than skip it
+        echo(
+            f"table2: --only {' '.join(unmatched)} names no cell of the datasets in "
+            f"{datasets_dir} ({', '.join(sorted(by_name))}); make a missing one with python -m "
+            f"ds4d.experiments datasets --out {datasets_dir} --only NAME"
+        )
     for cell in cells:
         _set_aside_if_stale(out, cell, by_name[cell.dataset], echo)
     pending = [c for c in cells if not result_path(out, c).exists()]
