@@ -583,7 +583,6 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
     Se3::new(rotation, point - rotation * point)
 }
 
-/// Half the height of the nut assembly pegs, m.
 /// Where the expert grips the square nut's handle, m along it from the nut's centre: the middle
 /// of the part that sticks out of the ring (the ring's outer edge is at 0.04375, the handle's
 /// end at 0.07925). At the handle box's centre (0.054, robosuite's handle site) a fingertip,
@@ -592,6 +591,7 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
 /// above the handle, at every regrasp (15 of the 16 failed attempts of the scripted Square
 /// dataset, 200 of 216 succeeded; gripping here, 215 of the same 216 seeds succeed).
 const SQUARE_NUT_GRASP_X_M: f64 = 0.0615;
+/// Half the height of the nut assembly pegs, m.
 const NUT_PEG_HALF_HEIGHT_M: f64 = 0.1;
 /// Half the thickness of the nuts, m.
 const NUT_HALF_THICKNESS_M: f64 = 0.01;
