@@ -283,9 +283,24 @@ def test_dataset_has_robomimics_masks_and_images(sweep):
     assert summary["env_version"].startswith("ds4d-")
     manifest = json.loads((data / "lift-scripted.json").read_text())
     assert manifest["demos"] == 10
+    # the folder's index: a run for one dataset keeps the others that are still on disk
+    index = json.loads((data / "datasets.json").read_text())
+    assert index["datasets"]["lift-scripted"]["demos"] == 10
+    shutil.copy(data / "lift-scripted.hdf5", data / "can-scripted.hdf5")
+    shutil.copy(data / "lift-scripted.json", data / "can-scripted.json")
+    index["datasets"]["can-scripted"] = dict(index["datasets"]["lift-scripted"])
+    index["datasets"]["can-scripted"]["path"] = str(data / "can-scripted.hdf5")
+    index["datasets"]["stack-scripted"] = {"path": str(data / "gone.hdf5"), "demos": 1}
+    index["unavailable"]["square-operators"] = "no operator plan"
+    (data / "datasets.json").write_text(json.dumps(index))
     # complete: a second run keeps it
     again = _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "10")
     assert "complete, reused" in again.stdout
+    index = json.loads((data / "datasets.json").read_text())
+    assert set(index["datasets"]) == {"lift-scripted", "can-scripted"}, index
+    assert index["unavailable"] == {"square-operators": "no operator plan"}, index
+    (data / "can-scripted.hdf5").unlink()
+    (data / "can-scripted.json").unlink()
     # a dataset another ds4d recorded is not reused (its observations or physics may differ)
     spec = next(s for s in all_specs(demos=10) if s.name == "lift-scripted")
     assert load_manifest(data, spec) is not None

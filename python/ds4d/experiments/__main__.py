@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import argparse
 import fnmatch
-import json
 import sys
 from pathlib import Path
 
@@ -22,7 +21,7 @@ from ds4d.experiments.cells import BUDGETS
 
 
 def _datasets(args: argparse.Namespace) -> int:
-    from ds4d.experiments.datasets import all_specs, find_ds4d, generate_all
+    from ds4d.experiments.datasets import all_specs, find_ds4d, generate_all, write_index
 
     specs = all_specs(
         small=args.small,
@@ -43,13 +42,7 @@ def _datasets(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     manifests, unavailable = generate_all(out, ds4d_bin, specs, force=args.force)
-    summary = {
-        "datasets": {
-            m["spec"]["name"]: {k: m[k] for k in ("path", "demos", "samples")} for m in manifests
-        },
-        "unavailable": unavailable,
-    }
-    (out / "datasets.json").write_text(json.dumps(summary, indent=2) + "\n")
+    write_index(out, manifests, unavailable, made=[s.name for s in specs])
     for name, reason in unavailable.items():
         print(f"not made: {name}: {reason}")
     return 0

@@ -483,6 +483,42 @@ def generate(
     return manifest
 
 
+def write_index(
+    directory: Path,
+    manifests: list[dict[str, Any]],
+    unavailable: dict[str, str],
+    made: list[str],
+) -> dict[str, Any]:
+    """Writes ``DIR/datasets.json``: every complete dataset of the folder and the reasons the
+    unavailable ones could not be made. ``made`` names the datasets this run was asked for; the
+    index's other entries (from an earlier run with another ``--only``) stay while their file and
+    manifest are still there, so a run for one dataset does not drop the others from the index."""
+    index_path = directory / "datasets.json"
+    try:
+        before = json.loads(index_path.read_text())
+    except (OSError, ValueError):
+        before = {}
+    datasets: dict[str, Any] = {}
+    for name, entry in (before.get("datasets") or {}).items():
+        if name in made or not isinstance(entry, dict):
+            continue
+        if Path(str(entry.get("path", ""))).is_file() and (directory / f"{name}.json").is_file():
+            datasets[name] = entry
+    for m in manifests:
+        datasets[m["spec"]["name"]] = {k: m[k] for k in ("path", "demos", "samples")}
+    kept_unavailable = {
+        name: reason
+        for name, reason in (before.get("unavailable") or {}).items()
+        if name not in made and name not in datasets
+    }
+    index = {
+        "datasets": dict(sorted(datasets.items())),
+        "unavailable": dict(sorted({**kept_unavailable, **unavailable}.items())),
+    }
+    _write_json_atomic(index_path, index)
+    return index
+
+
 def generate_all(
     directory: Path,
     ds4d_bin: str,
