@@ -9,9 +9,11 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import pytest
@@ -480,3 +482,70 @@ def test_sweep_runs_on_an_existing_ray_cluster(sweep, tmp_path):
     result = json.loads((out / "cells" / "lift-scripted-lowdim" / "bc" / "seed1.json").read_text())
     assert result["budget"] == "smoke" and [e["epoch"] for e in result["curve"]] == [1, 2]
     assert "Lift (low-dim)" in (out / "table2.md").read_text()
+
+
+def _session_processes(sid: int) -> list[str]:
+    """The command lines of the live processes in session ``sid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            text = stat.read_text()
+            fields = text[text.rindex(")") + 2 :].split()
+            if int(fields[3]) == sid and fields[0] != "Z":
+                found.append((stat.parent / "cmdline").read_bytes().replace(b"\0", b" ").decode())
+        except (OSError, ValueError):
+            continue  # gone meanwhile
+    return found
+
+
+@needs_binary
+def test_ctrl_c_stops_the_sweep_and_its_cells(tmp_path):
+    """SIGINT to the sweep's driver (Ctrl-C) ends it within seconds, while a cell trains: exit
+    130 with the cells it stopped named, no process of its (local) Ray left, no result written
+    for the stopped cell, and its resume state kept for the next run."""
+    # the quick budget's batches of 100 need more than the fixture's one validation demo
+    data = tmp_path / "datasets"
+    _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "20", "--no-images")
+    out = tmp_path / "interrupted"
+    env = dict(os.environ, DS4D_BIN=DS4D_BIN, PYTHONUNBUFFERED="1")
+    args = ["table2", "--out", str(out), "--datasets", str(data), "--budget", "quick"]
+    args += ["--seeds", "1", "--num-cpus", "1", "--only", "lift-scripted-lowdim/bc_rnn"]
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ds4d.experiments", *args],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    resume = out / "runs" / "lift-scripted-lowdim_bc_rnn_seed1" / "resume.json"
+    deadline = time.monotonic() + 240
+    while not resume.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.2)
+    if not resume.exists():
+        proc.kill()
+        stdout, stderr = proc.communicate()
+        failed = "\n".join(p.read_text() for p in out.glob("failed/**/*.txt"))
+        raise AssertionError(f"the cell reached no epoch\n{stdout}\n{stderr}\n{failed}")
+    os.kill(proc.pid, signal.SIGINT)
+    sent = time.monotonic()
+    try:
+        stdout, stderr = proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        raise AssertionError("the sweep went on for 60 s after SIGINT") from None
+    took = time.monotonic() - sent
+    assert proc.returncode == 130, f"{proc.returncode}\n{stdout}\n{stderr}"
+    assert "interrupted: 1 unfinished cell(s) stopped (lift-scripted-lowdim/bc_rnn/seed1)" in stdout
+    assert "interrupted" in stderr
+    assert took < 30, f"{took:.1f} s from SIGINT to exit"
+    left = _session_processes(proc.pid)
+    for _ in range(50):
+        if not left:
+            break
+        time.sleep(0.2)
+        left = _session_processes(proc.pid)
+    assert not left, f"left running after the sweep: {left}"
+    assert not (out / "cells").exists() or not list((out / "cells").rglob("*.json"))
+    state = json.loads(resume.read_text())
+    assert 1 <= state["epoch"] < 50, state

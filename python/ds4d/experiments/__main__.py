@@ -53,17 +53,21 @@ def _table2(args: argparse.Namespace) -> int:
 
     out = Path(args.out)
     datasets = Path(args.datasets) if args.datasets else out / "datasets"
-    failures = run_sweep(
-        out,
-        datasets,
-        BUDGETS[args.budget],
-        address=args.address,
-        only=args.only or (),
-        seeds=args.seeds,
-        num_cpus=args.num_cpus,
-        gpus_per_cell=args.gpus_per_cell,
-        threads_per_cell=args.threads_per_cell,
-    )
+    try:
+        failures = run_sweep(
+            out,
+            datasets,
+            BUDGETS[args.budget],
+            address=args.address,
+            only=args.only or (),
+            seeds=args.seeds,
+            num_cpus=args.num_cpus,
+            gpus_per_cell=args.gpus_per_cell,
+            threads_per_cell=args.threads_per_cell,
+        )
+    except KeyboardInterrupt:
+        print(f"table2: interrupted; the finished cells are in {out / 'cells'}", file=sys.stderr)
+        return 130
     if failures:
         print(f"{failures} cells failed: their tracebacks are in {out / 'failed'}", file=sys.stderr)
         return 1

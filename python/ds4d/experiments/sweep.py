@@ -28,6 +28,8 @@ from ds4d.robomimic.loop import move_aside
 
 #: Torch threads per cell (the sweep runs cells side by side; robomimic's own train() asks for 2).
 THREADS_PER_CELL = 1
+# how long the driver waits for a cell before it looks at signals again (Ctrl-C)
+WAIT_TIMEOUT_SECS = 1.0
 
 
 def write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
@@ -284,7 +286,13 @@ def _run_on_ray(
             refs[ref] = cell
         done = failures = 0
         while refs:
-            ready, _ = ray.wait(list(refs), num_returns=1)
+            try:
+                # a timeout, so that Ctrl-C reaches Python while the cells run (a wait
+                # without one blocks inside Ray's core, where SIGINT waits until a cell ends)
+                ready, _ = ray.wait(list(refs), num_returns=1, timeout=WAIT_TIMEOUT_SECS)
+            except KeyboardInterrupt:
+                _cancel(refs, echo)
+                raise
             for ref in ready:
                 cell = refs.pop(ref)
                 done += 1
@@ -309,6 +317,24 @@ def _run_on_ray(
         return failures
     finally:
         ray.shutdown()
+
+
+def _cancel(refs: dict, echo) -> None:
+    """Stops the sweep's cells (on a cluster too: a cell left running there would go on writing
+    its run folder under the next sweep's). Each resumes from its last finished epoch when the
+    sweep runs again."""
+    import ray
+
+    for ref in refs:
+        try:
+            ray.cancel(ref, force=True)
+        except Exception:  # already finished or gone: nothing to stop
+            pass
+    running = ", ".join(sorted(cell.key for cell in refs.values()))
+    echo(
+        f"interrupted: {len(refs)} unfinished cell(s) stopped ({running}); each resumes "
+        "from its last finished epoch when the sweep runs again"
+    )
 
 
 def _budget_dict(budget: Budget) -> dict[str, Any]:
