@@ -499,10 +499,11 @@ def _session_processes(sid: int) -> list[str]:
 
 
 @needs_binary
-def test_ctrl_c_stops_the_sweep_and_its_cells(tmp_path):
-    """SIGINT to the sweep's driver (Ctrl-C) ends it within seconds, while a cell trains: exit
-    130 with the cells it stopped named, no process of its (local) Ray left, no result written
-    for the stopped cell, and its resume state kept for the next run."""
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_or_kill_stops_the_sweep_and_its_cells(tmp_path, signum):
+    """SIGINT (Ctrl-C) or SIGTERM (``kill``) to the sweep's driver while a cell trains ends it
+    within seconds: exit 130 with the cells it stopped named, no process of its (local) Ray
+    left, no result written for the stopped cell, and its resume state kept for the next run."""
     # the quick budget's batches of 100 need more than the fixture's one validation demo
     data = tmp_path / "datasets"
     _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "20", "--no-images")
@@ -527,18 +528,18 @@ def test_ctrl_c_stops_the_sweep_and_its_cells(tmp_path):
         stdout, stderr = proc.communicate()
         failed = "\n".join(p.read_text() for p in out.glob("failed/**/*.txt"))
         raise AssertionError(f"the cell reached no epoch\n{stdout}\n{stderr}\n{failed}")
-    os.kill(proc.pid, signal.SIGINT)
+    os.kill(proc.pid, signum)
     sent = time.monotonic()
     try:
         stdout, stderr = proc.communicate(timeout=60)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
-        raise AssertionError("the sweep went on for 60 s after SIGINT") from None
+        raise AssertionError(f"the sweep went on for 60 s after {signum!r}") from None
     took = time.monotonic() - sent
     assert proc.returncode == 130, f"{proc.returncode}\n{stdout}\n{stderr}"
     assert "interrupted: 1 unfinished cell(s) stopped (lift-scripted-lowdim/bc_rnn/seed1)" in stdout
     assert "interrupted" in stderr
-    assert took < 30, f"{took:.1f} s from SIGINT to exit"
+    assert took < 30, f"{took:.1f} s from {signum!r} to exit"
     left = _session_processes(proc.pid)
     for _ in range(50):
         if not left:

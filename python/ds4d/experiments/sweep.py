@@ -16,7 +16,9 @@ from __future__ import annotations
 import datetime
 import json
 import os
+import signal
 import socket
+import threading
 import time
 import traceback
 from pathlib import Path
@@ -28,8 +30,6 @@ from ds4d.robomimic.loop import move_aside
 
 #: Torch threads per cell (the sweep runs cells side by side; robomimic's own train() asks for 2).
 THREADS_PER_CELL = 1
-# how long the driver waits for a cell before it looks at signals again (Ctrl-C)
-WAIT_TIMEOUT_SECS = 1.0
 
 
 def write_json_atomic(path: Path, payload: dict[str, Any]) -> None:
@@ -262,6 +262,12 @@ def _run_on_ray(
             object_store_memory=200 * 1024**2,
             runtime_env={"env_vars": env_vars},
         )
+    # SIGTERM (`kill PID`: the way to stop a sweep started in the background, where the shell
+    # has it ignore SIGINT) ends it as Ctrl-C does: the cells cancelled and named, exit 130.
+    # Installed after ray.init, whose own handler would abort the driver instead.
+    in_main_thread = threading.current_thread() is threading.main_thread()
+    if in_main_thread:  # (Python takes signal handlers in the main thread only)
+        previous_sigterm = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
     try:
         cluster_gpus = float(ray.cluster_resources().get("GPU", 0.0))
         # a fresh worker process per cell (robomimic keeps global observation state)
@@ -287,10 +293,8 @@ def _run_on_ray(
         done = failures = 0
         while refs:
             try:
-                # a timeout, so that Ctrl-C reaches Python while the cells run (a wait
-                # without one blocks inside Ray's core, where SIGINT waits until a cell ends)
-                ready, _ = ray.wait(list(refs), num_returns=1, timeout=WAIT_TIMEOUT_SECS)
-            except KeyboardInterrupt:
+                ready, _ = ray.wait(list(refs), num_returns=1)
+            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (``__main__`` turns it into one)
                 _cancel(refs, echo)
                 raise
             for ref in ready:
@@ -317,6 +321,12 @@ def _run_on_ray(
         return failures
     finally:
         ray.shutdown()
+        if in_main_thread and previous_sigterm is not None:  # None: installed outside Python
+            signal.signal(signal.SIGTERM, previous_sigterm)
+
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt(f"signal {signum}")
 
 
 def _cancel(refs: dict, echo) -> None:
