@@ -518,6 +518,9 @@ def test_ctrl_c_or_kill_stops_the_sweep_and_its_cells(tmp_path, signum):
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
+        # as a foreground command: a run started in the background (CI's, for one) hands its
+        # children SIGINT ignored, and a driver started so ignores Ctrl-C too
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )
     resume = out / "runs" / "lift-scripted-lowdim_bc_rnn_seed1" / "resume.json"
     deadline = time.monotonic() + 240
