@@ -294,7 +294,7 @@ def _run_on_ray(
         while refs:
             try:
                 ready, _ = ray.wait(list(refs), num_returns=1)
-            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (``__main__`` turns it into one)
+            except KeyboardInterrupt:  # Ctrl-C, or SIGTERM (the handler above turns it into one)
                 _cancel(refs, echo)
                 raise
             for ref in ready:
@@ -330,9 +330,8 @@ def _raise_keyboard_interrupt(signum, frame):
 
 
 def _cancel(refs: dict, echo) -> None:
-    """Stops the sweep's cells (on a cluster too: a cell left running there would go on writing
-    its run folder under the next sweep's). Each resumes from its last finished epoch when the
-    sweep runs again."""
+    """Cancels the sweep's unfinished cells (``ray.cancel``, on a cluster too) and names them.
+    Each resumes from its last finished epoch when the sweep runs again."""
     import ray
 
     for ref in refs:
