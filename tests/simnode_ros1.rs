@@ -18,10 +18,9 @@ use ds4d::teleop::delta::{DeltaAction, DeltaReplay};
 
 #[test]
 fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
-    let port = support::free_port();
     let ros_home = std::env::temp_dir().join(format!("ds4d-simnode-test-{}", std::process::id()));
     std::fs::create_dir_all(&ros_home).unwrap();
-    let _core = support::roscore(port, &ros_home);
+    let (_core, port) = support::start_roscore(&ros_home);
 
     let env = ds4d::env::Env::new(
         ds4d::tasks::load_builtin("lift").unwrap(),
@@ -157,10 +156,9 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
 #[test]
 fn a_rospy_interface_node_drives_the_gripper_along_its_goals() {
     use ds4d::teleop::{BackendKind, Teleop, TeleopConfig};
-    let port = support::free_port();
     let ros_home = std::env::temp_dir().join(format!("ds4d-goal-test-{}", std::process::id()));
     std::fs::create_dir_all(&ros_home).unwrap();
-    let _core = support::roscore(port, &ros_home);
+    let (_core, port) = support::start_roscore(&ros_home);
 
     let env = ds4d::env::Env::new(
         ds4d::tasks::load_builtin("lift").unwrap(),
@@ -197,10 +195,9 @@ fn a_rospy_interface_node_drives_the_gripper_along_its_goals() {
 
 #[test]
 fn teleop_headless_publishes_state_and_images_from_the_command_line() {
-    let port = support::free_port();
     let ros_home = std::env::temp_dir().join(format!("ds4d-simnode-cli-{}", std::process::id()));
     std::fs::create_dir_all(&ros_home).unwrap();
-    let _core = support::roscore(port, &ros_home);
+    let (_core, port) = support::start_roscore(&ros_home);
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_ds4d"))
         .args([
             "teleop",
@@ -267,4 +264,80 @@ fn teleop_headless_publishes_state_and_images_from_the_command_line() {
         "{stderr}"
     );
     let _ = std::fs::remove_dir_all(&ros_home);
+}
+
+/// A "master" that accepts connections and never answers (a hung rosmaster: XML-RPC has no
+/// deadline of its own) holds no attempt for ever: the status names the stall and the attempt,
+/// and once a real roscore is on that port the node connects and publishes.
+#[test]
+fn a_master_that_never_answers_is_retried_and_a_real_one_then_connects() {
+    let stalling = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = stalling.local_addr().unwrap().port();
+    stalling.set_nonblocking(true).unwrap();
+    let stop = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let stopping = stop.clone();
+    let stall = std::thread::spawn(move || {
+        // accept and hold every connection open without a reply; the port is free again once
+        // this returns (the listener and the connections dropped)
+        let mut held = Vec::new();
+        while !stopping.load(std::sync::atomic::Ordering::Relaxed) {
+            match stalling.accept() {
+                Ok((stream, _)) => held.push(stream),
+                Err(_) => std::thread::sleep(Duration::from_millis(5)),
+            }
+        }
+        held.len()
+    });
+    let node = SimulatorNode::open(
+        &SimNodeConfig {
+            master_uri: format!("http://localhost:{port}"),
+            rate_hz: 100.0,
+            ..SimNodeConfig::default()
+        },
+        ds4d::model::PANDA_URDF.to_string(),
+    )
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let stalled = loop {
+        let status = node.status();
+        assert!(!status.connected, "{status:?}");
+        if status.detail.contains("attempt 2") {
+            break status;
+        }
+        assert!(Instant::now() < deadline, "no second attempt: {status:?}");
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    println!("stalled master: {}", stalled.detail);
+    assert!(
+        stalled.detail.contains("did not answer") || stalled.detail.contains("took over"),
+        "{stalled:?}"
+    );
+
+    // the stalled "master" goes, a real one takes the port
+    stop.store(true, std::sync::atomic::Ordering::Relaxed);
+    let connections = stall.join().unwrap();
+    assert!(
+        connections >= 1,
+        "{connections} connections reached the stalled port"
+    );
+    let ros_home =
+        std::env::temp_dir().join(format!("ds4d-simnode-stall-test-{}", std::process::id()));
+    std::fs::create_dir_all(&ros_home).unwrap();
+    let started = Instant::now();
+    let _core = support::roscore(port, &ros_home);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !node.status().connected {
+        assert!(
+            Instant::now() < deadline,
+            "never connected to the real master: {:?}",
+            node.status()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    println!(
+        "connected {:.1} s after roscore started: {}",
+        started.elapsed().as_secs_f64(),
+        node.status().detail
+    );
+    assert!(node.status().detail.starts_with("publishing under"));
 }

@@ -22,8 +22,10 @@
 //! images, so rendering slows neither the simulation nor the state topics; the optical frames
 //! (x right, y down, z forward) go on `/tf` with each image.
 //!
-//! ROS 1: connecting waits for the ROS master (retrying every `retry_secs`); a master that goes
-//! away makes the node reconnect. ROS 2: a DDS participant on `domain_id` (loopback only unless
+//! ROS 1: connecting waits for the ROS master (retrying every `retry_secs`; one attempt, the
+//! node and all its publishers registered, has 5 s, so a master that accepts and never answers
+//! is retried too, and the status names the attempt and why the last one failed); a master
+//! that goes away makes the node reconnect. ROS 2: a DDS participant on `domain_id` (loopback only unless
 //! `loopback_only = false`), the same names and types. Nothing received over ROS reaches this
 //! module.
 

@@ -27,6 +27,19 @@ struct Publishers {
     )>,
 }
 
+/// The most one connection attempt (the node and every publisher registered) may take.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
+/// What the status says while connecting: the attempt and why the one before it failed.
+fn connecting_detail(master_uri: &str, attempt: u64, last_failure: Option<&str>) -> String {
+    match last_failure {
+        None => format!("connecting to the ROS master at {master_uri}"),
+        Some(why) => format!(
+            "connecting to the ROS master at {master_uri} (attempt {attempt}; the last one: {why})"
+        ),
+    }
+}
+
 async fn connect(
     config: &SimNodeConfig,
     robot_description: &str,
@@ -231,15 +244,28 @@ pub(super) async fn run(
 ) {
     let with_images = images.is_some();
     let retry = Duration::from_secs_f64(config.retry_secs);
+    let mut attempts = 0u64;
+    let mut last_failure: Option<String> = None;
     while !*stop.borrow() {
         shared.connected.store(false, Ordering::Relaxed);
-        shared.set_detail(format!(
-            "connecting to the ROS master at {}",
-            config.master_uri
+        attempts += 1;
+        shared.set_detail(connecting_detail(
+            &config.master_uri,
+            attempts,
+            last_failure.as_deref(),
         ));
+        // The whole handshake has a deadline, not only the first call: a master that accepts
+        // the node and then stops answering (XML-RPC has no timeout of its own) gets a retry,
+        // not a node that says "connecting" for ever.
         let attempt = tokio::select! {
             _ = stop.changed() => return,
-            attempt = connect(&config, &robot_description, with_images) => attempt,
+            attempt = tokio::time::timeout(
+                CONNECT_TIMEOUT,
+                connect(&config, &robot_description, with_images),
+            ) => attempt.unwrap_or_else(|_| Err(format!(
+                "registering the node and its topics took over {} s",
+                CONNECT_TIMEOUT.as_secs()
+            ))),
         };
         let (node, mut publishers) = match attempt {
             Ok(connected) => connected,
@@ -248,6 +274,7 @@ pub(super) async fn run(
                     "ROS master at {}: {why}; retrying",
                     config.master_uri
                 ));
+                last_failure = Some(why);
                 tokio::select! {
                     _ = stop.changed() => return,
                     _ = tokio::time::sleep(retry) => continue,
@@ -256,7 +283,8 @@ pub(super) async fn run(
         };
         shared.connected.store(true, Ordering::Relaxed);
         shared.set_detail(format!("publishing under {}", config.namespace));
-        loop {
+        attempts = 0;
+        let lost = loop {
             tokio::select! {
                 _ = stop.changed() => return,
                 changed = frames.changed() => {
@@ -266,8 +294,7 @@ pub(super) async fn run(
                     let frame = frames.borrow_and_update().clone();
                     if let Some(frame) = frame {
                         if let Err(why) = publishers.publish(&frame).await {
-                            shared.set_detail(format!("publishing failed: {why}; reconnecting"));
-                            break;
+                            break format!("publishing failed: {why}");
                         }
                         shared.published.fetch_add(1, Ordering::Relaxed);
                     }
@@ -275,18 +302,18 @@ pub(super) async fn run(
                 drawn = changed_or_pending(&mut images) => {
                     if let Some(Some(drawn)) = drawn {
                         if let Err(why) = publishers.publish_images(&drawn).await {
-                            shared.set_detail(format!("publishing images failed: {why}; reconnecting"));
-                            break;
+                            break format!("publishing images failed: {why}");
                         }
                         shared.count_images();
                     }
                 }
             }
             if !node.is_ok() {
-                shared.set_detail("lost the ROS node; reconnecting".into());
-                break;
+                break "lost the ROS node".to_string();
             }
-        }
+        };
+        shared.set_detail(format!("{lost}; reconnecting"));
+        last_failure = Some(lost);
         drop(publishers);
         drop(node);
         tokio::select! {

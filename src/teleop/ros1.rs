@@ -247,9 +247,11 @@ impl Session {
         if !self.node.is_ok() {
             return false;
         }
-        match self.master.get_system_state().await {
-            Ok(state) => state.is_subscribed(&self.pose_topic, &self.node_name),
-            Err(_) => false,
+        // a master that accepts and never answers counts as gone (the check has no deadline
+        // of its own and would hold the wrench commands behind it)
+        match tokio::time::timeout(CONNECT_TIMEOUT, self.master.get_system_state()).await {
+            Ok(Ok(state)) => state.is_subscribed(&self.pose_topic, &self.node_name),
+            Ok(Err(_)) | Err(_) => false,
         }
     }
 
@@ -526,6 +528,9 @@ async fn connect(
     })
 }
 
+/// The most one connection attempt (the node, its subscriptions and publishers) may take.
+const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+
 async fn supervise(
     config: RosConfig,
     link: Arc<InputLink>,
@@ -537,17 +542,33 @@ async fn supervise(
     let period = Duration::try_from_secs_f64(config.master_check_period_secs)
         .unwrap_or(Duration::from_millis(500));
     let uri = config.master_uri.clone();
+    let mut attempts = 0u64;
+    let mut last_failure: Option<String> = None;
     while !*stop.borrow() {
         link.set_connected(false);
-        link.set_detail(format!("connecting to the ROS master at {uri}"));
+        attempts += 1;
+        link.set_detail(match &last_failure {
+            None => format!("connecting to the ROS master at {uri}"),
+            Some(why) => format!(
+                "connecting to the ROS master at {uri} (attempt {attempts}; the last one: {why})"
+            ),
+        });
+        // A deadline on the whole handshake (XML-RPC calls have none of their own): a master
+        // that stops answering mid-way gets a retry, not an input stuck at "connecting".
         let attempt = tokio::select! {
             _ = stop.changed() => return,
-            attempt = connect(&config, &topics, &link, mode) => attempt,
+            attempt = tokio::time::timeout(CONNECT_TIMEOUT, connect(&config, &topics, &link, mode)) => {
+                attempt.unwrap_or_else(|_| Err(format!(
+                    "registering the node and its topics took over {} s",
+                    CONNECT_TIMEOUT.as_secs()
+                )))
+            }
         };
         let session = match attempt {
             Ok(session) => session,
             Err(why) => {
                 link.set_detail(format!("ROS master at {uri}: {why}; retrying"));
+                last_failure = Some(why);
                 tokio::select! {
                     _ = stop.changed() => return,
                     _ = tokio::time::sleep(period) => continue,
@@ -559,6 +580,7 @@ async fn supervise(
             "connected to {uri}, subscribed to {}",
             topics.measured_cp
         ));
+        attempts = 0;
         let mut check = tokio::time::interval(period);
         check.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
@@ -567,6 +589,7 @@ async fn supervise(
                 _ = check.tick() => {
                     if !session.still_registered().await {
                         link.set_detail(format!("lost the ROS master at {uri}; reconnecting"));
+                        last_failure = Some("the master lost the node's registration".into());
                         break;
                     }
                 }

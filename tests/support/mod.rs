@@ -260,6 +260,33 @@ impl GroupChild {
 
 /// Debian's roscore on 127.0.0.1:`port`, its logs under `ros_home`.
 pub fn roscore(port: u16, ros_home: &Path) -> GroupChild {
+    let mut core = spawn_roscore(port, ros_home);
+    if let Err(why) = wait_for_master(port, &mut core, Duration::from_secs(30)) {
+        panic!("roscore on port {port}: {why}");
+    }
+    core
+}
+
+/// Debian's roscore on a fresh port, once its master answers. A port from `free_port` can be
+/// taken before roscore binds it (by another test's node servers, which bind port 0 too):
+/// roscore then exits, and this tries another port, so a test never talks to a stranger.
+pub fn start_roscore(ros_home: &Path) -> (GroupChild, u16) {
+    let mut failures = Vec::new();
+    for _ in 0..5 {
+        let port = free_port();
+        let mut core = spawn_roscore(port, ros_home);
+        match wait_for_master(port, &mut core, Duration::from_secs(30)) {
+            Ok(()) => return (core, port),
+            Err(why) => {
+                eprintln!("roscore on port {port}: {why}; another port");
+                failures.push(format!("{port}: {why}"));
+            }
+        }
+    }
+    panic!("no roscore started: {failures:?}");
+}
+
+fn spawn_roscore(port: u16, ros_home: &Path) -> GroupChild {
     GroupChild::spawn(
         "roscore",
         std::process::Command::new("roscore")
@@ -270,6 +297,46 @@ pub fn roscore(port: u16, ros_home: &Path) -> GroupChild {
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null()),
     )
+}
+
+/// Until the ROS master on 127.0.0.1:`port` answers `getUri` with its own URI (an XML-RPC
+/// call over plain HTTP), or `core` exits (its port was taken), or `limit` passes.
+fn wait_for_master(port: u16, core: &mut GroupChild, limit: Duration) -> Result<(), String> {
+    use std::io::{Read, Write};
+    let body = "<?xml version=\"1.0\"?><methodCall><methodName>getUri</methodName><params>\
+                <param><value><string>/ds4d_test</string></value></param></params></methodCall>";
+    let request = format!(
+        "POST /RPC2 HTTP/1.0\r\nHost: localhost\r\nContent-Type: text/xml\r\n\
+         Content-Length: {}\r\n\r\n{body}",
+        body.len()
+    );
+    let start = Instant::now();
+    let mut last = String::from("nothing listening yet");
+    while start.elapsed() < limit {
+        if let Ok(Some(status)) = core.child.try_wait() {
+            return Err(format!(
+                "roscore exited ({status}) before its master answered"
+            ));
+        }
+        let answer = std::net::TcpStream::connect_timeout(
+            &std::net::SocketAddr::from(([127, 0, 0, 1], port)),
+            Duration::from_secs(1),
+        )
+        .and_then(|mut stream| {
+            stream.set_read_timeout(Some(Duration::from_secs(2)))?;
+            stream.write_all(request.as_bytes())?;
+            let mut reply = String::new();
+            stream.read_to_string(&mut reply)?;
+            Ok(reply)
+        });
+        match answer {
+            Ok(reply) if reply.contains(&format!(":{port}/")) => return Ok(()),
+            Ok(reply) => last = format!("a reply that is not the master's: {reply:.200}"),
+            Err(e) => last = e.to_string(),
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    Err(format!("its master did not answer in {limit:?}: {last}"))
 }
 
 /// A rospy script of tests/peers with Debian's python3 against the roscore on `port`.
