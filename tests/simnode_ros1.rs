@@ -37,15 +37,7 @@ fn rospy_reads_joint_states_tf_and_the_urdf_at_the_configured_rate() {
     let actions = (0..20).map(|k| (k as f64 * 0.05, moving)).collect();
     let input = OperatorInput::Delta(Box::new(DeltaReplay::new(actions)));
     let mut session = Session::new(env, input, &OperateConfig::default()).unwrap();
-    let node = SimulatorNode::open(
-        &SimNodeConfig {
-            master_uri: format!("http://localhost:{port}"),
-            rate_hz: 100.0,
-            ..SimNodeConfig::default()
-        },
-        ds4d::model::PANDA_URDF.to_string(),
-    )
-    .unwrap();
+    let node = open_node(port);
     let deadline = Instant::now() + Duration::from_secs(20);
     while !node.status().connected {
         assert!(
@@ -288,15 +280,7 @@ fn a_master_that_never_answers_is_retried_and_a_real_one_then_connects() {
         }
         held.len()
     });
-    let node = SimulatorNode::open(
-        &SimNodeConfig {
-            master_uri: format!("http://localhost:{port}"),
-            rate_hz: 100.0,
-            ..SimNodeConfig::default()
-        },
-        ds4d::model::PANDA_URDF.to_string(),
-    )
-    .unwrap();
+    let node = open_node(port);
     let deadline = Instant::now() + Duration::from_secs(30);
     let stalled = loop {
         let status = node.status();
@@ -340,4 +324,17 @@ fn a_master_that_never_answers_is_retried_and_a_real_one_then_connects() {
         node.status().detail
     );
     assert!(node.status().detail.starts_with("publishing under"));
+}
+
+/// A SimulatorNode at 100 Hz for the ROS master on localhost:`port`.
+fn open_node(port: u16) -> SimulatorNode {
+    SimulatorNode::open(
+        &SimNodeConfig {
+            master_uri: format!("http://localhost:{port}"),
+            rate_hz: 100.0,
+            ..SimNodeConfig::default()
+        },
+        ds4d::model::PANDA_URDF.to_string(),
+    )
+    .unwrap()
 }

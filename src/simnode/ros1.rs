@@ -11,6 +11,7 @@ use super::{
     task_state_json,
 };
 use crate::spatial::{Se3, matrix_to_quaternion_wxyz};
+use crate::teleop::ros1::connecting_detail;
 use crate::teleop::ros1::msgs::{geometry_msgs, sensor_msgs, std_msgs, tf2_msgs};
 
 struct Publishers {
@@ -29,16 +30,6 @@ struct Publishers {
 
 /// The most one connection attempt (the node and every publisher registered) may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
-
-/// What the status says while connecting: the attempt and why the one before it failed.
-fn connecting_detail(master_uri: &str, attempt: u64, last_failure: Option<&str>) -> String {
-    match last_failure {
-        None => format!("connecting to the ROS master at {master_uri}"),
-        Some(why) => format!(
-            "connecting to the ROS master at {master_uri} (attempt {attempt}; the last one: {why})"
-        ),
-    }
-}
 
 async fn connect(
     config: &SimNodeConfig,

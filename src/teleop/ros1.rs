@@ -531,6 +531,21 @@ async fn connect(
 /// The most one connection attempt (the node, its subscriptions and publishers) may take.
 const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// What a ROS 1 link's status says while connecting: the attempt and why the one before it
+/// failed (the MTM input's and the SimulatorNode's).
+pub(crate) fn connecting_detail(
+    master_uri: &str,
+    attempt: u64,
+    last_failure: Option<&str>,
+) -> String {
+    match last_failure {
+        None => format!("connecting to the ROS master at {master_uri}"),
+        Some(why) => format!(
+            "connecting to the ROS master at {master_uri} (attempt {attempt}; the last one: {why})"
+        ),
+    }
+}
+
 async fn supervise(
     config: RosConfig,
     link: Arc<InputLink>,
@@ -547,12 +562,7 @@ async fn supervise(
     while !*stop.borrow() {
         link.set_connected(false);
         attempts += 1;
-        link.set_detail(match &last_failure {
-            None => format!("connecting to the ROS master at {uri}"),
-            Some(why) => format!(
-                "connecting to the ROS master at {uri} (attempt {attempts}; the last one: {why})"
-            ),
-        });
+        link.set_detail(connecting_detail(&uri, attempts, last_failure.as_deref()));
         // A deadline on the whole handshake (XML-RPC calls have none of their own): a master
         // that stops answering mid-way gets a retry, not an input stuck at "connecting".
         let attempt = tokio::select! {
