@@ -337,6 +337,68 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `[study] master_goal = "per-control-step"` (robosuite's way: the master's target as one delta
+/// action a control step) with the idle steps kept: every demonstration replays from its
+/// recorded actions bit for bit (`ds4d dataset replay`), where the lowest-latency default
+/// (the newest target at every substep) replays none exactly; a value that does not exist is
+/// refused, naming the field.
+#[test]
+fn study_simulate_per_control_step_master_goals_record_demos_that_replay_from_their_actions() {
+    let base = SMALL_STUDY
+        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
+        .replace(
+            "[study]\n",
+            "[study]\ngripper_action = \"robosuite\"\nrecord_idle_steps = true\n",
+        );
+    assert!(!base.contains("keyboard"));
+    let replay = |tag: &str, study: &str| -> serde_json::Value {
+        let (dir, out, _) = simulate_study(tag, study, &[]);
+        let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+        assert_eq!(rows.len(), 4);
+        assert!(rows.iter().all(|r| r.metrics.success), "{rows:?}");
+        let file = out.join("demos_lift.hdf5");
+        let (code, stdout, stderr) = ds4d(&["dataset", "replay", "--json", file.to_str().unwrap()]);
+        assert_eq!(code, 0, "{stderr}");
+        let _ = std::fs::remove_dir_all(&dir);
+        serde_json::from_str(&stdout).unwrap()
+    };
+    let held = replay(
+        "goal-held",
+        &base.replace("[study]\n", "[study]\nmaster_goal = \"per-control-step\"\n"),
+    );
+    assert_eq!(held["demos"], 4, "{held}");
+    assert_eq!(held["action_replay_exact"], 4, "{held}");
+    let every = replay("goal-every", &base);
+    assert_eq!(every["action_replay_exact"], 0, "{every}");
+    let drift: Vec<f64> = every["results"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| r["actions"]["max_eef_error_m"].as_f64().unwrap())
+        .collect();
+    println!("every-substep goals replayed from their actions: eef drift (m) {drift:?}");
+
+    let dir = std::env::temp_dir().join(format!("ds4d-study-goal-bad-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    std::fs::write(
+        &config,
+        base.replace("[study]\n", "[study]\nmaster_goal = \"sometimes\"\n"),
+    )
+    .unwrap();
+    let (code, _, stderr) = ds4d(&[
+        "study",
+        "simulate",
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        dir.join("bad").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{stderr}");
+    assert!(stderr.contains("master_goal"), "{stderr}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The simulated MTM operators pick the can up from bin1 and drop it into its compartment of
 /// bin2 (clutching through the long reach at motion scale 1), under robosuite's gripper rule as
 /// the Table 2 experiment's `can-operators` dataset records them: every trial succeeds and is a

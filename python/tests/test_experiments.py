@@ -28,6 +28,7 @@ pytest.importorskip("ds4d._ds4d")
 from ds4d.experiments import BUDGETS, Cell, cell_config, plan_cells  # noqa: E402
 from ds4d.experiments.datasets import (  # noqa: E402
     REQUIRED_MASKS,
+    _spec_dict,
     all_specs,
     check_dataset,
     load_manifest,
@@ -103,6 +104,13 @@ def test_specs_cover_the_paper_datasets():
     assert 'gripper_action = "target"' in study_toml(noisy["can-operators"])
     with pytest.raises(ValueError, match="gripper_action"):
         all_specs(gripper_action="sign")
+    # the operators' datasets take the master's target once a control step (robosuite's way:
+    # their actions replay them); a scripted spec has no master and keeps the keys it had
+    assert specs["lift-operators"].master_goal == "per-control-step"
+    assert 'master_goal = "per-control-step"' in study_toml(specs["lift-operators"])
+    assert "one action a control step" in specs["lift-operators"].describe_source()
+    assert "master_goal" not in _spec_dict(specs["lift-scripted"])
+    assert _spec_dict(specs["lift-operators"])["master_goal"] == "per-control-step"
     assert len(operators_for(11)) == 6
     toml = study_toml(specs["lift-operators"])
     assert toml.count("[[operators]]") == 7 and "trials_per_cell = 34" in toml

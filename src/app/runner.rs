@@ -143,6 +143,11 @@ impl Runner {
             camera: options.mapping_camera.clone(),
             // a stall of up to two control steps is caught up; longer ones are given up
             max_catch_up_substeps: 2 * SUBSTEPS_PER_CONTROL_STEP,
+            // a study's own (`[study] master_goal`), else the lowest-latency path
+            master_goal: study
+                .as_ref()
+                .map(|s| s.options.config.study.master_goal)
+                .unwrap_or_default(),
             ..OperateConfig::default()
         };
         #[allow(unused_mut)]

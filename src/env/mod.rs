@@ -461,6 +461,24 @@ impl Env {
         }
     }
 
+    /// The action's gripper value for a finger opening `width_m` (m; a master's pinch) under
+    /// this env's rule: the opening as an opening target ([`GripperAction::OpeningTarget`],
+    /// clamped to the gripper's range), or robosuite's grasp toggle ([`GripperAction::Robosuite`]:
+    /// +1 below half the range, -1 from half open on), as `set_goal_now` applies it. A
+    /// non-finite width gives 0 (a hold under robosuite's rule).
+    pub fn gripper_action_for_width(&self, width_m: f64) -> f64 {
+        if !width_m.is_finite() {
+            return 0.0;
+        }
+        match self.config.gripper_action {
+            GripperAction::Robosuite if width_m < 0.5 * self.config.gripper.max_width_m => 1.0,
+            GripperAction::Robosuite => -1.0,
+            GripperAction::OpeningTarget => self
+                .gripper
+                .action_from_width(width_m.clamp(0.0, self.config.gripper.max_width_m)),
+        }
+    }
+
     /// One control step: the action sets the goal, then 25 physics substeps with the
     /// controllers recomputing torques at each. A diverged simulation resets the episode.
     ///
@@ -549,11 +567,7 @@ impl Env {
             .set_goal(*world_from_gripper_goal)
             .map_err(|e| EnvError::InvalidAction(e.to_string()))?;
         if self.config.gripper_action == GripperAction::Robosuite {
-            let toggle = if gripper_width_m < 0.5 * self.config.gripper.max_width_m {
-                1.0
-            } else {
-                -1.0
-            };
+            let toggle = self.gripper_action_for_width(gripper_width_m);
             self.gripper_action_sign = toggle;
             self.last_action_abs = absolute_action(world_from_gripper_goal, toggle);
             return Ok(());

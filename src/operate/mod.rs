@@ -75,6 +75,23 @@ pub enum Pacing {
     Virtual,
 }
 
+/// When a master's target becomes the controller's goal.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum MasterGoal {
+    /// The newest target at every 2 ms physics substep: the lowest latency (a person at the
+    /// console). The recorded action is the step's delta toward its last goal, which the
+    /// intermediate goals do not follow exactly: replayed from the actions, such a
+    /// demonstration drifts by a millimetre or so a step.
+    #[default]
+    EverySubstep,
+    /// robosuite's way: the newest target at each control step's start, as that step's delta
+    /// action (clipped to one step's reach), held for its 25 substeps. Up to one control step
+    /// (50 ms) more latency; the recorded action is the executed one, so the demonstration
+    /// replays from its actions as a scripted one does (what robomimic's playback assumes).
+    PerControlStep,
+}
+
 /// Session settings.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct OperateConfig {
@@ -86,6 +103,9 @@ pub struct OperateConfig {
     /// that time is given up (counted in `RealTime::dropped_substeps`) so a stall does not turn
     /// into a burst of fast-forward motion.
     pub max_catch_up_substeps: usize,
+    /// When a master's target becomes the goal (a delta device's action is always held for its
+    /// control step).
+    pub master_goal: MasterGoal,
 }
 
 impl Default for OperateConfig {
@@ -94,6 +114,7 @@ impl Default for OperateConfig {
             camera: "agentview".into(),
             pacing: Pacing::Wall,
             max_catch_up_substeps: SUBSTEPS_PER_CONTROL_STEP,
+            master_goal: MasterGoal::EverySubstep,
         }
     }
 }
@@ -103,7 +124,8 @@ impl Default for OperateConfig {
 #[allow(clippy::large_enum_variant)]
 pub enum OperatorInput {
     /// A master (MTM over udp / ros1 / ros2, or a replayed stream): its newest target becomes the
-    /// goal at every physics substep.
+    /// goal at every physics substep, or at every control step's start
+    /// (`OperateConfig::master_goal`).
     Master(Teleop),
     /// A comparison device (keyboard, SpaceMouse, gamepad, replay): one robosuite delta action
     /// per control step, the goal fixed for the step (as robosuite runs them).
@@ -701,19 +723,27 @@ impl Session {
     }
 
     fn substep(&mut self, due: Instant) -> Result<Option<ControlStepReport>, OperateError> {
+        // the mapping runs at every substep (its clutch, presence and stale-sample timing),
+        // whichever substeps its target becomes the goal at
+        let master_out = match &mut self.input {
+            OperatorInput::Master(teleop) => {
+                let robot = self
+                    .env
+                    .measured_world_from_gripper()
+                    .unwrap_or_else(|_| self.env.world_from_gripper());
+                Some(teleop.update(due, &robot))
+            }
+            OperatorInput::Delta(_) => None,
+        };
         if self.step_start.is_none() {
-            self.begin_step(due)?;
+            self.begin_step(due, master_out.as_ref())?;
         }
-        if let OperatorInput::Master(teleop) = &mut self.input {
-            let robot = self
-                .env
-                .measured_world_from_gripper()
-                .unwrap_or_else(|_| self.env.world_from_gripper());
-            let out = teleop.update(due, &robot);
-            if self
-                .env
-                .set_goal_now(&out.world_from_gripper_goal, out.gripper_width_m)
-                .is_ok()
+        if let Some(out) = master_out {
+            if self.config.master_goal == MasterGoal::EverySubstep
+                && self
+                    .env
+                    .set_goal_now(&out.world_from_gripper_goal, out.gripper_width_m)
+                    .is_ok()
             {
                 self.goal = out.world_from_gripper_goal;
                 self.gripper_width_m = self.env.gripper_target_width_m();
@@ -785,10 +815,50 @@ impl Session {
         Ok(None)
     }
 
-    fn begin_step(&mut self, _due: Instant) -> Result<(), OperateError> {
+    fn begin_step(
+        &mut self,
+        _due: Instant,
+        master_out: Option<&TeleopOutput>,
+    ) -> Result<(), OperateError> {
         let state = self.env.state();
         let obs = self.env.observations().to_map();
         match &mut self.input {
+            OperatorInput::Master(_) if self.config.master_goal == MasterGoal::PerControlStep => {
+                // the step's delta toward the newest target (the previous goal when there is
+                // none, or it is not finite), executed and recorded as robosuite's action
+                let (goal, gripper) = match master_out {
+                    Some(out)
+                        if out.gripper_width_m.is_finite()
+                            && out
+                                .world_from_gripper_goal
+                                .translation
+                                .iter()
+                                .all(|x| x.is_finite())
+                            && out
+                                .world_from_gripper_goal
+                                .rotation
+                                .iter()
+                                .all(|x| x.is_finite()) =>
+                    {
+                        (
+                            out.world_from_gripper_goal,
+                            self.env.gripper_action_for_width(out.gripper_width_m),
+                        )
+                    }
+                    _ => (self.goal, self.env.last_action_abs()[6]),
+                };
+                let mut a = self.env.delta_action_toward(&goal, 0.0);
+                a[6] = gripper;
+                self.env.begin_control_step(&Action::Delta(a))?;
+                self.goal = crate::env::pose_from_absolute_action(&self.env.last_action_abs());
+                self.gripper_width_m = self.env.gripper_target_width_m();
+                self.step_start = Some(StepStart {
+                    state,
+                    obs,
+                    reset_requested: false,
+                    delta: Some(a),
+                });
+            }
             OperatorInput::Master(_) => {
                 // the last gripper command (set with the goal at the previous substep)
                 let gripper = self.env.last_action_abs()[6];

@@ -208,6 +208,94 @@ fn a_delta_device_session_gives_exactly_the_states_of_env_step() {
     assert_eq!(&states[..20], &reference_states[..20]);
 }
 
+/// A control step's start state and its recorded delta action.
+type RecordedStep = (Vec<f64>, [f64; 7]);
+
+/// A master session of `master_goal` on a virtual clock: 3 s of a moving master whose pinch
+/// closes at 1.5 s; each control step's start state and recorded delta action.
+fn master_session_steps(master_goal: MasterGoal) -> Vec<RecordedStep> {
+    let mut config = TeleopConfig::default();
+    config.mapping.scale = 0.5;
+    config.mapping.operator_presence = OperatorPresence::Always;
+    config.mapping.alignment_rate_rad_per_s = 2.0;
+    let link = InputLink::new(InputLimits::default());
+    let teleop =
+        Teleop::with_device(Box::new(ScriptedMaster { link: link.clone() }), &config).unwrap();
+    let operate = OperateConfig {
+        master_goal,
+        ..virtual_config()
+    };
+    let mut session = Session::new(lift_env(), OperatorInput::Master(teleop), &operate).unwrap();
+    let mapping = session.teleop().unwrap().mapping();
+    let world_r_operator = session.world_from_camera().rotation * mapping.operator_from_base();
+    let base_r_tip = world_r_operator.transpose() * session.env().world_from_gripper().rotation;
+    let t0 = Instant::now();
+    let mut steps = Vec::new();
+    for k in 0..3000u64 {
+        let t = k as f64 * 1e-3;
+        let now = t0 + Duration::from_secs_f64(t);
+        link.push(
+            RawInput::pose(&Se3::new(base_r_tip, position_m(t)), 1.0 + t),
+            now,
+        )
+        .unwrap();
+        let angle_rad = if t < 1.5 { 0.8 } else { 0.05 };
+        link.push(
+            RawInput::Gripper {
+                angle_rad,
+                stamp_secs: 1.0 + t,
+            },
+            now,
+        )
+        .unwrap();
+        for report in session.tick(now).unwrap().reports {
+            assert!(!report.info.diverged);
+            steps.push((report.state_before, report.action_delta));
+        }
+    }
+    steps
+}
+
+/// Re-executes recorded delta actions from a fresh reset (the session's start): the largest
+/// state difference to the recorded start states.
+fn replay_error(steps: &[RecordedStep]) -> f64 {
+    let mut env = lift_env();
+    assert_eq!(
+        env.state(),
+        steps[0].0,
+        "the session starts at the env's reset"
+    );
+    let mut worst = 0.0f64;
+    for pair in steps.windows(2) {
+        env.step(&Action::Delta(pair[0].1)).unwrap();
+        for (a, b) in env.state().iter().zip(&pair[1].0) {
+            worst = worst.max((a - b).abs());
+        }
+    }
+    worst
+}
+
+#[test]
+fn per_control_step_master_goals_replay_from_their_recorded_actions_bit_for_bit() {
+    let held = master_session_steps(MasterGoal::PerControlStep);
+    assert_eq!(held.len(), 60, "3 s at 20 Hz");
+    // the master moved the arm and closed the fingers: there is something to replay
+    let first = &held[0].1;
+    let moved = held
+        .iter()
+        .any(|(_, a)| a[..3].iter().any(|x| x.abs() > 0.1));
+    assert!(moved, "the arm was commanded to move: {first:?}");
+    assert!(held.iter().any(|(_, a)| a[6] > 0.5) && held.iter().any(|(_, a)| a[6] < -0.5));
+    assert_eq!(replay_error(&held), 0.0, "every state bit for bit");
+
+    // the lowest-latency path: its goals change within a step, which no one delta reproduces
+    let every = master_session_steps(MasterGoal::EverySubstep);
+    assert_eq!(every.len(), 60);
+    let drift = replay_error(&every);
+    println!("replayed from the recorded actions: per control step 0, every substep {drift:.2e}");
+    assert!(drift > 1e-6, "{drift}");
+}
+
 #[test]
 fn a_stalled_clock_is_reported_and_bounded_not_hidden() {
     let mut session = Session::new(

@@ -117,6 +117,12 @@ pub struct StudySection {
     /// toggle, +1 below half open, -1 above; `Env::set_goal_now`).
     #[serde(default)]
     pub gripper_action: crate::env::GripperAction,
+    /// When a master's (mtm, phone, vr) target becomes the robot's goal in `study simulate`:
+    /// `"every-substep"` (the live session's lowest-latency path) or `"per-control-step"`
+    /// (robosuite's: one delta action a control step, held; the demonstrations then replay
+    /// from their actions). `operate::MasterGoal`.
+    #[serde(default)]
+    pub master_goal: crate::operate::MasterGoal,
 }
 
 fn default_order() -> Order {

@@ -226,6 +226,7 @@ pub fn run_trial(
     let sim = &operator.simulated;
     let session_config = OperateConfig {
         pacing: Pacing::Virtual,
+        master_goal: config.study.master_goal,
         ..OperateConfig::default()
     };
     let task_name = env.spec().name.clone();
@@ -494,8 +495,6 @@ fn output_error(path: &Path, e: impl std::fmt::Display) -> SimulateError {
     }
 }
 
-/// Runs every trial of the schedule; writes inputs, datasets and `trials.csv` into `out`.
-/// `progress` sees each row as it is done.
 /// The env a study's trials run in: ds4d's defaults with the study's gripper rule.
 pub fn study_env_config(config: &StudyConfig) -> EnvConfig {
     EnvConfig {
@@ -504,6 +503,8 @@ pub fn study_env_config(config: &StudyConfig) -> EnvConfig {
     }
 }
 
+/// Runs every trial of the schedule; writes inputs, datasets and `trials.csv` into `out`.
+/// `progress` sees each row as it is done.
 pub fn simulate_study(
     config: &StudyConfig,
     study_dir: &Path,

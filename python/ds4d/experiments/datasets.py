@@ -113,6 +113,12 @@ class DatasetSpec:
     #: +1 / -1; one stray step of a learned policy's gripper output moves the fingers a quarter
     #: of the range instead of dropping the object) or ``"target"`` (ds4d's opening target)
     gripper_action: str = "target"
+    #: operators: when the master's target becomes the robot's goal (the study's ``[study]
+    #: master_goal``): ``"per-control-step"`` (robosuite's: one delta action a control step,
+    #: held, so the demonstrations replay from their actions) or ``"every-substep"`` (the live
+    #: session's lowest-latency path, whose recorded actions replay with a millimetre or so of
+    #: drift a step); empty for scripted datasets
+    master_goal: str = ""
 
     @property
     def file_name(self) -> str:
@@ -128,6 +134,8 @@ class DatasetSpec:
                 notes.append("robosuite's gripper rule")
             return "scripted expert" + (f" ({', '.join(notes)})" if notes else "")
         rule = ", robosuite's gripper rule" if self.gripper_action == "robosuite" else ""
+        if self.master_goal == "per-control-step":
+            rule += ", one action a control step"
         return (
             f"SIMULATED MTM operators (n={len(self.operators)}; model stand-ins, not people{rule})"
         )
@@ -143,6 +151,10 @@ SMALL_SCRIPTED_DEMOS = 20
 SMALL_OPERATOR_TRIALS = 3  # per operator
 #: ``ds4d record --gripper-action``'s rules
 GRIPPER_ACTIONS = ("robosuite", "target")
+#: The operators' datasets take the master's target once a control step, as robosuite's
+#: teleoperation does: their recorded actions are the executed ones (with the target at every
+#: substep, none of the 238 Lift demos replayed from its actions bit for bit; ds4d-0.5.0)
+OPERATOR_MASTER_GOAL = "per-control-step"
 
 
 def all_specs(
@@ -190,6 +202,7 @@ def all_specs(
                 operators_for(operated),
                 expert_revision=OPERATOR_PLAN_REVISION[task],
                 gripper_action=gripper_action,
+                master_goal=OPERATOR_MASTER_GOAL,
             )
         )
     return specs
@@ -341,6 +354,9 @@ def load_manifests(directory: Path) -> list[dict[str, Any]]:
 def _spec_dict(spec: DatasetSpec) -> dict[str, Any]:
     d = asdict(spec)
     d["operators"] = list(spec.operators)
+    if not spec.master_goal:
+        # scripted datasets have no master (and their specs stay as they were made)
+        del d["master_goal"]
     return d
 
 
@@ -382,6 +398,7 @@ def study_toml(spec: DatasetSpec) -> str:
         "give_up_after_secs = 60.0",
         f"first_layout_seed = {spec.seed * 1000}",
         f'gripper_action = "{spec.gripper_action}"',
+        f'master_goal = "{spec.master_goal or "every-substep"}"',
         "",
         "[rest]",
         "every_trials = 0",
