@@ -293,7 +293,6 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
         .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n");
     assert!(study.contains("gripper_action") && !study.contains("keyboard"));
     let (dir, out, _) = simulate_study("toggle", &study, &[]);
-    let config = dir.join("study.toml");
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 4);
     let file = out.join("demos_lift.hdf5");
@@ -319,11 +318,21 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
         );
     }
     // a rule that does not exist is refused, naming the field
-    std::fs::write(
-        &config,
-        SMALL_STUDY.replace("[study]\n", "[study]\ngripper_action = \"sign\"\n"),
-    )
-    .unwrap();
+    simulate_study_is_refused_naming(
+        "toggle-bad",
+        &SMALL_STUDY.replace("[study]\n", "[study]\ngripper_action = \"sign\"\n"),
+        "gripper_action",
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// `ds4d study simulate` on `study` (written to a fresh temporary folder) exits 2 with an error
+/// that names `field`.
+fn simulate_study_is_refused_naming(tag: &str, study: &str, field: &str) {
+    let dir = std::env::temp_dir().join(format!("ds4d-study-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("study.toml");
+    std::fs::write(&config, study).unwrap();
     let (code, _, stderr) = ds4d(&[
         "study",
         "simulate",
@@ -333,7 +342,7 @@ fn study_simulate_records_the_pinch_as_robosuites_grasp_toggle_when_the_study_as
         dir.join("bad").to_str().unwrap(),
     ]);
     assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("gripper_action"), "{stderr}");
+    assert!(stderr.contains(field), "{stderr}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 
@@ -378,25 +387,11 @@ fn study_simulate_per_control_step_master_goals_record_demos_that_replay_from_th
         .collect();
     println!("every-substep goals replayed from their actions: eef drift (m) {drift:?}");
 
-    let dir = std::env::temp_dir().join(format!("ds4d-study-goal-bad-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let config = dir.join("study.toml");
-    std::fs::write(
-        &config,
-        base.replace("[study]\n", "[study]\nmaster_goal = \"sometimes\"\n"),
-    )
-    .unwrap();
-    let (code, _, stderr) = ds4d(&[
-        "study",
-        "simulate",
-        "--config",
-        config.to_str().unwrap(),
-        "--out",
-        dir.join("bad").to_str().unwrap(),
-    ]);
-    assert_eq!(code, 2, "{stderr}");
-    assert!(stderr.contains("master_goal"), "{stderr}");
-    let _ = std::fs::remove_dir_all(&dir);
+    simulate_study_is_refused_naming(
+        "goal-bad",
+        &base.replace("[study]\n", "[study]\nmaster_goal = \"sometimes\"\n"),
+        "master_goal",
+    );
 }
 
 /// The simulated MTM operators pick the can up from bin1 and drop it into its compartment of
