@@ -849,6 +849,12 @@ impl Session {
                 };
                 let mut a = self.env.delta_action_toward(&goal, 0.0);
                 a[6] = gripper;
+                // as a delta device's action: a value that is not finite holds that axis
+                for x in &mut a {
+                    if !x.is_finite() {
+                        *x = 0.0;
+                    }
+                }
                 self.env.begin_control_step(&Action::Delta(a))?;
                 self.goal = crate::env::pose_from_absolute_action(&self.env.last_action_abs());
                 self.gripper_width_m = self.env.gripper_target_width_m();
