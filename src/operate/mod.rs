@@ -829,16 +829,7 @@ impl Session {
                 let (goal, gripper) = match master_out {
                     Some(out)
                         if out.gripper_width_m.is_finite()
-                            && out
-                                .world_from_gripper_goal
-                                .translation
-                                .iter()
-                                .all(|x| x.is_finite())
-                            && out
-                                .world_from_gripper_goal
-                                .rotation
-                                .iter()
-                                .all(|x| x.is_finite()) =>
+                            && out.world_from_gripper_goal.is_finite() =>
                     {
                         (
                             out.world_from_gripper_goal,
@@ -849,21 +840,7 @@ impl Session {
                 };
                 let mut a = self.env.delta_action_toward(&goal, 0.0);
                 a[6] = gripper;
-                // as a delta device's action: a value that is not finite holds that axis
-                for x in &mut a {
-                    if !x.is_finite() {
-                        *x = 0.0;
-                    }
-                }
-                self.env.begin_control_step(&Action::Delta(a))?;
-                self.goal = crate::env::pose_from_absolute_action(&self.env.last_action_abs());
-                self.gripper_width_m = self.env.gripper_target_width_m();
-                self.step_start = Some(StepStart {
-                    state,
-                    obs,
-                    reset_requested: false,
-                    delta: Some(a),
-                });
+                self.begin_delta_step(a, state, obs, false)?;
             }
             OperatorInput::Master(_) => {
                 // the last gripper command (set with the goal at the previous substep)
@@ -885,26 +862,39 @@ impl Session {
                     gripper,
                     reset,
                 } = device.take_action();
-                let mut a = [arm[0], arm[1], arm[2], arm[3], arm[4], arm[5], gripper];
-                for x in &mut a {
-                    *x = if x.is_finite() {
-                        x.clamp(-1.0, 1.0)
-                    } else {
-                        0.0
-                    };
-                }
-                self.env.begin_control_step(&Action::Delta(a))?;
-                let abs = self.env.last_action_abs();
-                self.goal = crate::env::pose_from_absolute_action(&abs);
-                self.gripper_width_m = self.env.gripper_target_width_m();
-                self.step_start = Some(StepStart {
-                    state,
-                    obs,
-                    reset_requested: reset,
-                    delta: Some(a),
-                });
+                let a = [arm[0], arm[1], arm[2], arm[3], arm[4], arm[5], gripper];
+                self.begin_delta_step(a, state, obs, reset)?;
             }
         }
+        Ok(())
+    }
+
+    /// Begins a control step with one robosuite delta action (a delta device's, or a master's
+    /// target taken once a control step), each value clamped to [-1, 1] and a value that is not
+    /// finite holding its axis (0); the goal is the one the action set, held for the step.
+    fn begin_delta_step(
+        &mut self,
+        mut a: [f64; 7],
+        state: Vec<f64>,
+        obs: Observation,
+        reset_requested: bool,
+    ) -> Result<(), OperateError> {
+        for x in &mut a {
+            *x = if x.is_finite() {
+                x.clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+        }
+        self.env.begin_control_step(&Action::Delta(a))?;
+        self.goal = crate::env::pose_from_absolute_action(&self.env.last_action_abs());
+        self.gripper_width_m = self.env.gripper_target_width_m();
+        self.step_start = Some(StepStart {
+            state,
+            obs,
+            reset_requested,
+            delta: Some(a),
+        });
         Ok(())
     }
 
