@@ -561,3 +561,68 @@ def test_ctrl_c_or_kill_stops_the_sweep_and_its_cells(tmp_path, signum):
     assert not (out / "cells").exists() or not list((out / "cells").rglob("*.json"))
     state = json.loads(resume.read_text())
     assert 1 <= state["epoch"] < 50, state
+
+
+def _gmm_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ds4d.experiments", "gmm", *args],
+        env=dict(os.environ, DS4D_BIN=DS4D_BIN),
+        capture_output=True,
+        text=True,
+        timeout=240,
+    )
+
+
+@needs_binary
+def test_gmm_probe_reads_a_mixture_head_at_the_grasp(sweep, tmp_path):
+    """``gmm`` on BC and BC-RNN checkpoints with robomimic's GMM heads (the operators' `mh`
+    settings, trained for the smoke budget on the fixture's Lift demos): every state read, hover
+    states where the data opens and holding states where it closes, weights that are
+    probabilities; a checkpoint without a GMM head or a dataset without the keys is refused with
+    exit 2 naming why."""
+    import h5py
+    import numpy as np
+    import robomimic.utils.torch_utils as TorchUtils
+
+    from ds4d.robomimic.loop import train
+
+    data, out, _ = sweep
+    dataset = data / "lift-scripted.hdf5"
+    checkpoints = {}
+    for algo in ("bc", "bc_rnn"):
+        cell = Cell("lift-scripted", "lift", "operators", "lowdim", algo, 1)
+        config = cell_config(cell, str(dataset), str(tmp_path / "runs"), BUDGETS["smoke"])
+        assert config.algo.gmm.enabled
+        run = train(config, TorchUtils.get_torch_device(try_to_use_cuda=False))
+        checkpoints[algo] = next((Path(run["run_dir"]) / "models").glob("model_epoch_2*.pth"))
+
+    with h5py.File(dataset, "r") as f:
+        total = sum(len(f[f"data/{d}/actions"]) for d in f["data"])
+    for algo, checkpoint in checkpoints.items():
+        proc = _gmm_cli(str(checkpoint), "--dataset", str(dataset), "--json")
+        assert proc.returncode == 0, proc.stderr
+        result = json.loads(proc.stdout)
+        assert result["algo"] == "bc" and result["epoch"] == 2 and result["states"] == total
+        assert result["rnn_horizon"] == (10 if algo == "bc_rnn" else None)
+        hover, holding = result["hover"], result["holding"]
+        assert hover["states"] > 20 and holding["states"] > 20, result
+        assert hover["data_closing_fraction"] == 0.0 and holding["data_closing_fraction"] == 1.0
+        for s in (hover, holding):
+            assert 0.0 <= s["closing_weight_mean"] <= 1.0
+            assert len(s["modes"]) == 5
+            assert abs(sum(m["weight"] for m in s["modes"]) - 1.0) < 1e-4
+            assert all(m["gripper_scale"] > 0 for m in s["modes"])
+        text = _gmm_cli(str(checkpoint), "--dataset", str(dataset))
+        assert text.returncode == 0 and "closing modes' weight mean" in text.stdout
+    # the smoke sweep's scripted BC has no GMM head (robomimic's `ph` settings)
+    plain = next((out / "runs").glob("lift-scripted-lowdim_bc_seed1*/*/models/model_epoch_2*.pth"))
+    proc = _gmm_cli(str(plain), "--dataset", str(dataset))
+    assert proc.returncode == 2 and "has no GMM head" in proc.stderr, proc.stderr
+    bare = tmp_path / "bare.hdf5"
+    with h5py.File(bare, "w") as f:
+        f.create_dataset("data/demo_0/obs/robot0_eef_pos", data=np.zeros((3, 3)))
+        f.create_dataset("data/demo_0/actions", data=np.zeros((3, 7)))
+    proc = _gmm_cli(str(checkpoints["bc"]), "--dataset", str(bare))
+    assert proc.returncode == 2 and "observations lack" in proc.stderr, proc.stderr
+    proc = _gmm_cli(str(tmp_path / "none.pth"), "--dataset", str(dataset))
+    assert proc.returncode == 2 and "no such checkpoint" in proc.stderr

@@ -8,7 +8,8 @@ demonstrations and evaluated in ds4d.
 
 Modules: ``datasets`` (the datasets, from seeds, with the ``ds4d`` binary), ``cells`` (the
 cells, budgets and robomimic configs), ``sweep`` (Ray tasks, one result file per cell,
-resuming), ``report`` (``table2.md``, ``table2.csv``, the learning curves). How to run it and
+resuming), ``report`` (``table2.md``, ``table2.csv``, the learning curves), ``gmm`` (what a
+GMM policy's mixture does at a grasp). How to run it and
 what the budgets mean: ``docs/table2.md``.
 """
 

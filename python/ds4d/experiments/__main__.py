@@ -8,11 +8,14 @@ table2 --out DIR [--datasets DIR] [--budget quick|long|extended|paper|smoke] [--
     runs every cell without a result (one Ray task each) and writes the report
 report --out DIR
     rewrites table2.md, table2.csv and the figures from the finished cells
+gmm CHECKPOINT --dataset H5 [--filter-key KEY] [--json]
+    a GMM policy's closing modes' weight at the dataset's hover and holding states
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import fnmatch
 import sys
 from pathlib import Path
@@ -87,6 +90,22 @@ def _report(args: argparse.Namespace) -> int:
     budget = BUDGETS[_json.loads(marker.read_text())["budget"]]
     for path in write_report(out, budget):
         print(path)
+    return 0
+
+
+def _gmm(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from ds4d.experiments.gmm import GmmProbeError, format_report, mixture_at_grasp
+
+    try:
+        # robomimic prints its banners to stdout: keep stdout for the result
+        with contextlib.redirect_stdout(sys.stderr):
+            result = mixture_at_grasp(args.checkpoint, args.dataset, args.filter_key)
+    except GmmProbeError as error:
+        print(f"gmm: {error}", file=sys.stderr)
+        return 2
+    print(_json.dumps(result, indent=2) if args.json else format_report(result))
     return 0
 
 
@@ -174,6 +193,15 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("report", help="rewrite the report from the finished cells")
     p.add_argument("--out", required=True)
     p.set_defaults(func=_report)
+
+    p = sub.add_parser(
+        "gmm", help="a GMM policy's closing modes' weight at hover and holding states"
+    )
+    p.add_argument("checkpoint", help="a robomimic BC or BC-RNN checkpoint with a GMM head")
+    p.add_argument("--dataset", required=True, help="a robomimic low-dim dataset (Lift-like)")
+    p.add_argument("--filter-key", help="only the demos of this mask (default: all)")
+    p.add_argument("--json", action="store_true", help="the result as JSON")
+    p.set_defaults(func=_gmm)
 
     args = parser.parse_args(argv)
     return args.func(args)
