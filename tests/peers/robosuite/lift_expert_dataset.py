@@ -6,8 +6,9 @@ rolls it out in robosuite.
 The plan is ds4d's (``src/policy/scripted.rs``): hover 8 cm above the cube, descend, close for
 8 steps, rise to z 1.0; each step 0.6 of the remaining error as an OSC_POSE delta, capped at 0.5
 while approaching and 1.0 after; the yaw turned to the cube's nearest face; the gripper +1 / -1
-(robosuite's rule). Each demo ends at its first success (robomimic's convention); every tenth is
-in ``mask/valid``, the rest in ``mask/train``.
+(robosuite's rule). Each demo ends once the success check has held for 10 consecutive steps
+(robosuite's ``collect_human_demonstrations``' ``task_completion_hold_count``, and ds4d's Lift
+``success_hold_steps``); every tenth is in ``mask/valid``, the rest in ``mask/train``.
 
 robomimic 0.3.0's rollouts need robosuite 1.4 (its ``EnvRobosuite``; robosuite 1.5 changed the
 controller configs) and import ``mujoco_py`` for one exception type. The interpreter used:
@@ -37,6 +38,7 @@ KEYS = ("object", "robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos")
 POS_SCALE_M = 0.05  # OSC_POSE's output_max for a +1 position action
 ROT_SCALE_RAD = 0.5  # and for a +1 rotation action
 MAX_STEPS = 300
+SUCCESS_HOLD_STEPS = 10
 
 
 def toward(goal: np.ndarray, eef: np.ndarray, speed: float) -> np.ndarray:
@@ -62,6 +64,7 @@ def demo(env, seed: int):
     phase, phase_steps = 0, 0
     rec = {k: [] for k in KEYS}
     actions = []
+    held = 0
     for _ in range(MAX_STEPS):
         eef, cube = obs["robot0_eef_pos"], obs["cube_pos"]
         if phase == 0:
@@ -89,7 +92,8 @@ def demo(env, seed: int):
             rec[k].append(obs["object-state"] if k == "object" else obs[k])
         actions.append(action)
         obs, _, _, _ = env.step(action)
-        if env._check_success():
+        held = held + 1 if env._check_success() else 0
+        if held >= SUCCESS_HOLD_STEPS:
             return {k: np.array(v) for k, v in rec.items()}, np.array(actions)
     return None
 
