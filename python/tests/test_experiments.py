@@ -626,3 +626,88 @@ def test_gmm_probe_reads_a_mixture_head_at_the_grasp(sweep, tmp_path):
     assert proc.returncode == 2 and "observations lack" in proc.stderr, proc.stderr
     proc = _gmm_cli(str(tmp_path / "none.pth"), "--dataset", str(dataset))
     assert proc.returncode == 2 and "no such checkpoint" in proc.stderr
+
+
+@needs_binary
+def test_trim_ends_every_demo_at_its_first_success(sweep, tmp_path):
+    """``trim``: every per-step array of each demo (images too) cut at its first success step
+    (``--keep-steps K``: K steps into it), ``dones`` and the sample counts following, the masks
+    and the source file unchanged, a manifest that says so and that the sweep and robomimic's
+    own loader read; an untrimmable folder (no success in a demo, trimmed already, the same
+    folder) exits 2 naming why."""
+    import h5py
+    import numpy as np
+    import robomimic.utils.obs_utils as ObsUtils
+    from robomimic.utils.dataset import SequenceDataset
+
+    from ds4d.experiments.datasets import load_manifests
+
+    data, _, _ = sweep
+    source = data / "lift-scripted.hdf5"
+    before = source.stat().st_mtime_ns
+    out = tmp_path / "first-success"
+    proc = _cli("trim", "--datasets", str(data), "--out", str(out), "--only", "lift-scripted")
+    assert "lift-scripted: 10 demos" in proc.stdout, proc.stdout
+    trimmed = out / "lift-scripted.hdf5"
+    with h5py.File(source, "r") as fs, h5py.File(trimmed, "r") as ft:
+        total = 0
+        for name in fs["data"]:
+            s, t = fs["data"][name], ft["data"][name]
+            rewards = s["rewards"][:]
+            first = int(np.nonzero(rewards >= 1.0)[0][0])
+            # ds4d records until the success held 10 steps: 9 steps after the first go
+            assert len(rewards) == first + 10, (name, len(rewards), first)
+            end = first + 1
+            assert t.attrs["num_samples"] == end and len(t["actions"]) == end
+            for key in ("actions", "actions_abs", "rewards", "states"):
+                assert np.array_equal(t[key][:], s[key][:end]), key
+            for group in ("obs", "next_obs"):
+                assert set(t[group]) == set(s[group])
+                for key in t[group]:
+                    assert np.array_equal(t[group][key][:], s[group][key][:end]), key
+            assert t["obs/agentview_image"].shape == (end, 84, 84, 3)
+            assert t["rewards"][-1] == 1.0 and (t["rewards"][:-1] < 1.0).all()
+            assert t["dones"][:].tolist() == [0] * (end - 1) + [1]
+            total += end
+        assert ft["data"].attrs["total"] == total
+        for mask in fs["mask"]:
+            assert ft[f"mask/{mask}"][:].tolist() == fs[f"mask/{mask}"][:].tolist()
+    assert source.stat().st_mtime_ns == before
+    (manifest,) = load_manifests(out)
+    assert manifest["spec"]["success_steps_kept"] == 1 and manifest["samples"] == total
+    assert manifest["source"].endswith("every demo ends at its first success step")
+    index = json.loads((out / "datasets.json").read_text())
+    assert index["datasets"]["lift-scripted"]["samples"] == total
+    ObsUtils.initialize_obs_utils_with_obs_specs({"obs": {"low_dim": ["object"], "rgb": []}})
+    loaded = SequenceDataset(
+        str(trimmed), ["object"], ("actions", "rewards", "dones"), seq_length=10
+    )
+    assert len(loaded) == total
+    assert loaded[len(loaded) - 1]["actions"].shape == (10, 7)
+
+    three = tmp_path / "three"
+    _cli("trim", "--datasets", str(data), "--out", str(three), "--keep-steps", "3")
+    with h5py.File(three / "lift-scripted.hdf5", "r") as f:
+        assert all(int((f["data"][n]["rewards"][:] >= 1.0).sum()) == 3 for n in f["data"])
+
+    def refused(*args: str) -> str:
+        proc = subprocess.run(
+            [sys.executable, "-m", "ds4d.experiments", "trim", *args],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert proc.returncode == 2, (args, proc.stdout, proc.stderr)
+        return proc.stderr
+
+    assert "trimmed already" in refused("--datasets", str(out), "--out", str(tmp_path / "again"))
+    assert "another folder" in refused("--datasets", str(data), "--out", str(data))
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    shutil.copy(source, broken / "lift-scripted.hdf5")
+    shutil.copy(data / "lift-scripted.json", broken / "lift-scripted.json")
+    with h5py.File(broken / "lift-scripted.hdf5", "r+") as f:
+        f["data/demo_3/rewards"][:] = 0.0
+    err = refused("--datasets", str(broken), "--out", str(tmp_path / "b2"))
+    assert "demo_3 has no success step" in err, err
+    assert not (tmp_path / "b2" / "lift-scripted.hdf5").exists()

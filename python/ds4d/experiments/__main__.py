@@ -10,6 +10,8 @@ report --out DIR
     rewrites table2.md, table2.csv and the figures from the finished cells
 gmm CHECKPOINT --dataset H5 [--filter-key KEY] [--json]
     a GMM policy's closing modes' weight at the dataset's hover and holding states
+trim --datasets DIR --out DIR2 [--only NAME ...] [--keep-steps K]
+    copies of the datasets whose demos end at their first success (K steps into it)
 """
 
 from __future__ import annotations
@@ -109,6 +111,17 @@ def _gmm(args: argparse.Namespace) -> int:
     return 0
 
 
+def _trim(args: argparse.Namespace) -> int:
+    from ds4d.experiments.trim import TrimError, trim_folder
+
+    try:
+        trim_folder(Path(args.datasets), Path(args.out), args.only or (), args.keep_steps)
+    except (TrimError, OSError) as error:
+        print(f"trim: {error}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
         prog="python -m ds4d.experiments",
@@ -202,6 +215,21 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--filter-key", help="only the demos of this mask (default: all)")
     p.add_argument("--json", action="store_true", help="the result as JSON")
     p.set_defaults(func=_gmm)
+
+    p = sub.add_parser("trim", help="copies of the datasets whose demos end at their first success")
+    p.add_argument("--datasets", required=True, help="folder of the datasets (datasets --out)")
+    p.add_argument("--out", required=True, help="folder of the trimmed copies")
+    p.add_argument(
+        "--only", nargs="+", action="extend", help="dataset names or patterns (lift-operators)"
+    )
+    p.add_argument(
+        "--keep-steps",
+        type=int,
+        default=1,
+        help="steps of each demo kept from its first success on (default 1: it ends there; "
+        "ds4d records until the success held success_hold_steps, 10)",
+    )
+    p.set_defaults(func=_trim)
 
     args = parser.parse_args(argv)
     return args.func(args)
