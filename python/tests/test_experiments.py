@@ -674,7 +674,7 @@ def test_trim_ends_every_demo_at_its_first_success(sweep, tmp_path):
             assert ft[f"mask/{mask}"][:].tolist() == fs[f"mask/{mask}"][:].tolist()
     assert source.stat().st_mtime_ns == before
     (manifest,) = load_manifests(out)
-    assert manifest["spec"]["success_steps_kept"] == 1 and manifest["samples"] == total
+    assert manifest["spec"]["trim"] == "first-success" and manifest["samples"] == total
     assert manifest["source"].endswith("every demo ends at its first success step")
     index = json.loads((out / "datasets.json").read_text())
     assert index["datasets"]["lift-scripted"]["samples"] == total
@@ -689,6 +689,9 @@ def test_trim_ends_every_demo_at_its_first_success(sweep, tmp_path):
     _cli("trim", "--datasets", str(data), "--out", str(three), "--keep-steps", "3")
     with h5py.File(three / "lift-scripted.hdf5", "r") as f:
         assert all(int((f["data"][n]["rewards"][:] >= 1.0).sum()) == 3 for n in f["data"])
+    assert (
+        json.loads((three / "lift-scripted.json").read_text())["spec"]["trim"] == "first-success+2"
+    )
 
     def refused(*args: str) -> str:
         proc = subprocess.run(

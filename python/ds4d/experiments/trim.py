@@ -130,8 +130,9 @@ def trim_folder(
     echo=print,
 ) -> list[dict[str, Any]]:
     """Trims every complete dataset of ``datasets`` (those matching ``only``'s patterns, when
-    given) into ``out``, with manifests whose spec carries ``success_steps_kept`` and whose
-    source says so, and ``out/datasets.json``. Returns the new manifests."""
+    given) into ``out``, with manifests whose spec carries ``trim`` (``first-success``, or
+    ``first-success+N`` for N more steps) and whose source says so, and ``out/datasets.json``.
+    Returns the new manifests."""
     datasets, out = Path(datasets), Path(out)
     if datasets.resolve() == out.resolve():
         raise TrimError("--out must be another folder than --datasets")
@@ -144,12 +145,13 @@ def trim_folder(
         raise TrimError(
             f"{datasets}: no complete dataset{' matches ' + str(list(only)) if only else ''}"
         )
+    done = [m["spec"]["name"] for m in manifests if "trim" in m["spec"]]
+    if done:
+        raise TrimError(f"{', '.join(done)}: trimmed already")
     out.mkdir(parents=True, exist_ok=True)
     written = []
     for manifest in manifests:
         name = manifest["spec"]["name"]
-        if "success_steps_kept" in manifest["spec"]:
-            raise TrimError(f"{name} is trimmed already")
         dst = out / f"{name}.hdf5"
         counts = end_at_first_success(Path(manifest["path"]), dst, keep_steps)
         summary = check_dataset(dst, images=bool(manifest["spec"].get("images")))
@@ -160,7 +162,8 @@ def trim_folder(
         )
         new = {k: v for k, v in manifest.items() if k not in ("path", "reused")}
         new.update(summary)
-        new["spec"] = dict(manifest["spec"], success_steps_kept=keep_steps)
+        label = "first-success" if keep_steps == 1 else f"first-success+{keep_steps - 1}"
+        new["spec"] = dict(manifest["spec"], trim=label)
         new["source"] = f"{manifest.get('source', name)}; every demo ends {steps}"
         new["trimmed_from"] = str(Path(manifest["path"]))
         new["samples_before_trim"] = counts["samples_before"]
