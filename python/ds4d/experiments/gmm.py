@@ -57,23 +57,25 @@ def _load_states(dataset: Path, obs_keys: list[str], filter_key: str | None):
         missing = [k for k in sorted(set(obs_keys) | set(REQUIRED_KEYS)) if k not in first]
         if missing:
             raise GmmProbeError(f"{dataset}: observations lack {', '.join(missing)}")
-        obs = {k: [] for k in obs_keys}
-        eef, obj, qpos, grip, lengths = [], [], [], [], []
+        # each key read once: the policy's inputs and the keys that classify the states
+        columns: dict[str, list[np.ndarray]] = {
+            k: [] for k in sorted(set(obs_keys) | set(REQUIRED_KEYS))
+        }
+        grip, lengths = [], []
         for d in demos:
             o = f[f"data/{d}/obs"]
-            for k in obs_keys:
-                obs[k].append(o[k][:].astype(np.float32))
-            eef.append(o["robot0_eef_pos"][:])
-            obj.append(o["object"][:, :3])
-            qpos.append(o["robot0_gripper_qpos"][:])
+            for k, parts in columns.items():
+                parts.append(o[k][:])
             grip.append(f[f"data/{d}/actions"][:, -1])
             lengths.append(len(grip[-1]))
-    eef, obj, qpos, grip = (np.concatenate(x) for x in (eef, obj, qpos, grip))
-    width_m = qpos[:, 0] - qpos[:, 1]
-    above_m = eef[:, 2] - obj[:, 2]
+    arrays = {k: np.concatenate(v) for k, v in columns.items()}
+    grip = np.concatenate(grip)
+    width_m = arrays["robot0_gripper_qpos"][:, 0] - arrays["robot0_gripper_qpos"][:, 1]
+    above_m = arrays["robot0_eef_pos"][:, 2] - arrays["object"][:, 2]
     hover = (width_m > OPEN_WIDTH_M) & (above_m > HOVER_ABOVE_M[0]) & (above_m < HOVER_ABOVE_M[1])
     holding = (width_m < OPEN_WIDTH_M) & (grip > 0)
-    return {k: np.concatenate(v) for k, v in obs.items()}, lengths, grip, hover, holding
+    obs = {k: arrays[k].astype(np.float32) for k in obs_keys}
+    return obs, lengths, grip, hover, holding
 
 
 def _mixture(net, obs: dict[str, np.ndarray], lengths: list[int], horizon: int | None):
