@@ -53,15 +53,20 @@ SWEEP_CELLS = {
 }
 
 
-def _cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+def _run(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    """``python -m ds4d.experiments ARGS``, its exit status left to the caller."""
     env = dict(os.environ, DS4D_BIN=DS4D_BIN, PYTHONUNBUFFERED="1")
-    proc = subprocess.run(
+    return subprocess.run(
         [sys.executable, "-m", "ds4d.experiments", *args],
         env=env,
         capture_output=True,
         text=True,
         timeout=timeout,
     )
+
+
+def _cli(*args: str, timeout: float = 240) -> subprocess.CompletedProcess:
+    proc = _run(*args, timeout=timeout)
     assert proc.returncode == 0, f"{args}: exit {proc.returncode}\n{proc.stdout}\n{proc.stderr}"
     return proc
 
@@ -563,16 +568,6 @@ def test_ctrl_c_or_kill_stops_the_sweep_and_its_cells(tmp_path, signum):
     assert 1 <= state["epoch"] < 50, state
 
 
-def _gmm_cli(*args: str) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "ds4d.experiments", "gmm", *args],
-        env=dict(os.environ, DS4D_BIN=DS4D_BIN),
-        capture_output=True,
-        text=True,
-        timeout=240,
-    )
-
-
 @needs_binary
 def test_gmm_probe_reads_a_mixture_head_at_the_grasp(sweep, tmp_path):
     """``gmm`` on BC and BC-RNN checkpoints with robomimic's GMM heads (the operators' `mh`
@@ -599,7 +594,7 @@ def test_gmm_probe_reads_a_mixture_head_at_the_grasp(sweep, tmp_path):
     with h5py.File(dataset, "r") as f:
         total = sum(len(f[f"data/{d}/actions"]) for d in f["data"])
     for algo, checkpoint in checkpoints.items():
-        proc = _gmm_cli(str(checkpoint), "--dataset", str(dataset), "--json")
+        proc = _run("gmm", str(checkpoint), "--dataset", str(dataset), "--json")
         assert proc.returncode == 0, proc.stderr
         result = json.loads(proc.stdout)
         assert result["algo"] == "bc" and result["epoch"] == 2 and result["states"] == total
@@ -612,19 +607,19 @@ def test_gmm_probe_reads_a_mixture_head_at_the_grasp(sweep, tmp_path):
             assert len(s["modes"]) == 5
             assert abs(sum(m["weight"] for m in s["modes"]) - 1.0) < 1e-4
             assert all(m["gripper_scale"] > 0 for m in s["modes"])
-        text = _gmm_cli(str(checkpoint), "--dataset", str(dataset))
+        text = _run("gmm", str(checkpoint), "--dataset", str(dataset))
         assert text.returncode == 0 and "closing modes' weight mean" in text.stdout
     # the smoke sweep's scripted BC has no GMM head (robomimic's `ph` settings)
     plain = next((out / "runs").glob("lift-scripted-lowdim_bc_seed1*/*/models/model_epoch_2*.pth"))
-    proc = _gmm_cli(str(plain), "--dataset", str(dataset))
+    proc = _run("gmm", str(plain), "--dataset", str(dataset))
     assert proc.returncode == 2 and "has no GMM head" in proc.stderr, proc.stderr
     bare = tmp_path / "bare.hdf5"
     with h5py.File(bare, "w") as f:
         f.create_dataset("data/demo_0/obs/robot0_eef_pos", data=np.zeros((3, 3)))
         f.create_dataset("data/demo_0/actions", data=np.zeros((3, 7)))
-    proc = _gmm_cli(str(checkpoints["bc"]), "--dataset", str(bare))
+    proc = _run("gmm", str(checkpoints["bc"]), "--dataset", str(bare))
     assert proc.returncode == 2 and "observations lack" in proc.stderr, proc.stderr
-    proc = _gmm_cli(str(tmp_path / "none.pth"), "--dataset", str(dataset))
+    proc = _run("gmm", str(tmp_path / "none.pth"), "--dataset", str(dataset))
     assert proc.returncode == 2 and "no such checkpoint" in proc.stderr
 
 
@@ -694,12 +689,7 @@ def test_trim_ends_every_demo_at_its_first_success(sweep, tmp_path):
     )
 
     def refused(*args: str) -> str:
-        proc = subprocess.run(
-            [sys.executable, "-m", "ds4d.experiments", "trim", *args],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        proc = _run("trim", *args, timeout=120)
         assert proc.returncode == 2, (args, proc.stdout, proc.stderr)
         return proc.stderr
 
