@@ -78,7 +78,18 @@ fn web_input_refuses_and_counts_bad_clients_and_keeps_serving() {
         }
         std::thread::sleep(Duration::from_millis(2));
     }
+    // a peer that has not finished by the deadline (a stalled connection) is killed, so that
+    // the test fails with the reason instead of waiting on it forever
+    let finished = matches!(peer.try_wait(), Ok(Some(_)));
+    if !finished {
+        let _ = peer.kill();
+    }
     let output = peer.wait_with_output().unwrap();
+    assert!(
+        finished,
+        "the peer did not finish within 60 s and was killed (its stderr is above); \
+         following steps {following_steps}"
+    );
     assert!(output.status.success(), "the peer failed");
     let sent: serde_json::Value = serde_json::from_slice(&output.stdout).expect("its summary");
     std::thread::sleep(Duration::from_millis(100));
