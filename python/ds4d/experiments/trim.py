@@ -13,7 +13,8 @@ Every per-step array (``actions``, ``actions_abs``, ``rewards``, ``dones``, ``st
 ``obs`` and ``next_obs`` key, images too) is cut at the same step, ``dones`` is 1 at the new last
 step, ``num_samples`` and ``/data``'s ``total`` follow, and the masks are copied unchanged (they
 name demos). A master's ``input_stream`` is kept whole: it is the session's timed record, not a
-per-step array.
+per-step array. Other top-level groups of the source (the failed attempts under ``/rejected``)
+are not copied; the source file is never changed.
 """
 
 from __future__ import annotations
@@ -64,6 +65,8 @@ def end_at_first_success(src: Path, dst: Path, keep_steps: int = 1) -> dict[str,
         with h5py.File(src, "r") as fi, h5py.File(tmp, "w") as fo:
             if "data" not in fi:
                 raise TrimError(f"{src}: not a robomimic dataset (no data group)")
+            if "env_args" not in fi["data"].attrs:
+                raise TrimError(f"{src}: /data has no env_args")
             success_reward = _success_reward(json.loads(fi["data"].attrs["env_args"]))
             for k, v in fi.attrs.items():
                 fo.attrs[k] = v
@@ -74,6 +77,8 @@ def end_at_first_success(src: Path, dst: Path, keep_steps: int = 1) -> dict[str,
                 data.attrs[k] = v
             for name in sorted(fi["data"], key=lambda n: int(n.split("_")[-1])):
                 demo = fi["data"][name]
+                if "actions" not in demo or "rewards" not in demo:
+                    raise TrimError(f"{src}: {name} has no actions or rewards")
                 n = len(demo["actions"])
                 hits = np.nonzero(demo["rewards"][:] >= success_reward * (1 - _SUCCESS_RTOL))[0]
                 if len(hits) == 0:
