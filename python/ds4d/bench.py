@@ -8,6 +8,9 @@ measured in the same run.
   Native and Python samples alternate, so a change of machine load hits both; medians.
 - rollout episodes per second of a trivial policy (uniform random actions) with 1, 2 and 4
   threads, one env per thread (the GIL is released while an env steps).
+- with ``--rollouts`` instead: robomimic image policies' evaluation rollouts, robomimic's own
+  one-by-one loop against ``ds4d.robomimic.rollouts``' batches (``ds4d.robomimic.bench``;
+  needs robomimic and torch).
 
 The native binary: ``--bin``, else ``$DS4D_BIN``, else ``ds4d`` on the PATH, else
 ``./target/release/ds4d``.
@@ -188,7 +191,24 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--steps", type=int, default=400, help="env steps per low-dim sample")
     parser.add_argument("--bin", help="the ds4d binary")
     parser.add_argument("--json", action="store_true")
+    parser.add_argument(
+        "--rollouts",
+        action="store_true",
+        help="robomimic image policies' rollouts: one by one against batched",
+    )
+    parser.add_argument("--episodes", type=int, default=10, help="--rollouts: episodes a sample")
+    parser.add_argument("--horizon", type=int, default=40, help="--rollouts: steps an episode")
+    parser.add_argument("--batch", type=int, default=10, help="--rollouts: episodes a call")
     args = parser.parse_args(argv)
+    if args.rollouts:
+        from ds4d.robomimic import bench as rollout_bench
+
+        if min(args.episodes, args.horizon, args.batch, args.samples) < 1:
+            parser.error("--episodes, --horizon, --batch and --samples must be at least 1")
+        found = find_binary(args.bin)
+        report = rollout_bench.run(found, args.episodes, args.horizon, args.batch, args.samples)
+        print(json.dumps(report, indent=2) if args.json else rollout_bench.to_text(report), end="")
+        return 0
     report = run(args.task, max(1, args.samples), max(10, args.steps), find_binary(args.bin))
     print(json.dumps(report, indent=2) if args.json else to_text(report), end="")
     return 0

@@ -4,7 +4,7 @@ datasets --out DIR [--small] [--demos N] [--only NAME ...] [--no-images] [--acti
     [--gripper-action robosuite|target] [--ds4d BIN]
     regenerates every dataset from seeds (complete ones are kept)
 table2 --out DIR [--datasets DIR] [--budget quick|long|extended|paper|smoke] [--address RAY_ADDRESS]
-    [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N] [--threads-per-cell N]
+    [--only DATASET/ALGO ...] [--seeds N] [--num-cpus N] [--threads-per-cell N] [--rollout-batch N]
     runs every cell without a result (one Ray task each) and writes the report
 report --out DIR
     rewrites table2.md, table2.csv and the figures from the finished cells
@@ -69,6 +69,7 @@ def _table2(args: argparse.Namespace) -> int:
             num_cpus=args.num_cpus,
             gpus_per_cell=args.gpus_per_cell,
             threads_per_cell=args.threads_per_cell,
+            rollout_batch=args.rollout_batch,
         )
     except KeyboardInterrupt:
         print(f"table2: interrupted; the finished cells are in {out / 'cells'}", file=sys.stderr)
@@ -194,6 +195,13 @@ def main(argv: list[str] | None = None) -> int:
         default=1,
         help="torch threads (and Ray CPUs) per cell (default 1: cells side by side; the "
         "CPU count: one cell at a time, finishing sooner)",
+    )
+    p.add_argument(
+        "--rollout-batch",
+        type=int,
+        default=10,
+        help="evaluation episodes one policy call serves (default 10: an image policy's "
+        "rollouts about 2.5x faster on a CPU; 1: robomimic's one-by-one loop)",
     )
     p.add_argument(
         "--gpus-per-cell",

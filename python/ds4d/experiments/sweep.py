@@ -27,6 +27,7 @@ from typing import Any
 from ds4d.experiments.cells import BUDGETS, Budget, Cell, cell_config, plan_cells
 from ds4d.experiments.datasets import current_env_version, load_manifests
 from ds4d.robomimic.loop import move_aside
+from ds4d.robomimic.rollouts import DEFAULT_ROLLOUT_BATCH
 
 #: Torch threads per cell (the sweep runs cells side by side; robomimic's own train() asks for 2).
 THREADS_PER_CELL = 1
@@ -62,6 +63,7 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
     from ds4d.robomimic.loop import train
 
     threads = int(payload.get("threads", THREADS_PER_CELL))
+    rollout_batch = int(payload.get("rollout_batch", DEFAULT_ROLLOUT_BATCH))
     torch.set_num_threads(threads)
     cell = Cell(**payload["cell"])
     budget = (
@@ -72,7 +74,7 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
     runs_dir = Path(payload["out"]) / "runs"
     config = cell_config(cell, payload["dataset_path"], str(runs_dir), budget)
     device = TorchUtils.get_torch_device(try_to_use_cuda=config.train.cuda)
-    run = train(config, device)
+    run = train(config, device, rollout_batch=rollout_batch)
     curve = run["curve"]
     successes = [e["Success_Rate"] for e in curve if "Success_Rate" in e]
     run_dir = Path(run["run_dir"])
@@ -107,6 +109,8 @@ def run_cell(payload: dict[str, Any]) -> dict[str, Any]:
         "host": socket.gethostname(),
         "device": "cuda" if torch.cuda.is_available() else "cpu",
         "torch_threads": threads,
+        # evaluation episodes per policy call (ds4d.robomimic.rollouts; 1: robomimic's loop)
+        "rollout_batch": rollout_batch,
         "finished_at": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
     }
 
@@ -147,14 +151,18 @@ def run_sweep(
     gpus_per_cell: float | None = None,
     echo=print,
     threads_per_cell: int = THREADS_PER_CELL,
+    rollout_batch: int = DEFAULT_ROLLOUT_BATCH,
 ) -> int:
     """Runs every cell that has no result yet, writes the report; returns the number of cells
     that failed (their errors in ``OUT/failed/``). Each cell gets ``threads_per_cell`` torch
-    threads and as many of Ray's CPUs."""
+    threads and as many of Ray's CPUs, and rolls ``rollout_batch`` evaluation episodes out at a
+    time."""
     from ds4d.experiments.report import write_report
 
     if threads_per_cell < 1:
         raise SystemExit(f"--threads-per-cell must be at least 1, not {threads_per_cell}")
+    if rollout_batch < 1:
+        raise SystemExit(f"--rollout-batch must be at least 1, not {rollout_batch}")
     out = Path(out).resolve()
     out.mkdir(parents=True, exist_ok=True)
     _check_budget(out, budget)
@@ -192,7 +200,16 @@ def run_sweep(
     failures = 0
     if pending:
         failures = _run_on_ray(
-            out, pending, by_name, budget, address, num_cpus, gpus_per_cell, echo, threads_per_cell
+            out,
+            pending,
+            by_name,
+            budget,
+            address,
+            num_cpus,
+            gpus_per_cell,
+            echo,
+            threads_per_cell,
+            rollout_batch,
         )
     paths = write_report(out, budget)
     echo(f"report: {', '.join(str(p) for p in paths)}")
@@ -240,6 +257,7 @@ def _run_on_ray(
     gpus_per_cell: float | None,
     echo,
     threads: int = THREADS_PER_CELL,
+    rollout_batch: int = DEFAULT_ROLLOUT_BATCH,
 ) -> int:
     import ray
 
@@ -287,6 +305,7 @@ def _run_on_ray(
                 "dataset_demos": manifest.get("demos"),
                 "dataset_spec": manifest.get("spec"),
                 "threads": threads,
+                "rollout_batch": rollout_batch,
             }
             ref = remote.options(num_cpus=threads, num_gpus=gpus).remote(payload)
             refs[ref] = cell

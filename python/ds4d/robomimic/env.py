@@ -93,6 +93,9 @@ class EnvDS4D(EB.EnvBase):
                 "open the operator window with `ds4d gui`"
             )
         self.postprocess_visual_obs = postprocess_visual_obs
+        self._use_image_obs = use_image_obs
+        #: copies for batched rollouts (``ds4d.robomimic.rollouts``), made once and kept
+        self.rollout_copies: list[EnvDS4D] = []
         self._env_name = env_name
         self._init_kwargs = deepcopy(kwargs)
         cameras: list[str] = []
@@ -110,6 +113,15 @@ class EnvDS4D(EB.EnvBase):
             reward_shaping=bool(kwargs.get("reward_shaping", False)),
             horizon=int(horizon) if horizon is not None else None,
             gripper_action=str(kwargs.get("gripper_action", "target")),
+        )
+
+    def copy(self) -> EnvDS4D:
+        """A new env of the same class, task and settings, with its own simulator."""
+        return type(self)(
+            self._env_name,
+            use_image_obs=self._use_image_obs,
+            postprocess_visual_obs=self.postprocess_visual_obs,
+            **deepcopy(self._init_kwargs),
         )
 
     def step(self, action: np.ndarray) -> tuple[dict, float, bool, dict]:

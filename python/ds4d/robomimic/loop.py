@@ -17,7 +17,9 @@ another algorithm is not used: the earlier folder is moved aside (``NAME.before-
 run starts over.
 
 Differences from robomimic's ``train()``: no ``input()`` prompt before replacing a folder (moved
-aside instead), torch's thread count is left to the caller, and it returns the curve.
+aside instead), torch's thread count is left to the caller, the evaluation episodes run several
+at a time (``ds4d.robomimic.rollouts``: the same episodes and statistics, one policy call for a
+batch of them), and it returns the curve.
 """
 
 from __future__ import annotations
@@ -34,6 +36,8 @@ from collections import OrderedDict
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
+
+from ds4d.robomimic.rollouts import DEFAULT_ROLLOUT_BATCH, rollout_with_stats
 
 #: Bumped when the resume state's layout changes (an older state is then not used).
 RESUME_VERSION = 1
@@ -207,13 +211,16 @@ def train(
     *,
     on_rollouts: Callable[[dict[str, Any]], None] | None = None,
     log_to_file: bool | None = None,
+    rollout_batch: int = DEFAULT_ROLLOUT_BATCH,
 ) -> dict[str, Any]:
     """Trains ``config`` (a locked robomimic config) on ``device``, resuming from the run's
     resume state when there is one for this config. Returns ``{"curve": [...], "run_dir": ...,
     "resumed_from_epoch": N or 0, "elapsed_s": seconds over every attempt, "epochs": last}``;
     each curve entry is one env's rollout statistics at one epoch (robomimic's names:
     ``Success_Rate``, ``Return``, ``Horizon``, ``Time_Episode``...) plus ``epoch``, ``env``,
-    ``episodes`` and ``wall_s``. ``on_rollouts`` is called with each new entry."""
+    ``episodes`` and ``wall_s``. ``on_rollouts`` is called with each new entry. The evaluation
+    rollouts run ``rollout_batch`` episodes at a time (``ds4d.robomimic.rollouts``; 1:
+    robomimic's own one-by-one loop)."""
     import numpy as np
     import torch
     from robomimic.utils.log_utils import PrintLogger
@@ -247,12 +254,16 @@ def train(
         sys.stdout = logger
         sys.stderr = logger
     try:
-        return _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts)
+        return _train(
+            config, device, state, config_fingerprint, base, run_dir, on_rollouts, rollout_batch
+        )
     finally:
         sys.stdout, sys.stderr = terminal
 
 
-def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts) -> dict[str, Any]:
+def _train(
+    config, device, state, config_fingerprint, base, run_dir, on_rollouts, rollout_batch
+) -> dict[str, Any]:
     import numpy as np
     import psutil
     import robomimic.utils.env_utils as EnvUtils
@@ -449,7 +460,7 @@ def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts
         rollout_due = epoch % rollout.rate == 0 or (should_save and ckpt_reason == "time")
         if rollout.enabled and epoch > rollout.warmstart and rollout_due:
             policy = RolloutPolicy(model, obs_normalization_stats=obs_normalization_stats)
-            logs, video_paths = TrainUtils.rollout_with_stats(
+            logs, video_paths = rollout_with_stats(
                 policy=policy,
                 envs=envs,
                 horizon=rollout.horizon,
@@ -460,6 +471,7 @@ def _train(config, device, state, config_fingerprint, base, run_dir, on_rollouts
                 epoch=epoch,
                 video_skip=config.experiment.get("video_skip", 5),
                 terminate_on_success=rollout.terminate_on_success,
+                batch_size=rollout_batch,
             )
             for env_name, stats in logs.items():
                 for k, v in stats.items():

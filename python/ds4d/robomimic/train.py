@@ -1,7 +1,7 @@
 """Train with robomimic 0.3, rolling out in ds4d:
 
     python -m ds4d.robomimic.train --config CFG.json [--dataset FILE] [--name N] [--debug]
-                                   [--resumable]
+                                   [--resumable [--rollout-batch N]]
 
 The same arguments and steps as robomimic's ``scripts/train.py`` (its config factory, the
 external JSON over the algorithm's defaults, its ``train()``), after ``ds4d.robomimic.register()``
@@ -10,7 +10,9 @@ robomimic's ``main`` prints a failed run and exits 0; here the error propagates 
 
 With ``--resumable`` the same steps run in ``ds4d.robomimic.loop``, which writes a resume state
 after every epoch: the same command run again after an interruption continues from the last
-finished epoch (and a finished run continues when the config asks for more epochs).
+finished epoch (and a finished run continues when the config asks for more epochs), and its
+evaluation episodes run ``--rollout-batch`` at a time (``ds4d.robomimic.rollouts``; default 10,
+1 for robomimic's one-by-one loop).
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import sys
 from typing import Any
 
 from ds4d.robomimic import register
+from ds4d.robomimic.rollouts import DEFAULT_ROLLOUT_BATCH
 
 
 def build_config(
@@ -66,9 +69,9 @@ def build_config(
     return config
 
 
-def run(config, resumable: bool = False) -> None:
+def run(config, resumable: bool = False, rollout_batch: int = DEFAULT_ROLLOUT_BATCH) -> None:
     """robomimic's ``train(config, device)`` with ds4d registered; with ``resumable``, the
-    resumable loop of ``ds4d.robomimic.loop``."""
+    resumable loop of ``ds4d.robomimic.loop`` (its rollouts ``rollout_batch`` at a time)."""
     import robomimic.utils.torch_utils as TorchUtils
 
     register()
@@ -76,7 +79,7 @@ def run(config, resumable: bool = False) -> None:
     if resumable:
         from ds4d.robomimic.loop import train as train_resumable
 
-        result = train_resumable(config, device)
+        result = train_resumable(config, device, rollout_batch=rollout_batch)
         if result["resumed_from_epoch"]:
             print(f"resumed after epoch {result['resumed_from_epoch']}")
         return
@@ -97,13 +100,24 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="write a resume state every epoch and continue from it when run again",
     )
+    parser.add_argument(
+        "--rollout-batch",
+        type=int,
+        default=DEFAULT_ROLLOUT_BATCH,
+        help="with --resumable: evaluation episodes a policy call serves (default "
+        f"{DEFAULT_ROLLOUT_BATCH}; 1: robomimic's one-by-one rollouts)",
+    )
     args = parser.parse_args(argv)
+    if args.rollout_batch < 1:
+        parser.error("--rollout-batch must be at least 1")
+    if args.rollout_batch != DEFAULT_ROLLOUT_BATCH and not args.resumable:
+        parser.error("--rollout-batch needs --resumable (robomimic's train() rolls out one by one)")
     try:
         config = build_config(args.config, args.algo, args.dataset, args.name, debug=args.debug)
     except (OSError, ValueError, KeyError) as error:
         print(f"ds4d.robomimic.train: {error}", file=sys.stderr)
         return 2
-    run(config, resumable=args.resumable)
+    run(config, resumable=args.resumable, rollout_batch=args.rollout_batch)
     print("finished run successfully!")
     return 0
 

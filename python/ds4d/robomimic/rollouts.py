@@ -1,0 +1,227 @@
+"""Evaluation rollouts in batches: robomimic's ``TrainUtils.rollout_with_stats`` with the policy
+asked for several ds4d episodes' actions in one call.
+
+robomimic rolls its episodes out one after another, one observation a policy call. On a CPU an
+image policy's call is mostly fixed cost (two ResNet-18 passes on one 84x84 image take three
+times as long per image as on ten), so ``rollout_with_stats`` here runs ``batch_size`` episodes
+side by side, each in its own ``EnvDS4D`` (copies of the evaluation env, made once and kept),
+and stacks their observations into one ``policy.policy.get_action`` call. Each episode is
+robomimic's ``run_rollout``: the same episode seeds in the same order (the env's
+``next_seed`` on, which ends ``num_episodes`` further as after robomimic's loop), the same
+observation preparation (normalisation per observation, then tensors on the policy's device),
+the same step, reward sum, success (``is_success()["task"]`` at any step), ending (done, or
+success with ``terminate_on_success``, or one of the env's ``rollout_exceptions``) and the
+same statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``; their means and
+``Time_Episode``, all episodes' minutes). An episode that ends leaves the batch; a recurrent
+policy's hidden state (robomimic's BC-RNN keeps it on the algorithm) loses the same rows, so
+every episode sees exactly what it would alone. Only the random draws of a stochastic policy
+(a GMM head) come in another order: the same distribution, not the same numbers.
+
+Batches are used for robomimic's BC family (BC, BC-GMM, BC-VAE, BC-RNN, BC-RNN-GMM) and BCQ
+family, on ``EnvDS4D`` envs without goals or videos; anything else (and ``batch_size`` 1) is
+handed to robomimic's own ``rollout_with_stats``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import OrderedDict
+from typing import Any
+
+import numpy as np
+
+from ds4d.robomimic.env import EnvDS4D
+
+#: Episodes a policy call serves: the ResNet-18 encoders' cost per image on one CPU thread
+#: levels off from about 10 images a batch (12.7 ms against 38.6 ms alone).
+DEFAULT_ROLLOUT_BATCH = 10
+
+
+def _batchable(policy: Any, envs: dict[str, Any]) -> bool:
+    from robomimic.algo.bc import BC
+    from robomimic.algo.bcq import BCQ
+
+    algo = getattr(policy, "policy", None)
+    return isinstance(algo, BC | BCQ) and all(isinstance(env, EnvDS4D) for env in envs.values())
+
+
+def rollout_with_stats(
+    policy,
+    envs,
+    horizon,
+    use_goals=False,
+    num_episodes=None,
+    render=False,
+    video_dir=None,
+    video_path=None,
+    epoch=None,
+    video_skip=5,
+    terminate_on_success=False,
+    verbose=False,
+    batch_size: int = DEFAULT_ROLLOUT_BATCH,
+):
+    """robomimic's ``TrainUtils.rollout_with_stats`` (same arguments and returns: the mean
+    statistics per env, and the video paths), running ``batch_size`` episodes at a time."""
+    import robomimic.utils.train_utils as TrainUtils
+
+    if batch_size < 1:
+        raise ValueError(f"rollout batch_size must be at least 1, not {batch_size}")
+    sequential = (
+        batch_size == 1
+        or use_goals
+        or render
+        or video_dir is not None
+        or video_path is not None
+        or not _batchable(policy, envs)
+    )
+    if sequential:
+        return TrainUtils.rollout_with_stats(
+            policy=policy,
+            envs=envs,
+            horizon=horizon,
+            use_goals=use_goals,
+            num_episodes=num_episodes,
+            render=render,
+            video_dir=video_dir,
+            video_path=video_path,
+            epoch=epoch,
+            video_skip=video_skip,
+            terminate_on_success=terminate_on_success,
+            verbose=verbose,
+        )
+    all_rollout_logs = OrderedDict()
+    for env_name, env in envs.items():
+        print(
+            f"rollout: env={env.name}, horizon={horizon}, use_goals={use_goals}, "
+            f"num_episodes={num_episodes}, {batch_size} at a time"
+        )
+        episodes = run_rollouts(
+            policy, env, horizon, num_episodes, terminate_on_success, batch_size, verbose
+        )
+        rollout_logs = {k: [e[k] for e in episodes] for k in episodes[0]}
+        rollout_logs_mean = {k: np.mean(v) for k, v in rollout_logs.items()}
+        rollout_logs_mean["Time_Episode"] = np.sum(rollout_logs["time"]) / 60.0
+        all_rollout_logs[env_name] = rollout_logs_mean
+    return all_rollout_logs, OrderedDict()
+
+
+def _copies(env: EnvDS4D, count: int) -> list[EnvDS4D]:
+    """``count`` envs for one batch: ``env`` itself, then copies made once and kept on it."""
+    kept = env.rollout_copies
+    while len(kept) < count - 1:
+        kept.append(env.copy())
+    return [env] + kept[: count - 1]
+
+
+def run_rollouts(
+    policy,
+    env: EnvDS4D,
+    horizon: int,
+    num_episodes: int,
+    terminate_on_success: bool = False,
+    batch_size: int = DEFAULT_ROLLOUT_BATCH,
+    verbose: bool = False,
+) -> list[dict[str, float]]:
+    """``num_episodes`` of robomimic's ``run_rollout`` from ``env``'s next seed on, in batches;
+    each episode's statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``: its share of
+    its batch's wall time), in seed order. ``env``'s next seed ends ``num_episodes`` further."""
+    first_seed = int(env.env.next_seed)
+    episodes: list[dict[str, float]] = []
+    for start in range(0, num_episodes, batch_size):
+        seeds = list(range(first_seed + start, first_seed + min(start + batch_size, num_episodes)))
+        episodes += _run_batch(
+            policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success
+        )
+        if verbose:
+            done = sum(e["Success_Rate"] for e in episodes)
+            print(f"Episodes {len(episodes)}, horizon={horizon}, num_success={done}")
+    env.env.next_seed = first_seed + num_episodes
+    return episodes
+
+
+def _prepare(policy, observations: list[dict[str, np.ndarray]]) -> dict[str, Any]:
+    """RolloutPolicy's ``_prepare_observation`` for a batch: each observation normalised as
+    robomimic does one (its statistics carry a batch axis of 1), then stacked."""
+    import robomimic.utils.obs_utils as ObsUtils
+    import robomimic.utils.tensor_utils as TensorUtils
+
+    stats = policy.obs_normalization_stats
+    if stats is not None:
+        observations = [
+            ObsUtils.normalize_obs(ob, obs_normalization_stats=stats) for ob in observations
+        ]
+    batch = {k: np.stack([ob[k] for ob in observations]) for k in observations[0]}
+    batch = TensorUtils.to_tensor(batch)
+    batch = TensorUtils.to_device(batch, policy.policy.device)
+    return TensorUtils.to_float(batch)
+
+
+def _keep_rows(algo: Any, rows: list[int]) -> None:
+    """Drops the ended episodes' rows from a recurrent policy's state (robomimic's BC-RNN: the
+    hidden state, batch second; the open-loop observation, batch first)."""
+    import torch
+
+    index = torch.as_tensor(rows, dtype=torch.long)
+    hidden = getattr(algo, "_rnn_hidden_state", None)
+    if hidden is not None:
+        if isinstance(hidden, tuple):
+            algo._rnn_hidden_state = tuple(h.index_select(1, index.to(h.device)) for h in hidden)
+        else:
+            algo._rnn_hidden_state = hidden.index_select(1, index.to(hidden.device))
+    open_loop = getattr(algo, "_open_loop_obs", None)
+    if isinstance(open_loop, dict):
+        algo._open_loop_obs = {
+            k: v.index_select(0, index.to(v.device)) for k, v in open_loop.items()
+        }
+
+
+def _run_batch(
+    policy, envs: list[EnvDS4D], seeds: list[int], horizon: int, terminate_on_success: bool
+) -> list[dict[str, float]]:
+    import robomimic.utils.tensor_utils as TensorUtils
+
+    started = time.time()
+    policy.start_episode()
+    observations = []
+    for env, seed in zip(envs, seeds, strict=True):
+        env.env.next_seed = seed
+        observations.append(env.reset())
+    count = len(envs)
+    total_reward = [0.0] * count
+    success = [False] * count
+    steps = [horizon] * count
+    active = list(range(count))
+    step_i = 0
+    while active and step_i < horizon:
+        batch = _prepare(policy, [observations[i] for i in active])
+        actions = TensorUtils.to_numpy(policy.policy.get_action(obs_dict=batch, goal_dict=None))
+        still = []
+        for row, i in enumerate(active):
+            env = envs[i]
+            ended = False
+            try:
+                observations[i], reward, done, _ = env.step(actions[row])
+                total_reward[i] += reward
+                success[i] = success[i] or bool(env.is_success()["task"])
+                ended = done or (terminate_on_success and success[i])
+            except env.rollout_exceptions as error:
+                print(f"WARNING: got rollout exception {error}")
+                ended = True
+            if ended:
+                steps[i] = step_i + 1
+            else:
+                still.append(row)
+        if len(still) < len(active):
+            _keep_rows(policy.policy, still)
+            active = [active[row] for row in still]
+        step_i += 1
+    share = (time.time() - started) / count
+    return [
+        {
+            "Return": total_reward[i],
+            "Horizon": steps[i],
+            "Success_Rate": float(success[i]),
+            "time": share,
+        }
+        for i in range(count)
+    ]
