@@ -199,14 +199,25 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--episodes", type=int, default=10, help="--rollouts: episodes a sample")
     parser.add_argument("--horizon", type=int, default=40, help="--rollouts: steps an episode")
     parser.add_argument("--batch", type=int, default=10, help="--rollouts: episodes a call")
+    parser.add_argument(
+        "--policies",
+        default="bc,bc_rnn",
+        help="--rollouts: of bc, bc_rnn, bcq (robomimic's BCQ loop: about 4 s a step)",
+    )
     args = parser.parse_args(argv)
     if args.rollouts:
         from ds4d.robomimic import bench as rollout_bench
 
         if min(args.episodes, args.horizon, args.batch, args.samples) < 1:
             parser.error("--episodes, --horizon, --batch and --samples must be at least 1")
+        policies = tuple(p for p in args.policies.split(",") if p)
+        unknown = sorted(set(policies) - {"bc", "bc_rnn", "bcq"})
+        if unknown or not policies:
+            parser.error(f"--policies takes bc, bc_rnn and bcq, not {','.join(unknown)}")
         found = find_binary(args.bin)
-        report = rollout_bench.run(found, args.episodes, args.horizon, args.batch, args.samples)
+        report = rollout_bench.run(
+            found, args.episodes, args.horizon, args.batch, args.samples, policies
+        )
         print(json.dumps(report, indent=2) if args.json else rollout_bench.to_text(report), end="")
         return 0
     report = run(args.task, max(1, args.samples), max(10, args.steps), find_binary(args.bin))

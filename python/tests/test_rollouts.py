@@ -20,7 +20,7 @@ from robomimic.config import config_factory
 
 import ds4d
 from ds4d.robomimic import EnvDS4D
-from ds4d.robomimic.rollouts import rollout_with_stats, run_rollouts
+from ds4d.robomimic.rollouts import encode_tiles_once, rollout_with_stats, run_rollouts
 
 LOW_DIM = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 CAMERAS = ["agentview_image", "robot0_eye_in_hand_image"]
@@ -133,6 +133,54 @@ def test_batched_image_rollouts_match_one_by_one(lift_images):
             np.stack(per_episode[3][1][seed]), np.stack(per_episode[1][1][seed]), atol=1e-5
         )
     assert [e["Horizon"] for e in per_episode[3][0]] == [4, 4, 2]
+
+
+def test_bcq_encodes_each_image_once_and_chooses_the_same_actions(lift_images):
+    """BCQ tiles an observation 100 times before its three networks; inside
+    ``encode_tiles_once`` each image encoder sees each distinct image once, and the chosen
+    actions are the same for the same random draws."""
+    config = config_factory("bcq")
+    with config.values_unlocked():
+        config.observation.modalities.obs.low_dim = list(LOW_DIM)
+        config.observation.modalities.obs.rgb = list(CAMERAS)
+        config.train.cuda = False
+    ObsUtils.initialize_obs_utils_with_config(config)
+    shapes = FileUtils.get_shape_metadata_from_dataset(
+        dataset_path=str(lift_images), all_obs_keys=config.all_obs_keys, verbose=False
+    )
+    torch.manual_seed(0)
+    model = algo_factory(
+        algo_name="bcq",
+        config=config,
+        obs_key_shapes=shapes["all_shapes"],
+        ac_dim=shapes["ac_dim"],
+        device=torch.device("cpu"),
+    )
+    model.set_eval()
+    n = config.algo.critic.num_action_samples_rollout
+    assert n == 100
+    rows: list[int] = []
+    cores = [m for m in model.nets.modules() if type(m).__name__ == "VisualCore"]
+    assert len(cores) >= 6  # two cameras in each of the action sampler, actor and critic
+    for core in cores:  # the ResNet-18 inside each encoder: what it is given
+        core.backbone.register_forward_pre_hook(lambda _m, args: rows.append(args[0].shape[0]))
+    obs = {k: torch.rand(3, *shape) for k, shape in shapes["all_shapes"].items()}
+    with torch.no_grad():
+        torch.manual_seed(1)
+        tiled = model.get_action(obs)
+        seen_tiled, rows[:] = list(rows), []
+        with encode_tiles_once(model):
+            torch.manual_seed(1)
+            once = model.get_action(obs)
+        seen_once, rows[:] = list(rows), []
+        # nothing stays patched after the context
+        torch.manual_seed(1)
+        again = model.get_action(obs)
+    assert set(seen_tiled) == {3 * n} and set(seen_once) == {3}
+    assert rows == seen_tiled
+    np.testing.assert_allclose(once.numpy(), tiled.numpy(), atol=1e-5)
+    np.testing.assert_array_equal(again.numpy(), tiled.numpy())
+    assert all("forward" not in core.__dict__ for core in cores)
 
 
 def test_other_policies_and_bad_batches(lift_low_dim):

@@ -2,12 +2,13 @@
 ``TrainUtils.rollout_with_stats`` (one episode after another, one observation a policy call)
 against ``ds4d.robomimic.rollouts`` (``--batch`` episodes a call), measured side by side.
 
-The policies are robomimic's BC and BC-RNN with the robomimic paper's image settings
-(``generate_paper_configs``: ResNet-18 encoders with spatial softmax, both 84x84 cameras,
-BC-RNN's 1000-unit LSTM), untrained: they never succeed, so every episode runs the whole
-horizon, as in a short-budget image cell. Both sides run the same episode seeds from a fresh
-env each; the samples alternate (one-by-one, then batched), and the speedup is the median of
-the per-pair ratios. Run as ``python -m ds4d.bench --rollouts``.
+The policies are robomimic's BC and BC-RNN (and with ``--policies``, BCQ) with the robomimic
+paper's image settings (``generate_paper_configs``: ResNet-18 encoders with spatial softmax,
+both 84x84 cameras, BC-RNN's 1000-unit LSTM, BCQ's 100 sampled actions a step), untrained:
+they never succeed, so every episode runs the whole horizon, as in a short-budget image cell.
+Both sides run the same episode seeds from a fresh env each; the samples alternate (one by
+one, then batched), and the speedup is the median of the per-pair ratios. Run as
+``python -m ds4d.bench --rollouts``.
 """
 
 from __future__ import annotations
@@ -33,11 +34,13 @@ def _policy(dataset: Path, algo: str):
     from robomimic.algo import RolloutPolicy, algo_factory
     from robomimic.config import config_factory
 
-    config = config_factory("bc")
+    config = config_factory("bcq" if algo == "bcq" else "bc")
     config = paper.modify_config_for_default_image_exp(config)
-    modify = paper.modify_bc_rnn_config_for_dataset if algo == "bc_rnn" else None
-    if modify is None:
-        modify = paper.modify_bc_config_for_dataset
+    modify = {
+        "bc": paper.modify_bc_config_for_dataset,
+        "bc_rnn": paper.modify_bc_rnn_config_for_dataset,
+        "bcq": paper.modify_bcq_config_for_dataset,
+    }[algo]
     config = modify(config, task_name="lift", dataset_type="ph", hdf5_type="image")
     with config.values_unlocked():
         config.train.cuda = False
@@ -66,13 +69,27 @@ def _env(dataset: Path):
     return EnvDS4D(env_meta["env_name"], use_image_obs=True, **env_meta["env_kwargs"])
 
 
-def run(binary: Path, episodes: int, horizon: int, batch: int, samples: int) -> dict[str, Any]:
+#: The policies measured by default; BCQ (``--policies bc,bc_rnn,bcq``) takes robomimic's loop
+#: about 3.8 s a step here (each image encoded once per sampled action, 100 times).
+POLICIES = ("bc", "bc_rnn")
+
+
+def run(
+    binary: Path,
+    episodes: int,
+    horizon: int,
+    batch: int,
+    samples: int,
+    policies: tuple[str, ...] = POLICIES,
+) -> dict[str, Any]:
     """The measurements; robomimic's own printing goes to stderr (stdout is the report's)."""
     with contextlib.redirect_stdout(sys.stderr):
-        return _run(binary, episodes, horizon, batch, samples)
+        return _run(binary, episodes, horizon, batch, samples, policies)
 
 
-def _run(binary: Path, episodes: int, horizon: int, batch: int, samples: int) -> dict[str, Any]:
+def _run(
+    binary: Path, episodes: int, horizon: int, batch: int, samples: int, policies: tuple[str, ...]
+) -> dict[str, Any]:
     import robomimic.utils.train_utils as TrainUtils
     import torch
 
@@ -95,7 +112,7 @@ def _run(binary: Path, episodes: int, horizon: int, batch: int, samples: int) ->
             check=True,
             capture_output=True,
         )
-        for algo in ("bc", "bc_rnn"):
+        for algo in policies:
             policy = _policy(dataset, algo)
             one_env, batched_env = _env(dataset), _env(dataset)
             # the batch's env copies are made before the first timed sample

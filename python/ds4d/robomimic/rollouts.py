@@ -15,7 +15,9 @@ same statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``; their mean
 ``Time_Episode``, all episodes' minutes). An episode that ends leaves the batch; a recurrent
 policy's hidden state (robomimic's BC-RNN keeps it on the algorithm) loses the same rows, so
 every episode sees exactly what it would alone. Only the random draws of a stochastic policy
-(a GMM head) come in another order: the same distribution, not the same numbers.
+(a GMM head, BCQ's action sampler) come in another order: the same distribution, not the same
+numbers. For BCQ, whose action choice encodes each image once per sampled action (100 times),
+the image encoders encode each distinct image once (``encode_tiles_once``).
 
 Batches are used for robomimic's BC family (BC, BC-GMM, BC-VAE, BC-RNN, BC-RNN-GMM) and BCQ
 family, on ``EnvDS4D`` envs without goals or videos; anything else (and ``batch_size`` 1) is
@@ -24,6 +26,7 @@ handed to robomimic's own ``rollout_with_stats``.
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections import OrderedDict
 from typing import Any
@@ -175,7 +178,58 @@ def _keep_rows(algo: Any, rows: list[int]) -> None:
         }
 
 
+@contextlib.contextmanager
+def encode_tiles_once(algo: Any):
+    """BCQ's action choice tiles each observation ``num_action_samples_rollout`` times (100
+    in robomimic's settings) and feeds the tiles to its action sampler, actor and critic, so
+    each of their image encoders (a ResNet-18 per camera) encodes every image 100 times: 3.8 s
+    a step on one CPU thread. Inside this context each image encoder of ``algo``'s networks
+    encodes a tiled batch's groups once and repeats the features: where the ``n`` rows of
+    every group are equal (checked), the encoder's output is the same (up to float rounding
+    between batch sizes), as eval-mode encoders are deterministic row by row. Batches that are
+    not such tiles are encoded as they are. Nothing is changed outside the context (the
+    networks' modules and weights never are)."""
+    import torch
+    from robomimic.algo.bcq import BCQ
+    from robomimic.models.obs_nets import ObservationEncoder
+
+    if not isinstance(algo, BCQ):
+        yield
+        return
+    n = int(algo.algo_config.critic.num_action_samples_rollout)
+    patched = []
+
+    def once(net, x):
+        rows = x.shape[0]
+        if n > 1 and rows >= n and rows % n == 0:
+            groups = x.reshape(rows // n, n, *x.shape[1:])
+            first = groups[:, :1]
+            if torch.equal(groups, first.expand_as(groups)):
+                features = type(net).forward(net, first.reshape(rows // n, *x.shape[1:]))
+                return features.repeat_interleave(n, dim=0)
+        return type(net).forward(net, x)
+
+    for module in algo.nets.modules():
+        if isinstance(module, ObservationEncoder):
+            for net in module.obs_nets.values():
+                if net is not None and "forward" not in net.__dict__:
+                    net.forward = lambda x, net=net: once(net, x)
+                    patched.append(net)
+    try:
+        yield
+    finally:
+        for net in patched:
+            del net.forward
+
+
 def _run_batch(
+    policy, envs: list[EnvDS4D], seeds: list[int], horizon: int, terminate_on_success: bool
+) -> list[dict[str, float]]:
+    with encode_tiles_once(policy.policy):
+        return _run_batch_steps(policy, envs, seeds, horizon, terminate_on_success)
+
+
+def _run_batch_steps(
     policy, envs: list[EnvDS4D], seeds: list[int], horizon: int, terminate_on_success: bool
 ) -> list[dict[str, float]]:
     import robomimic.utils.tensor_utils as TensorUtils
