@@ -187,6 +187,21 @@ def test_bc_trains_through_the_launcher_and_its_checkpoint_evaluates(tmp_path, l
     assert 0.0 <= result["Success_Rate"] <= 1.0
     assert result["env_version"] == ds4d.env_version()
     assert all(e["Horizon"] <= 40 for e in result["episodes"])
+    # the same episodes two at a time (ds4d.robomimic.rollouts): BC's head is deterministic
+    batched_out = tmp_path / "eval-batched.json"
+    batched = subprocess.run(
+        [sys.executable, "-m", "ds4d.robomimic.eval", "--agent", str(checkpoints[-1])]
+        + ["--n", "2", "--horizon", "40", "--batch", "2", "--json", str(batched_out)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert batched.returncode == 0, (batched.stdout + batched.stderr)[-4000:]
+    batched_result = json.loads(batched_out.read_text())
+    assert batched_result["batch"] == 2 and result["batch"] == 1
+    for one, two in zip(result["episodes"], batched_result["episodes"], strict=True):
+        assert two["Horizon"] == one["Horizon"] and two["Success_Rate"] == one["Success_Rate"]
+        assert two["Return"] == pytest.approx(one["Return"])
 
 
 def test_launcher_refuses_a_missing_config(tmp_path):
