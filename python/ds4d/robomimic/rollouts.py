@@ -99,7 +99,7 @@ def rollout_with_stats(
             f"num_episodes={num_episodes}, {batch_size} at a time"
         )
         episodes = run_rollouts(
-            policy, env, horizon, num_episodes, terminate_on_success, batch_size, verbose
+            policy, env, horizon, num_episodes, terminate_on_success, batch_size
         )
         rollout_logs = {k: [e[k] for e in episodes] for k in episodes[0]}
         rollout_logs_mean = {k: np.mean(v) for k, v in rollout_logs.items()}
@@ -123,7 +123,6 @@ def run_rollouts(
     num_episodes: int,
     terminate_on_success: bool = False,
     batch_size: int = DEFAULT_ROLLOUT_BATCH,
-    verbose: bool = False,
 ) -> list[dict[str, float]]:
     """``num_episodes`` of robomimic's ``run_rollout`` from ``env``'s next seed on, in batches;
     each episode's statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``: its share of
@@ -132,12 +131,17 @@ def run_rollouts(
     episodes: list[dict[str, float]] = []
     for start in range(0, num_episodes, batch_size):
         seeds = list(range(first_seed + start, first_seed + min(start + batch_size, num_episodes)))
+        started = time.time()
         episodes += _run_batch(
             policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success
         )
-        if verbose:
-            done = sum(e["Success_Rate"] for e in episodes)
-            print(f"Episodes {len(episodes)}, horizon={horizon}, num_success={done}")
+        # robomimic shows a progress bar per episode; one line a batch here
+        done = int(sum(e["Success_Rate"] for e in episodes))
+        print(
+            f"rollout episodes {len(episodes)}/{num_episodes} (seeds to {seeds[-1]}): "
+            f"{done} successes, {time.time() - started:.0f} s for this batch",
+            flush=True,
+        )
     env.env.next_seed = first_seed + num_episodes
     return episodes
 
