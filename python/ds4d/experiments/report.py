@@ -229,10 +229,13 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
     for r in sorted(results, key=lambda r: r["key"]):
         best = "-" if r["success_max"] is None else f"{100 * r['success_max']:.0f}"
         last = "-" if r["success_last"] is None else f"{100 * r['success_last']:.0f}"
+        # cells from before the batched rollouts carry no rollout_batch: robomimic's loop
+        batch = int(r.get("rollout_batch", 1))
+        served = f", {batch} a call" if batch > 1 else ", one by one"
         lines.append(
             f"| {r['key']} | {best} ({r['best_epoch']}) | {last} | {r['num_epochs']} x "
             f"{r['epoch_every_n_steps']} | {r['rollout_n']} x {r['rollout_horizon']} every "
-            f"{r['rollout_rate']} | {r['wall_s']:.0f} | {r['device']} |"
+            f"{r['rollout_rate']}{served} | {r['wall_s']:.0f} | {r['device']} |"
         )
     lines.append("")
     return "\n".join(lines)
