@@ -192,6 +192,9 @@ def test_other_policies_and_bad_batches(lift_low_dim):
     stats, _ = rollout_with_stats(policy, {"Lift": env}, horizon=3, num_episodes=2, batch_size=1)
     assert stats["Lift"]["Horizon"] == 3 and env.env.next_seed == 1_000_002
     assert env.rollout_copies == []
+    # what has no batched path is refused by name rather than run wrongly
+    with pytest.raises(ValueError, match="BC and BCQ families on EnvDS4D, not BC on object"):
+        run_rollouts(policy, object(), horizon=3, num_episodes=2)
 
 
 def test_rollout_bench_reports_both_loops(tmp_path):

@@ -22,7 +22,8 @@ from typing import Any
 
 import numpy as np
 
-from ds4d.robomimic import DEFAULT_EVAL_SEED, EnvDS4D, is_ds4d_env_meta, register
+from ds4d.robomimic import DEFAULT_EVAL_SEED, is_ds4d_env_meta, register
+from ds4d.robomimic.rollouts import batchable, run_rollouts
 
 
 def load_checkpoint(path: str) -> dict[str, Any]:
@@ -76,13 +77,11 @@ def evaluate(
     np.random.seed(seed % 2**32)
     torch.manual_seed(seed)
     writer = imageio.get_writer(video_path, fps=20) if video_path else None
-    batched = batch > 1 and writer is None and isinstance(env, EnvDS4D)
+    batched = batch > 1 and writer is None and batchable(policy, {"env": env})
     keys = ("Success_Rate", "Return", "Horizon")
     episodes = []
     try:
         if batched:
-            from ds4d.robomimic.rollouts import run_rollouts
-
             for episode in run_rollouts(policy, env, horizon, n, True, batch_size=batch):
                 episodes.append({k: float(episode[k]) for k in keys})
         else:

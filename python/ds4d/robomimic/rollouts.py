@@ -40,7 +40,9 @@ from ds4d.robomimic.env import EnvDS4D
 DEFAULT_ROLLOUT_BATCH = 10
 
 
-def _batchable(policy: Any, envs: dict[str, Any]) -> bool:
+def batchable(policy: Any, envs: dict[str, Any]) -> bool:
+    """Whether ``policy`` (a ``RolloutPolicy``) and ``envs`` run here in batches: robomimic's
+    BC or BCQ family (whose per-episode state, if any, is known) on ``EnvDS4D`` envs."""
     from robomimic.algo.bc import BC
     from robomimic.algo.bcq import BCQ
 
@@ -75,7 +77,7 @@ def rollout_with_stats(
         or render
         or video_dir is not None
         or video_path is not None
-        or not _batchable(policy, envs)
+        or not batchable(policy, envs)
     )
     if sequential:
         return TrainUtils.rollout_with_stats(
@@ -126,7 +128,14 @@ def run_rollouts(
 ) -> list[dict[str, float]]:
     """``num_episodes`` of robomimic's ``run_rollout`` from ``env``'s next seed on, in batches;
     each episode's statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``: its share of
-    its batch's wall time), in seed order. ``env``'s next seed ends ``num_episodes`` further."""
+    its batch's wall time), in seed order. ``env``'s next seed ends ``num_episodes`` further.
+    Raises ``ValueError`` for a policy or env ``batchable`` refuses."""
+    if not batchable(policy, {"env": env}):
+        algo = type(getattr(policy, "policy", policy)).__name__
+        raise ValueError(
+            f"batched rollouts run robomimic's BC and BCQ families on EnvDS4D, not {algo} on "
+            f"{type(env).__name__}: use robomimic's own rollouts (batch size 1)"
+        )
     first_seed = int(env.env.next_seed)
     episodes: list[dict[str, float]] = []
     for start in range(0, num_episodes, batch_size):
