@@ -201,7 +201,7 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=10,
         help="evaluation episodes one policy call serves (default 10: an image policy's "
-        "rollouts about 2.5x faster on a CPU; 1: robomimic's one-by-one loop)",
+        "rollouts 2.4x (BC) to 54x (BCQ) faster on a CPU; 1: robomimic's one-by-one loop)",
     )
     p.add_argument(
         "--gpus-per-cell",
