@@ -11,15 +11,15 @@ import sys
 import numpy as np
 import pytest
 import robomimic.utils.file_utils as FileUtils
-import robomimic.utils.obs_utils as ObsUtils
 import robomimic.utils.train_utils as TrainUtils
 import torch
 from conftest import ds4d_bin
-from robomimic.algo import RolloutPolicy, algo_factory
+from robomimic.algo import RolloutPolicy
 from robomimic.config import config_factory
 
 import ds4d
 from ds4d.robomimic import EnvDS4D
+from ds4d.robomimic.bench import untrained_policy
 from ds4d.robomimic.rollouts import encode_tiles_once, rollout_with_stats, run_rollouts
 
 LOW_DIM = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
@@ -60,20 +60,7 @@ def policy_for(dataset, rnn: bool, images: bool = False, seed: int = 0) -> Rollo
         config.observation.modalities.obs.low_dim = list(LOW_DIM)
         config.observation.modalities.obs.rgb = list(CAMERAS) if images else []
         config.train.cuda = False
-    ObsUtils.initialize_obs_utils_with_config(config)
-    shapes = FileUtils.get_shape_metadata_from_dataset(
-        dataset_path=str(dataset), all_obs_keys=config.all_obs_keys, verbose=False
-    )
-    torch.manual_seed(seed)
-    model = algo_factory(
-        algo_name=config.algo_name,
-        config=config,
-        obs_key_shapes=shapes["all_shapes"],
-        ac_dim=shapes["ac_dim"],
-        device=torch.device("cpu"),
-    )
-    model.set_eval()
-    return RolloutPolicy(model)
+    return untrained_policy(config, dataset, seed)
 
 
 def env_for(dataset, cls=EnvDS4D, images: bool = False):
@@ -144,19 +131,7 @@ def test_bcq_encodes_each_image_once_and_chooses_the_same_actions(lift_images):
         config.observation.modalities.obs.low_dim = list(LOW_DIM)
         config.observation.modalities.obs.rgb = list(CAMERAS)
         config.train.cuda = False
-    ObsUtils.initialize_obs_utils_with_config(config)
-    shapes = FileUtils.get_shape_metadata_from_dataset(
-        dataset_path=str(lift_images), all_obs_keys=config.all_obs_keys, verbose=False
-    )
-    torch.manual_seed(0)
-    model = algo_factory(
-        algo_name="bcq",
-        config=config,
-        obs_key_shapes=shapes["all_shapes"],
-        ac_dim=shapes["ac_dim"],
-        device=torch.device("cpu"),
-    )
-    model.set_eval()
+    model = untrained_policy(config, lift_images).policy
     n = config.algo.critic.num_action_samples_rollout
     assert n == 100
     rows: list[int] = []
@@ -164,7 +139,7 @@ def test_bcq_encodes_each_image_once_and_chooses_the_same_actions(lift_images):
     assert len(cores) >= 6  # two cameras in each of the action sampler, actor and critic
     for core in cores:  # the ResNet-18 inside each encoder: what it is given
         core.backbone.register_forward_pre_hook(lambda _m, args: rows.append(args[0].shape[0]))
-    obs = {k: torch.rand(3, *shape) for k, shape in shapes["all_shapes"].items()}
+    obs = {k: torch.rand(3, *shape) for k, shape in model.obs_key_shapes.items()}
     with torch.no_grad():
         torch.manual_seed(1)
         tiled = model.get_action(obs)

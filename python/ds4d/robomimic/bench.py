@@ -26,12 +26,32 @@ LOW_DIM = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 RGB = ["agentview_image", "robot0_eye_in_hand_image"]
 
 
-def _policy(dataset: Path, algo: str):
-    import robomimic.scripts.generate_paper_configs as paper
+def untrained_policy(config, dataset: Path, seed: int = 0):
+    """A ``RolloutPolicy`` of ``config``'s algorithm for ``dataset``'s observation and action
+    shapes, its weights initialised from ``seed`` and in eval mode (the tests' policies too)."""
     import robomimic.utils.file_utils as FileUtils
     import robomimic.utils.obs_utils as ObsUtils
     import torch
     from robomimic.algo import RolloutPolicy, algo_factory
+
+    ObsUtils.initialize_obs_utils_with_config(config)
+    shapes = FileUtils.get_shape_metadata_from_dataset(
+        dataset_path=str(dataset), all_obs_keys=config.all_obs_keys, verbose=False
+    )
+    torch.manual_seed(seed)
+    model = algo_factory(
+        algo_name=config.algo_name,
+        config=config,
+        obs_key_shapes=shapes["all_shapes"],
+        ac_dim=shapes["ac_dim"],
+        device=torch.device("cpu"),
+    )
+    model.set_eval()
+    return RolloutPolicy(model)
+
+
+def _policy(dataset: Path, algo: str):
+    import robomimic.scripts.generate_paper_configs as paper
     from robomimic.config import config_factory
 
     config = config_factory("bcq" if algo == "bcq" else "bc")
@@ -44,20 +64,7 @@ def _policy(dataset: Path, algo: str):
     config = modify(config, task_name="lift", dataset_type="ph", hdf5_type="image")
     with config.values_unlocked():
         config.train.cuda = False
-    ObsUtils.initialize_obs_utils_with_config(config)
-    shapes = FileUtils.get_shape_metadata_from_dataset(
-        dataset_path=str(dataset), all_obs_keys=config.all_obs_keys, verbose=False
-    )
-    torch.manual_seed(0)
-    model = algo_factory(
-        algo_name=config.algo_name,
-        config=config,
-        obs_key_shapes=shapes["all_shapes"],
-        ac_dim=shapes["ac_dim"],
-        device=torch.device("cpu"),
-    )
-    model.set_eval()
-    return RolloutPolicy(model)
+    return untrained_policy(config, dataset)
 
 
 def _env(dataset: Path):
