@@ -46,11 +46,26 @@ fi
 # (robomimic with --no-deps: its egl_probe dependency does not build); installed once, reused
 requirements=(tests/python/requirements.txt tests/python/requirements-nodeps.txt)
 stamp=.venv/.requirements-installed
+# Measured on a fresh Debian 12 machine: .venv ends at 8.7 GB and pip holds 4.4 GB of downloads
+# while it installs. pip runs without its cache (which would keep a second copy of every wheel)
+# and with its temporary files on this disk rather than /tmp; a disk with too little room is
+# refused before anything is fetched, not found full halfway through a download.
+need_mb=14000
 if [ ! -f "$stamp" ] || ! cat "${requirements[@]}" | cmp -s - "$stamp"; then
+    free_mb=$(( $(df -Pk . | awk 'NR == 2 {print $4}') / 1024 ))
+    if [ ! -d .venv/lib ] && [ "$free_mb" -lt "$need_mb" ]; then
+        echo "error: installing the Python packages into $PWD/.venv needs about $need_mb MB" \
+             "free on this disk; $free_mb MB are (df -h $PWD)" >&2
+        exit 1
+    fi
     echo "installing Python packages into .venv (torch and robomimic among them: several GB, once)" >&2
     [ -x .venv/bin/python ] || /usr/bin/python3 -m venv .venv
-    .venv/bin/python -m pip install -q --disable-pip-version-check -r "${requirements[0]}"
-    .venv/bin/python -m pip install -q --disable-pip-version-check --no-deps -r "${requirements[1]}"
+    mkdir -p .venv/tmp
+    pip=(env TMPDIR="$PWD/.venv/tmp" .venv/bin/python -m pip install -q --disable-pip-version-check
+         --no-cache-dir)
+    "${pip[@]}" -r "${requirements[0]}"
+    "${pip[@]}" --no-deps -r "${requirements[1]}"
+    rm -rf .venv/tmp
     cat "${requirements[@]}" > "$stamp"
 fi
 
@@ -60,6 +75,6 @@ stamp=.venv-dds/.installed
 if [ ! -f "$stamp" ] || ! cmp -s "$requirements" "$stamp"; then
     echo "installing Python packages into .venv-dds: $(grep -v '^#' "$requirements" | xargs)" >&2
     /usr/bin/python3 -m venv .venv-dds
-    .venv-dds/bin/pip install -q --disable-pip-version-check -r "$requirements"
+    .venv-dds/bin/pip install -q --disable-pip-version-check --no-cache-dir -r "$requirements"
     cp "$requirements" "$stamp"
 fi
