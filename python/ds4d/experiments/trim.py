@@ -160,14 +160,12 @@ def trim_folder(
         dst = out / f"{name}.hdf5"
         counts = end_at_first_success(Path(manifest["path"]), dst, keep_steps)
         summary = check_dataset(dst, images=bool(manifest["spec"].get("images")))
-        steps = (
-            "at its first success step"
-            if keep_steps == 1
-            else f"{keep_steps} steps into its success"
-        )
+        if keep_steps == 1:
+            label, steps = "first-success", "at its first success step"
+        else:
+            label, steps = f"first-success+{keep_steps - 1}", f"{keep_steps} steps into its success"
         new = {k: v for k, v in manifest.items() if k not in ("path", "reused")}
         new.update(summary)
-        label = "first-success" if keep_steps == 1 else f"first-success+{keep_steps - 1}"
         new["spec"] = dict(manifest["spec"], trim=label)
         new["source"] = f"{manifest.get('source', name)}; every demo ends {steps}"
         new["trimmed_from"] = str(Path(manifest["path"]))
