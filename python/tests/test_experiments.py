@@ -250,10 +250,20 @@ def test_report_tables_and_reference(tmp_path):
         path = tmp_path / "cells" / "lift-scripted-lowdim" / "bc" / f"seed{seed}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result))
+    # a BC-RNN cell of the same dataset that describes its source (newer cells do): still the
+    # same table row; no BCQ cell has run, and the row gives BCQ's reference all the same
+    result = _fake_result("lift-scripted-lowdim/bc_rnn/seed1", 1, [0.2, 0.4])
+    result["dataset_source"] = "scripted expert, robosuite's gripper rule"
+    path = tmp_path / "cells" / "lift-scripted-lowdim" / "bc_rnn" / "seed1.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(result))
     paths = write_report(tmp_path, BUDGETS["quick"])
     md = (tmp_path / "table2.md").read_text()
     assert "QUICK" in md and "NOT the paper's epochs" in md and "ds4d-test" in md
-    assert "95.0 +- 5.0 (n=2)" in md and "100.0 +- 0.0 (seed paper Table 2)" in md
+    rows = [line for line in md.splitlines() if line.startswith("| Lift (low-dim) |")]
+    assert len(rows) == 1, rows
+    assert "| 95.0 +- 5.0 (n=2) | 40.0 +- 0.0 (n=1) |  |" in rows[0]
+    assert rows[0].count("100.0 +- 0.0 (seed paper Table 2)") == 3, rows[0]
     csv_text = (tmp_path / "table2.csv").read_text()
     assert "success_mean" in csv_text and "scripted expert" in csv_text
     assert any(p.suffix == ".svg" for p in paths)

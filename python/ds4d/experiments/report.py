@@ -180,9 +180,11 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
         "| dataset | source | demos | BC | BC-RNN | BCQ | reference (BC / BC-RNN / BCQ) |",
         "|---|---|---|---|---|---|---|",
     ]
+    # one table row per dataset file, observations and subset, labelled by its first cell: the
+    # cells of one dataset may describe its source differently (older cells carry none)
     by_row: dict[tuple, dict[str, dict[str, Any]]] = defaultdict(dict)
     for row in rows:
-        by_row[(row["dataset"], row["source"], row["subset"], row["demos"])][row["algo"]] = row
+        by_row[(row["dataset_file"], row["obs"], row["subset"])].setdefault(row["algo"], row)
 
     def cell(algos: dict[str, dict[str, Any]], algo: str) -> str:
         row = algos.get(algo)
@@ -190,24 +192,26 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
             return ""
         return f"{row['success_mean']:.1f} +- {row['success_std']:.1f} (n={row['n_seeds']})"
 
-    def ref(algos: dict[str, dict[str, Any]], algo: str) -> str:
-        row = algos.get(algo)
-        if not row or not row["reference"]:
-            return "-"
-        return f"{row['reference']} ({row['reference_source']})"
+    def ref(first: dict[str, Any], algo: str) -> str:
+        # every algorithm's published value, whether or not its cells have run
+        subset = None if first["subset"] == "all" else first["subset"]
+        value, source = reference(first["task"], first["obs"], algo, subset)
+        return f"{value} ({source})" if value else "-"
 
     subset_lines = []
-    for (dataset, source, subset, demos), algos in by_row.items():
+    for (_, _, subset), algos in by_row.items():
+        first = next(iter(algos.values()))
+        label, source, demos = first["dataset"], first["source"], first["demos"]
         if subset == "all":
-            refs = " / ".join(ref(algos, a) for a in ALGO_LABELS.values())
+            refs = " / ".join(ref(first, a) for a in ALGO_LABELS)
             lines.append(
-                f"| {dataset} | {source} | {demos} | {cell(algos, 'BC')} | "
+                f"| {label} | {source} | {demos} | {cell(algos, 'BC')} | "
                 f"{cell(algos, 'BC-RNN')} | {cell(algos, 'BCQ')} | {refs} |"
             )
         else:
             subset_lines.append(
-                f"| {dataset} | {source} | {subset} | {cell(algos, 'BC-RNN')} | "
-                f"{ref(algos, 'BC-RNN')} |"
+                f"| {label} | {source} | {subset} | {cell(algos, 'BC-RNN')} | "
+                f"{ref(first, 'bc_rnn')} |"
             )
     if subset_lines:
         lines += [
