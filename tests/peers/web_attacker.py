@@ -11,6 +11,7 @@ summary of what it sent and what it was answered.
 Usage: web_attacker.py URL CERT_PEM
 """
 
+import faulthandler
 import http.client
 import json
 import ssl
@@ -155,4 +156,8 @@ def main():
 
 
 if __name__ == "__main__":
+    # a stalled connection (seen about once in ten loaded runs: websockets' sync client waiting
+    # in a TLS read after a handshake) prints every thread's stack and exits before the test's
+    # 60 s deadline kills this process without them
+    faulthandler.dump_traceback_later(45, exit=True)
     main()
