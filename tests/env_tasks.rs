@@ -2,14 +2,24 @@
 //! observations have robomimic's keys and sizes, the same seed and actions give bit-identical
 //! states, states round-trip exactly, and bad actions are refused without a panic.
 
-use ds4d::env::{Action, Env, EnvConfig, LOW_DIM_KEYS};
+use ds4d::env::{Action, CONTROL_RATE_HZ, Env, EnvConfig, GripperAction, LOW_DIM_KEYS};
 use ds4d::policy::episodes::run_batch;
 use ds4d::policy::{Plan, ScriptedExpert};
 use ds4d::record::ObsValue;
-use ds4d::tasks::load_builtin;
+use ds4d::tasks::{TaskScene, load_builtin};
 
 fn env(task: &str) -> Env {
     Env::new(load_builtin(task).unwrap(), EnvConfig::default(), 0).unwrap()
+}
+
+/// `task` with robomimic's gripper rule (robosuite's: the last action component sets the
+/// finger command directly), as the Table 2 datasets are recorded and evaluated.
+fn env_with_robosuites_gripper(task: &str) -> Env {
+    let config = EnvConfig {
+        gripper_action: GripperAction::Robosuite,
+        ..EnvConfig::default()
+    };
+    Env::new(load_builtin(task).unwrap(), config, 0).unwrap()
 }
 
 /// At least `min_successes` of `episodes` consecutive seeds succeed (success held 10 steps),
@@ -69,13 +79,7 @@ fn scripted_expert_fits_the_nuts_on_their_pegs() {
 /// onto its peg well inside the 400-step evaluation horizon.
 #[test]
 fn square_nut_expert_grips_the_handle_clear_of_the_ring() {
-    use ds4d::env::GripperAction;
-    use ds4d::tasks::TaskScene;
-    let config = EnvConfig {
-        gripper_action: GripperAction::Robosuite,
-        ..EnvConfig::default()
-    };
-    let mut env = Env::new(load_builtin("nut_assembly_square").unwrap(), config, 0).unwrap();
+    let mut env = env_with_robosuites_gripper("nut_assembly_square");
     let nut = env.spec().body_id("square_nut").unwrap();
     let mut expert = ScriptedExpert::new(Plan::for_task("nut_assembly_square").unwrap());
     for seed in [300_013, 300_029, 300_040, 300_059, 300_067, 300_134] {
@@ -110,6 +114,60 @@ fn square_nut_expert_grips_the_handle_clear_of_the_ring() {
     }
 }
 
+/// A grasp that holds: the scripted expert grips the can and lifts it, then the arm is shaken
+/// at full delta speed (every axis, both ways, reversing every 4 control steps) with the
+/// fingers closed. The can must stay where it is in the fingers (a policy's grasp that slips
+/// when the arm moves fast would make Pick-and-Place fail for the simulator's sake, not the
+/// policy's).
+#[test]
+fn a_held_can_stays_in_the_fingers_while_the_arm_is_shaken_at_full_speed() {
+    let mut env = env_with_robosuites_gripper("pick_place_can");
+    let can = env.spec().body_id("can").unwrap();
+    let mut expert = ScriptedExpert::new(Plan::for_task("pick_place_can").unwrap());
+    let gripper_from_can = |env: &Env| {
+        env.scene()
+            .world_from_gripper()
+            .inverse_transform_point(&env.scene().world_from_body(can).translation)
+    };
+    for seed in [0, 1, 2] {
+        env.reset(seed).unwrap();
+        expert.reset();
+        // the expert's grasp and lift (phase 4 begins 2 cm below its carry height)
+        let mut steps = 0;
+        while expert.phase() < 4 {
+            let action = expert.act(&env);
+            env.step(&action).unwrap();
+            steps += 1;
+            assert!(steps < 200, "seed {seed}: no lift in 200 steps");
+        }
+        assert!(env.scene().is_grasped(can), "seed {seed}: lifted, not held");
+        let held_at = gripper_from_can(&env);
+        let (mut max_slip_m, mut max_speed_mps) = (0.0_f64, 0.0_f64);
+        let mut last_m = env.scene().world_from_gripper().translation;
+        for step in 0..48 {
+            let mut delta = [0.0; 7];
+            let axis = (step / 16) % 3;
+            delta[axis] = if (step / 4) % 2 == 0 { 1.0 } else { -1.0 };
+            delta[6] = 1.0;
+            env.step(&Action::Delta(delta)).unwrap();
+            let hand_m = env.scene().world_from_gripper().translation;
+            max_speed_mps = max_speed_mps.max((hand_m - last_m).norm() * CONTROL_RATE_HZ);
+            last_m = hand_m;
+            max_slip_m = max_slip_m.max((gripper_from_can(&env) - held_at).norm());
+        }
+        println!(
+            "seed {seed}: hand up to {max_speed_mps:.2} m/s, the can moved {:.1} mm in the fingers",
+            max_slip_m * 1e3
+        );
+        assert!(max_speed_mps > 0.15, "seed {seed}: the shake was slow");
+        assert!(
+            max_slip_m < 0.004,
+            "seed {seed}: the can moved {max_slip_m} m in the fingers"
+        );
+        assert!(env.scene().is_grasped(can), "seed {seed}: dropped");
+    }
+}
+
 #[test]
 fn scripted_expert_turns_the_handle_and_opens_the_door() {
     expert_solves("door", 3, 3, 250);
@@ -124,10 +182,7 @@ fn the_latch_holds_the_door_until_the_handle_turns() {
     let mut expert = ScriptedExpert::new(Plan::Door);
     let hinge = env.spec().joint_id("door_hinge").unwrap();
     let latch = env.spec().joint_id("door_latch_joint").unwrap();
-    let angle = |env: &Env, joint| {
-        use ds4d::tasks::TaskScene;
-        env.scene().joint_position_rad(joint)
-    };
+    let angle = |env: &Env, joint| env.scene().joint_position_rad(joint);
     // up to the grasp of the lever (phase 3 turns it)
     for _ in 0..200 {
         if expert.phase() >= 3 {
@@ -138,10 +193,7 @@ fn the_latch_holds_the_door_until_the_handle_turns() {
     }
     assert_eq!(expert.phase(), 3, "the expert grasps the lever");
     let lever = env.spec().body_id("door_latch").unwrap();
-    {
-        use ds4d::tasks::TaskScene;
-        assert!(env.scene().is_grasped(lever), "both fingers on the lever");
-    }
+    assert!(env.scene().is_grasped(lever), "both fingers on the lever");
     // pull toward the robot (the door swings toward +y) without turning the lever
     let mut max_hinge: f64 = 0.0;
     for _ in 0..20 {
