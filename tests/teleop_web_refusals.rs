@@ -116,8 +116,16 @@ fn web_input_refuses_and_counts_bad_clients_and_keeps_serving() {
     assert_eq!(sent["ws"]["other_origin"], 403);
     assert_eq!(sent["ws"]["second_client"], 409);
     assert_eq!(sent["ws"]["oversized_close_code"], 1009);
+    // a refused request (the page, the handshake) gets its answer and then the connection ends
+    for route in ["http", "ws"] {
+        assert_eq!(sent[route]["refused_closes"]["status"], 403, "{route}");
+        assert_eq!(
+            sent[route]["refused_closes"]["closed"], true,
+            "{route}: the server kept a refused client's connection open"
+        );
+    }
     let refused = |why: &str| status.refused.get(why).copied().unwrap_or(0);
-    assert_eq!(refused("token"), 3, "{:?}", status.refused);
+    assert_eq!(refused("token"), 5, "{:?}", status.refused);
     assert_eq!(refused("host"), 1);
     assert_eq!(refused("origin"), 1);
     assert_eq!(refused("busy"), 1);

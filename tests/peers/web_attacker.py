@@ -4,7 +4,8 @@ Against `https://127.0.0.1:PORT/?token=T` (the server's certificate trusted from
 requests without the token, with a wrong one, with another Host and another Origin; a second
 client while one controls; then on the controlling connection malformed, binary, NaN,
 non-unit-quaternion and jumping samples between good ones, a flood, and an oversized message
-(the server closes that connection); then a new client, served as before. Every good sample is
+(the server closes that connection); then a new client, served as before. A refused request's
+connection must be closed by the server after its answer. Every good sample is
 the same pose with the move button held, so the robot's goal must never move. Prints one JSON
 summary of what it sent and what it was answered.
 
@@ -14,6 +15,7 @@ Usage: web_attacker.py URL CERT_PEM
 import faulthandler
 import http.client
 import json
+import socket
 import ssl
 import sys
 import time
@@ -47,6 +49,23 @@ def http_status(host, port, context, path, host_header=None):
     body = response.read()
     connection.close()
     return response.status, dict(response.getheaders()), body
+
+
+def refusal_closes(host, port, context, request):
+    """Sends one raw HTTP/1.1 `request` over TLS and reads to the end: the answer's status, and
+    whether the server closed the connection after it (within 5 s)."""
+    answer = b""
+    with socket.create_connection((host, port), timeout=5) as tcp:
+        with context.wrap_socket(tcp, server_hostname=host) as tls:
+            tls.sendall(request)
+            try:
+                while chunk := tls.recv(65536):
+                    answer += chunk
+                closed = True
+            except TimeoutError:
+                closed = False
+    status = int(answer.split(b" ", 2)[1]) if answer else None
+    return {"status": status, "closed": closed}
 
 
 def ws_status(uri, context, origin):
@@ -83,6 +102,17 @@ def main():
     # the WebSocket: no token, another Origin
     out["ws"]["no_token"] = ws_status(f"wss://{parts.netloc}/ws", context, origin)
     out["ws"]["other_origin"] = ws_status(ws, context, "https://evil.example")
+    # a refused request's connection ends with its answer (no keep-alive for a refused client)
+    host_header = f"Host: {parts.netloc}\r\n"
+    out["http"]["refused_closes"] = refusal_closes(
+        host, port, context, f"GET / HTTP/1.1\r\n{host_header}\r\n".encode()
+    )
+    upgrade = (
+        "GET /ws HTTP/1.1\r\n" + host_header + f"Origin: {origin}\r\n"
+        "Upgrade: websocket\r\nConnection: Upgrade\r\n"
+        "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
+    )
+    out["ws"]["refused_closes"] = refusal_closes(host, port, context, upgrade.encode())
 
     good = 0
     seq = 0
@@ -156,8 +186,8 @@ def main():
 
 
 if __name__ == "__main__":
-    # a stalled connection (seen about once in ten loaded runs: websockets' sync client waiting
-    # in a TLS read after a handshake) prints every thread's stack and exits before the test's
-    # 60 s deadline kills this process without them
+    # a stalled connection prints every thread's stack and exits before the test's 60 s deadline
+    # kills this process without them (how the race with the server's TLS 1.3 session tickets,
+    # now not sent, was found: src/teleop/web/tls.rs)
     faulthandler.dump_traceback_later(45, exit=True)
     main()

@@ -3,8 +3,9 @@
 //! WebSocket. Every request must name this machine (the Host header: no DNS rebinding) and carry
 //! the start's pairing token; the WebSocket also the page's own Origin, and only one client
 //! controls at a time. Messages are bounded in size (longer: refused, the connection closed) and
-//! rate (beyond it: dropped); each refusal is counted on the link (`LinkStatus::refused`), and
-//! every sample goes through the link's validation like an MTM's.
+//! rate (beyond it: dropped); each refusal is counted on the link (`LinkStatus::refused`) and
+//! ends its connection (`Connection: close`: a refused client holds nothing open), and every
+//! sample goes through the link's validation like an MTM's.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -398,15 +399,29 @@ struct TokenQuery {
     token: Option<String>,
 }
 
-/// A refusal: counted, and a short plain-text answer.
+/// A refusal: counted, and a short plain-text answer after which the server closes the
+/// connection.
 fn refuse(shared: &Shared, reason: &'static str, status: StatusCode, text: &str) -> Response {
     shared.link.note_refused(reason);
-    (
-        status,
-        [(header::CACHE_CONTROL, "no-store")],
-        text.to_string(),
+    closing(
+        (
+            status,
+            [(header::CACHE_CONTROL, "no-store")],
+            text.to_string(),
+        )
+            .into_response(),
     )
-        .into_response()
+}
+
+/// `response` with `Connection: close`: hyper closes the connection once it is written (TLS
+/// close_notify, then FIN), rather than keep it open for a next request. A client refused
+/// at a WebSocket handshake otherwise waits on a connection nobody will use again (websockets'
+/// sync client can block in a TLS read there until the server closes it).
+fn closing(mut response: Response) -> Response {
+    response
+        .headers_mut()
+        .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    response
 }
 
 /// The Host and token checks every route makes; the Host the request named.
@@ -481,7 +496,7 @@ async fn page(
 }
 
 async fn not_found() -> Response {
-    (StatusCode::NOT_FOUND, "not found\n").into_response()
+    closing((StatusCode::NOT_FOUND, "not found\n").into_response())
 }
 
 /// Releases the controlling slot when the client's connection ends (or never starts).
@@ -519,7 +534,7 @@ async fn websocket(
     }
     let upgrade = match upgrade {
         Ok(u) => u,
-        Err(rejection) => return rejection.into_response(),
+        Err(rejection) => return closing(rejection.into_response()),
     };
     if shared
         .busy

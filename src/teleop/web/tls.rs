@@ -219,6 +219,14 @@ pub fn server_config(certificate: &Certificate) -> Result<Arc<rustls::ServerConf
         .with_single_cert(chain, key)
         .map_err(|e| format!("the certificate and key: {e}"))?;
     config.alpn_protocols = vec![b"http/1.1".to_vec()];
+    // No TLS 1.3 session tickets (rustls sends two after every handshake): a paired device
+    // reconnects rarely and a new start has a new certificate anyway, and a ticket that arrives
+    // while a client writes its first request races in clients that read and write one TLS
+    // socket from two threads (Python's websockets sync client on Debian 12's Python 3.11 and
+    // OpenSSL 3.0: tests/teleop_web_refusals.rs, four side by side, had a handshake request go
+    // unanswered in 11 of 112 runs with tickets; in 0 of 40 with the client held to TLS 1.2,
+    // which sends none after the handshake, and 0 of 96 without them)
+    config.send_tls13_tickets = 0;
     Ok(Arc::new(config))
 }
 
