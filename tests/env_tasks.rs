@@ -12,8 +12,8 @@ fn env(task: &str) -> Env {
     Env::new(load_builtin(task).unwrap(), EnvConfig::default(), 0).unwrap()
 }
 
-/// `task` with robomimic's gripper rule (robosuite's: the last action component sets the
-/// finger command directly), as the Table 2 datasets are recorded and evaluated.
+/// `task` with robosuite's gripper rule (the finger command integrates the sign of the last
+/// action component), as the Table 2 datasets are recorded and evaluated.
 fn env_with_robosuites_gripper(task: &str) -> Env {
     let config = EnvConfig {
         gripper_action: GripperAction::Robosuite,
