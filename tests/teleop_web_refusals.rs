@@ -124,6 +124,14 @@ fn web_input_refuses_and_counts_bad_clients_and_keeps_serving() {
             "{route}: the server kept a refused client's connection open"
         );
     }
+    // as do the answers no handler of ds4d's writes: the router's 404, the query's rejection
+    for (answer, code) in [("not_found_closes", 404), ("bad_query_closes", 400)] {
+        assert_eq!(sent["http"][answer]["status"], code, "{answer}");
+        assert_eq!(
+            sent["http"][answer]["closed"], true,
+            "{answer}: the server kept the connection open"
+        );
+    }
     let refused = |why: &str| status.refused.get(why).copied().unwrap_or(0);
     assert_eq!(refused("token"), 5, "{:?}", status.refused);
     assert_eq!(refused("host"), 1);

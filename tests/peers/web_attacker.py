@@ -113,6 +113,14 @@ def main():
         "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
     )
     out["ws"]["refused_closes"] = refusal_closes(host, port, context, upgrade.encode())
+    # and so do the answers no handler writes: an unknown path, a query that does not parse
+    for name, target in [
+        ("not_found_closes", f"/nowhere?token={token}"),
+        ("bad_query_closes", f"/?token={token}&token={token}"),
+    ]:
+        out["http"][name] = refusal_closes(
+            host, port, context, f"GET {target} HTTP/1.1\r\n{host_header}\r\n".encode()
+        )
 
     good = 0
     seq = 0

@@ -371,6 +371,7 @@ async fn serve(
         .route("/", get(page))
         .route(WS_PATH, get(websocket))
         .fallback(not_found)
+        .layer(axum::middleware::map_response(close_refusals))
         .with_state(shared);
     let _ = started.send(Ok(()));
     match tls {
@@ -403,24 +404,27 @@ struct TokenQuery {
 /// connection.
 fn refuse(shared: &Shared, reason: &'static str, status: StatusCode, text: &str) -> Response {
     shared.link.note_refused(reason);
-    closing(
-        (
-            status,
-            [(header::CACHE_CONTROL, "no-store")],
-            text.to_string(),
-        )
-            .into_response(),
+    (
+        status,
+        [(header::CACHE_CONTROL, "no-store")],
+        text.to_string(),
     )
+        .into_response()
 }
 
-/// `response` with `Connection: close`: hyper closes the connection once it is written (TLS
-/// close_notify, then FIN), rather than keep it open for a next request. A client refused
-/// at a WebSocket handshake otherwise waits on a connection nobody will use again (websockets'
-/// sync client can block in a TLS read there until the server closes it).
-fn closing(mut response: Response) -> Response {
-    response
-        .headers_mut()
-        .insert(header::CONNECTION, HeaderValue::from_static("close"));
+/// Every answer that refuses (a 4xx or 5xx: `refuse`'s, the 404, an extractor's rejection such
+/// as a malformed query or a bad upgrade) carries `Connection: close`: hyper closes the
+/// connection once it is written (TLS close_notify, then FIN), rather than keep it open for a
+/// next request. A client refused at a WebSocket handshake otherwise waits on a connection
+/// nobody will use again (websockets' sync client can block in a TLS read there until the
+/// server closes it). A layer on the whole router, so a refusal added later closes too.
+async fn close_refusals(mut response: Response) -> Response {
+    let status = response.status();
+    if status.is_client_error() || status.is_server_error() {
+        response
+            .headers_mut()
+            .insert(header::CONNECTION, HeaderValue::from_static("close"));
+    }
     response
 }
 
@@ -496,7 +500,7 @@ async fn page(
 }
 
 async fn not_found() -> Response {
-    closing((StatusCode::NOT_FOUND, "not found\n").into_response())
+    (StatusCode::NOT_FOUND, "not found\n").into_response()
 }
 
 /// Releases the controlling slot when the client's connection ends (or never starts).
@@ -534,7 +538,7 @@ async fn websocket(
     }
     let upgrade = match upgrade {
         Ok(u) => u,
-        Err(rejection) => return closing(rejection.into_response()),
+        Err(rejection) => return rejection.into_response(),
     };
     if shared
         .busy
