@@ -264,6 +264,7 @@ def write_figures(out: Path, results: list[dict[str, Any]], budget: Budget) -> l
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import MaxNLocator
 
     figures = out / "figures"
     figures.mkdir(parents=True, exist_ok=True)
@@ -275,9 +276,13 @@ def write_figures(out: Path, results: list[dict[str, Any]], budget: Budget) -> l
         ].append(r)
     written = []
     colors = {"bc": "tab:blue", "bc_rnn": "tab:orange", "bcq": "tab:green"}
+    # hollow and of different shapes, so that curves on the same points (every image cell's
+    # single 0 % evaluation) all show
+    markers = {"bc": "o", "bc_rnn": "s", "bcq": "^"}
     styles = {None: "-", "50_percent": "--", "20_percent": ":"}
     for (dataset, task, source, obs), lines in sorted(by_dataset.items()):
         fig, ax = plt.subplots(figsize=(7, 4.5), dpi=100)
+        last_epoch = max(int(r.get("num_epochs", 0)) for group in lines.values() for r in group)
         for (algo, subset), group in sorted(
             lines.items(), key=lambda kv: (ALGOS.index(kv[0][0]), kv[0][1] or "")
         ):
@@ -290,14 +295,25 @@ def write_figures(out: Path, results: list[dict[str, Any]], budget: Budget) -> l
             label += f", n={len(group)}"
             color = colors.get(algo, "tab:gray")
             ax.plot(
-                epochs, mean, styles.get(subset, "-"), color=color, marker="o", ms=3, label=label
+                epochs,
+                mean,
+                styles.get(subset, "-"),
+                color=color,
+                marker=markers.get(algo, "o"),
+                ms=5,
+                mfc="none",
+                label=label,
             )
             ax.fill_between(epochs, mean - std, mean + std, color=color, alpha=0.15)
         ax.set_xlabel("epoch")
         ax.set_ylabel("success rate (%)")
         ax.set_ylim(-3, 103)
+        # from epoch 0 to the cells' last, in whole epochs (one evaluation alone otherwise gets
+        # an axis of fractional epochs around it)
+        ax.set_xlim(0, max(last_epoch, 1) * 1.03)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(alpha=0.3)
-        ax.legend(loc="lower right", fontsize=8)
+        ax.legend(loc="best", fontsize=8)
         title = f"{TASK_LABELS.get(task, task)} ({OBS_LABELS.get(obs, obs)}), "
         title += _source_label(source) + ("" if source == "scripted" else " (not people)")
         # the budget's label is long: wrapped to the axes' width, so none of it is cut off
