@@ -104,17 +104,16 @@ def main():
     out["ws"]["other_origin"] = ws_status(ws, context, "https://evil.example")
     # a refused request's connection ends with its answer (no keep-alive for a refused client)
     host_header = f"Host: {parts.netloc}\r\n"
-    out["http"]["refused_closes"] = refusal_closes(
-        host, port, context, f"GET / HTTP/1.1\r\n{host_header}\r\n".encode()
-    )
     upgrade = (
         "GET /ws HTTP/1.1\r\n" + host_header + f"Origin: {origin}\r\n"
         "Upgrade: websocket\r\nConnection: Upgrade\r\n"
         "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n\r\n"
     )
     out["ws"]["refused_closes"] = refusal_closes(host, port, context, upgrade.encode())
-    # and so do the answers no handler writes: an unknown path, a query that does not parse
+    # the page without a token, and the answers no handler writes: an unknown path, a query
+    # that does not parse
     for name, target in [
+        ("refused_closes", "/"),
         ("not_found_closes", f"/nowhere?token={token}"),
         ("bad_query_closes", f"/?token={token}&token={token}"),
     ]:
