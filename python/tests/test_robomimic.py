@@ -15,6 +15,7 @@ import robomimic.envs.env_base as EB
 import robomimic.utils.env_utils as EnvUtils
 import robomimic.utils.file_utils as FileUtils
 import robomimic.utils.obs_utils as ObsUtils
+from robomimic.utils.dataset import SequenceDataset
 
 import ds4d
 from ds4d.robomimic import EnvDS4D, is_ds4d_env_meta, register, unregister
@@ -174,9 +175,11 @@ def test_bc_trains_through_the_launcher_and_its_checkpoint_evaluates(tmp_path, l
     checkpoints = sorted((tmp_path / "runs").glob("bc_ds4d/*/models/*.pth"))
     assert checkpoints, log[-2000:]
     out = tmp_path / "eval.json"
+    rollouts = tmp_path / "rollouts.hdf5"
     evaluation = subprocess.run(
         [sys.executable, "-m", "ds4d.robomimic.eval", "--agent", str(checkpoints[-1])]
-        + ["--n", "2", "--horizon", "40", "--json", str(out)],
+        + ["--n", "2", "--horizon", "40", "--json", str(out)]
+        + ["--dataset_path", str(rollouts), "--dataset_obs"],
         capture_output=True,
         text=True,
         timeout=300,
@@ -189,9 +192,11 @@ def test_bc_trains_through_the_launcher_and_its_checkpoint_evaluates(tmp_path, l
     assert all(e["Horizon"] <= 40 for e in result["episodes"])
     # the same episodes two at a time (ds4d.robomimic.rollouts): BC's head is deterministic
     batched_out = tmp_path / "eval-batched.json"
+    batched_rollouts = tmp_path / "rollouts-batched.hdf5"
     batched = subprocess.run(
         [sys.executable, "-m", "ds4d.robomimic.eval", "--agent", str(checkpoints[-1])]
-        + ["--n", "2", "--horizon", "40", "--batch", "2", "--json", str(batched_out)],
+        + ["--n", "2", "--horizon", "40", "--batch", "2", "--json", str(batched_out)]
+        + ["--dataset_path", str(batched_rollouts), "--dataset_obs"],
         capture_output=True,
         text=True,
         timeout=300,
@@ -202,6 +207,65 @@ def test_bc_trains_through_the_launcher_and_its_checkpoint_evaluates(tmp_path, l
     for one, two in zip(result["episodes"], batched_result["episodes"], strict=True):
         assert two["Horizon"] == one["Horizon"] and two["Success_Rate"] == one["Success_Rate"]
         assert two["Return"] == pytest.approx(one["Return"])
+    check_rollout_datasets(rollouts, batched_rollouts, result["episodes"])
+
+
+def check_rollout_datasets(rollouts, batched_rollouts, episodes):
+    """The evaluations' ``--dataset_path`` files: robomimic's run_trained_agent layout, the
+    same trajectories one by one and batched, each replaying from its seed and actions, and
+    read by robomimic's own SequenceDataset."""
+    assert not rollouts.with_name(rollouts.name + ".part").exists()
+    with h5py.File(rollouts, "r") as one, h5py.File(batched_rollouts, "r") as two:
+        assert sorted(one["data"]) == sorted(two["data"]) == ["demo_0", "demo_1"]
+        env_args = json.loads(one["data"].attrs["env_args"])
+        assert is_ds4d_env_meta(env_args) and env_args["env_version"] == ds4d.env_version()
+        register()
+        try:
+            replay = EnvUtils.create_env_from_metadata(env_meta=env_args, use_image_obs=False)
+        finally:
+            unregister()
+        total = 0
+        for i, episode in enumerate(episodes):
+            a, b = one[f"data/demo_{i}"], two[f"data/demo_{i}"]
+            steps = int(episode["Horizon"])
+            assert a.attrs["num_samples"] == b.attrs["num_samples"] == steps
+            assert a.attrs["seed"] == b.attrs["seed"] == 1_000_000 + i
+            # batched and single forward passes round differently (float32): close, not equal
+            for key, atol in (("actions", 1e-4), ("states", 1e-3), ("rewards", 1e-3)):
+                assert a[key].shape == b[key].shape and a[key].shape[0] == steps, key
+                np.testing.assert_allclose(a[key][()], b[key][()], atol=atol, err_msg=key)
+            np.testing.assert_array_equal(a["dones"][()], b["dones"][()])
+            assert a["actions"].shape == (steps, 7)
+            assert float(a["rewards"][()].sum()) == pytest.approx(episode["Return"])
+            for part in ("obs", "next_obs"):
+                assert set(a[part]) == set(b[part]) and "object" in a[part]
+                for key in a[part]:
+                    assert a[part][key].shape[0] == steps
+            # next_obs is the step's successor, the next step's obs
+            np.testing.assert_array_equal(a["next_obs/object"][:-1], a["obs/object"][1:])
+            total += steps
+            # each trajectory replays: its seed's episode, its actions, its states
+            replay.env.reset(seed=int(a.attrs["seed"]))
+            np.testing.assert_array_equal(replay.get_state()["states"], a["states"][0])
+            for t in range(steps - 1):
+                replay.step(a["actions"][t])
+                np.testing.assert_allclose(
+                    replay.get_state()["states"], a["states"][t + 1], atol=1e-9
+                )
+        assert one["data"].attrs["total"] == total
+    # robomimic reads the file as a dataset
+    ObsUtils.initialize_obs_utils_with_obs_specs(
+        {"obs": {"low_dim": ["robot0_eef_pos", "object"], "rgb": []}}
+    )
+    dataset = SequenceDataset(
+        hdf5_path=str(rollouts),
+        obs_keys=("robot0_eef_pos", "object"),
+        dataset_keys=("actions", "rewards", "dones"),
+        load_next_obs=True,
+        seq_length=1,
+    )
+    assert len(dataset) == total
+    assert dataset[0]["actions"].shape == (1, 7)
 
 
 def test_launcher_refuses_a_missing_config(tmp_path):
@@ -211,3 +275,23 @@ def test_launcher_refuses_a_missing_config(tmp_path):
         text=True,
     )
     assert run.returncode == 2 and "none.json" in run.stderr
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (["--dataset_obs"], "--dataset_obs needs --dataset_path"),
+        (["--dataset_path", "{tmp}/missing/out.hdf5"], "does not exist"),
+        (["--dataset_path", "{tmp}"], "is a folder, not a file"),
+    ],
+)
+def test_eval_refuses_a_dataset_path_it_cannot_write(tmp_path, extra, message):
+    extra = [arg.replace("{tmp}", str(tmp_path)) for arg in extra]
+    run = subprocess.run(
+        [sys.executable, "-m", "ds4d.robomimic.eval", "--agent", str(tmp_path / "none.pth")]
+        + extra,
+        capture_output=True,
+        text=True,
+    )
+    assert run.returncode == 2 and message in run.stderr, run.stderr
+    assert not list(tmp_path.iterdir())

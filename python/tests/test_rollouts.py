@@ -20,7 +20,12 @@ from robomimic.config import config_factory
 import ds4d
 from ds4d.robomimic import EnvDS4D
 from ds4d.robomimic.bench import untrained_policy
-from ds4d.robomimic.rollouts import encode_tiles_once, rollout_with_stats, run_rollouts
+from ds4d.robomimic.rollouts import (
+    encode_tiles_once,
+    rollout_with_stats,
+    run_rollouts,
+    unprocessing_copies,
+)
 
 LOW_DIM = ["robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object"]
 CAMERAS = ["agentview_image", "robot0_eye_in_hand_image"]
@@ -120,6 +125,48 @@ def test_batched_image_rollouts_match_one_by_one(lift_images):
             np.stack(per_episode[3][1][seed]), np.stack(per_episode[1][1][seed]), atol=1e-5
         )
     assert [e["Horizon"] for e in per_episode[3][0]] == [4, 4, 2]
+
+
+def test_recorded_image_rollouts_act_as_unrecorded(lift_images):
+    """Recording observations (``record_obs``, as ``eval --dataset_obs``) changes nothing the
+    policy sees: the same actions at every step as without recording, inside
+    ``unprocessing_copies``; robomimic's own image unprocessing scales the frame it is given in
+    place, which outside the context changes every action from the second step on."""
+    policy = policy_for(lift_images, rnn=False, images=True)
+    actions, trajectories = {}, {}
+    for mode in ("plain", "recorded", "robomimic's unprocessing"):
+        EndingEnv.log = {}
+        env = env_for(lift_images, EndingEnv, images=True)
+        kept = trajectories.setdefault(mode, [])
+        record = kept.append if mode != "plain" else None
+        if mode == "recorded":
+            with unprocessing_copies():
+                run_rollouts(policy, env, 4, 3, batch_size=3, record=record, record_obs=True)
+        else:
+            run_rollouts(policy, env, 4, 3, batch_size=3, record=record, record_obs=True)
+        actions[mode] = dict(EndingEnv.log)
+    for seed in range(1_000_000, 1_000_003):
+        np.testing.assert_array_equal(
+            np.stack(actions["recorded"][seed]), np.stack(actions["plain"][seed])
+        )
+    changed = np.stack(actions["robomimic's unprocessing"][1_000_000])
+    np.testing.assert_array_equal(changed[0], np.stack(actions["plain"][1_000_000])[0])
+    assert np.abs(changed[1:] - np.stack(actions["plain"][1_000_000])[1:]).max() > 1e-3
+    # the recorded frames: uint8, channels last, the env's own images
+    first = trajectories["recorded"][0]
+    frames = first["obs"]["agentview_image"]
+    assert frames.dtype == np.uint8 and frames.shape == (4, 84, 84, 3)
+    env = env_for(lift_images, images=True)
+    env.env.next_seed = 1_000_000
+    np.testing.assert_array_equal(frames[0], env.env.reset()["agentview_image"])
+    np.testing.assert_array_equal(first["next_obs"]["agentview_image"][:-1], frames[1:])
+    # the diverging episode keeps its one finished transition, as robomimic's rollout does
+    assert [len(t["actions"]) for t in trajectories["recorded"]] == [4, 4, 1]
+    assert [t["initial_state_dict"]["seed"] for t in trajectories["recorded"]] == [
+        1_000_000,
+        1_000_001,
+        1_000_002,
+    ]
 
 
 def test_bcq_encodes_each_image_once_and_chooses_the_same_actions(lift_images):

@@ -29,6 +29,7 @@ from __future__ import annotations
 import contextlib
 import time
 from collections import OrderedDict
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -125,10 +126,16 @@ def run_rollouts(
     num_episodes: int,
     terminate_on_success: bool = False,
     batch_size: int = DEFAULT_ROLLOUT_BATCH,
+    record: Callable[[dict[str, Any]], None] | None = None,
+    record_obs: bool = False,
 ) -> list[dict[str, float]]:
     """``num_episodes`` of robomimic's ``run_rollout`` from ``env``'s next seed on, in batches;
     each episode's statistics (``Return``, ``Horizon``, ``Success_Rate``, ``time``: its share of
     its batch's wall time), in seed order. ``env``'s next seed ends ``num_episodes`` further.
+    With ``record``, each episode's trajectory is handed to it when its batch ends, in seed
+    order, as robomimic's ``run_trained_agent.rollout`` returns one (``actions``, ``rewards``,
+    ``dones``, ``states``: the state before each step, ``initial_state_dict``; with
+    ``record_obs`` also ``obs`` and ``next_obs``, unprocessed for a dataset).
     Raises ``ValueError`` for a policy or env ``batchable`` refuses."""
     if not batchable(policy, {"env": env}):
         algo = type(getattr(policy, "policy", policy)).__name__
@@ -141,9 +148,13 @@ def run_rollouts(
     for start in range(0, num_episodes, batch_size):
         seeds = list(range(first_seed + start, first_seed + min(start + batch_size, num_episodes)))
         started = time.time()
+        trajectories = _Trajectories(len(seeds), record_obs) if record is not None else None
         episodes += _run_batch(
-            policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success
+            policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success, trajectories
         )
+        if trajectories is not None:
+            for trajectory in trajectories.finished():
+                record(trajectory)
         # robomimic shows a progress bar per episode; one line a batch here
         done = int(sum(e["Success_Rate"] for e in episodes))
         print(
@@ -235,15 +246,92 @@ def encode_tiles_once(algo: Any):
             del net.forward
 
 
+@contextlib.contextmanager
+def unprocessing_copies():
+    """robomimic 0.3.0's image unprocessing (``ObsUtils.unprocess_obs`` for a dataset: channels
+    last, times 255, uint8) multiplies the frame it is given in place, so the observation a
+    rollout goes on to feed its policy is scaled too: its ``run_trained_agent --dataset_obs``
+    then feeds an image policy frames 255 times too bright from the second step on, and
+    records those frames overflowed (measured with robomimic's own ``rollout``, ``return_obs``:
+    a Lift image BC-RNN checkpoint of table2's sweep failed both episodes it succeeds in at
+    steps 75 and 56 without the recording, its recorded frames' mean 61 from step 1 where step 0
+    has 195; inside this context both succeed as without recording, frames 194-195).
+
+    Inside this context the image modality's unprocessor works on a copy (a custom unprocessor
+    set before still runs, on the copy); the previous one is restored after."""
+    import robomimic.utils.obs_utils as ObsUtils
+
+    modality = ObsUtils.ImageModality
+    previous = modality._custom_obs_unprocessor
+    unprocess = previous if previous is not None else modality._default_obs_unprocessor
+
+    def on_copy(obs):
+        return unprocess(obs.clone() if hasattr(obs, "clone") else np.array(obs, copy=True))
+
+    modality.set_obs_unprocessor(on_copy)
+    try:
+        yield
+    finally:
+        modality.set_obs_unprocessor(previous)
+
+
+class _Trajectories:
+    """One batch's trajectories, step by step, in robomimic's ``rollout`` layout."""
+
+    def __init__(self, count: int, with_obs: bool) -> None:
+        self.with_obs = with_obs
+        keys = ("actions", "rewards", "dones", "states") + (("obs", "next_obs") if with_obs else ())
+        self.steps: list[dict[str, list]] = [{k: [] for k in keys} for _ in range(count)]
+        self.initial: list[dict[str, Any]] = [{} for _ in range(count)]
+
+    def start(self, i: int, env: EnvDS4D) -> None:
+        self.initial[i] = env.get_state()
+
+    def add(self, i, state, obs, action, reward, done, next_obs) -> None:
+        import robomimic.utils.obs_utils as ObsUtils
+
+        step = self.steps[i]
+        step["actions"].append(np.array(action))
+        step["rewards"].append(reward)
+        step["dones"].append(done)
+        step["states"].append(state)
+        if self.with_obs:
+            step["obs"].append(ObsUtils.unprocess_obs_dict(obs))
+            step["next_obs"].append(ObsUtils.unprocess_obs_dict(next_obs))
+
+    def finished(self) -> list[dict[str, Any]]:
+        out = []
+        for step, initial in zip(self.steps, self.initial, strict=True):
+            trajectory: dict[str, Any] = {"initial_state_dict": initial}
+            for key, values in step.items():
+                if key in ("obs", "next_obs"):
+                    names = values[0] if values else ()
+                    trajectory[key] = {k: np.array([v[k] for v in values]) for k in names}
+                else:
+                    trajectory[key] = np.array(values)
+            out.append(trajectory)
+        return out
+
+
 def _run_batch(
-    policy, envs: list[EnvDS4D], seeds: list[int], horizon: int, terminate_on_success: bool
+    policy,
+    envs: list[EnvDS4D],
+    seeds: list[int],
+    horizon: int,
+    terminate_on_success: bool,
+    trajectories: _Trajectories | None = None,
 ) -> list[dict[str, float]]:
     with encode_tiles_once(policy.policy):
-        return _run_batch_steps(policy, envs, seeds, horizon, terminate_on_success)
+        return _run_batch_steps(policy, envs, seeds, horizon, terminate_on_success, trajectories)
 
 
 def _run_batch_steps(
-    policy, envs: list[EnvDS4D], seeds: list[int], horizon: int, terminate_on_success: bool
+    policy,
+    envs: list[EnvDS4D],
+    seeds: list[int],
+    horizon: int,
+    terminate_on_success: bool,
+    trajectories: _Trajectories | None = None,
 ) -> list[dict[str, float]]:
     import robomimic.utils.tensor_utils as TensorUtils
 
@@ -253,6 +341,8 @@ def _run_batch_steps(
     for env, seed in zip(envs, seeds, strict=True):
         env.env.next_seed = seed
         observations.append(env.reset())
+        if trajectories is not None:
+            trajectories.start(len(observations) - 1, env)
     count = len(envs)
     total_reward = [0.0] * count
     success = [False] * count
@@ -267,7 +357,11 @@ def _run_batch_steps(
             env = envs[i]
             ended = False
             try:
+                state = env.get_state()["states"] if trajectories is not None else None
+                before = observations[i]
                 observations[i], reward, done, _ = env.step(actions[row])
+                if trajectories is not None:
+                    trajectories.add(i, state, before, actions[row], reward, done, observations[i])
                 total_reward[i] += reward
                 success[i] = success[i] or bool(env.is_success()["task"])
                 ended = done or (terminate_on_success and success[i])
