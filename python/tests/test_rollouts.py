@@ -4,6 +4,7 @@ robomimic policies in ds4d's simulator."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import subprocess
 import sys
@@ -139,10 +140,8 @@ def test_recorded_image_rollouts_act_as_unrecorded(lift_images):
         env = env_for(lift_images, EndingEnv, images=True)
         kept = trajectories.setdefault(mode, [])
         record = kept.append if mode != "plain" else None
-        if mode == "recorded":
-            with unprocessing_copies():
-                run_rollouts(policy, env, 4, 3, batch_size=3, record=record, record_obs=True)
-        else:
+        copies = unprocessing_copies() if mode == "recorded" else contextlib.nullcontext()
+        with copies:
             run_rollouts(policy, env, 4, 3, batch_size=3, record=record, record_obs=True)
         actions[mode] = dict(EndingEnv.log)
     for seed in range(1_000_000, 1_000_003):

@@ -149,9 +149,10 @@ def run_rollouts(
         seeds = list(range(first_seed + start, first_seed + min(start + batch_size, num_episodes)))
         started = time.time()
         trajectories = _Trajectories(len(seeds), record_obs) if record is not None else None
-        episodes += _run_batch(
-            policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success, trajectories
-        )
+        with encode_tiles_once(policy.policy):
+            episodes += _run_batch_steps(
+                policy, _copies(env, len(seeds)), seeds, horizon, terminate_on_success, trajectories
+            )
         if trajectories is not None:
             for trajectory in trajectories.finished():
                 record(trajectory)
@@ -311,18 +312,6 @@ class _Trajectories:
                     trajectory[key] = np.array(values)
             out.append(trajectory)
         return out
-
-
-def _run_batch(
-    policy,
-    envs: list[EnvDS4D],
-    seeds: list[int],
-    horizon: int,
-    terminate_on_success: bool,
-    trajectories: _Trajectories | None = None,
-) -> list[dict[str, float]]:
-    with encode_tiles_once(policy.policy):
-        return _run_batch_steps(policy, envs, seeds, horizon, terminate_on_success, trajectories)
 
 
 def _run_batch_steps(
