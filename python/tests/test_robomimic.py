@@ -208,6 +208,15 @@ def test_bc_trains_through_the_launcher_and_its_checkpoint_evaluates(tmp_path, l
         assert two["Horizon"] == one["Horizon"] and two["Success_Rate"] == one["Success_Rate"]
         assert two["Return"] == pytest.approx(one["Return"])
     check_rollout_datasets(rollouts, batched_rollouts, result["episodes"])
+    # the per-episode account reads the real file (its measures: test_episodes.py)
+    from ds4d.experiments.episodes import account
+
+    told = account(rollouts)
+    assert told["n"] == 2 and told["env_versions"] == [ds4d.env_version()]
+    for mine, theirs in zip(told["episodes"], result["episodes"], strict=True):
+        assert mine["steps"] == theirs["Horizon"]
+        assert mine["success"] == (theirs["Success_Rate"] == 1.0)
+        assert mine["hand_object_xy_m"] >= 0.0 and -45.0 <= mine["yaw_error_deg"] < 45.0
 
 
 def check_rollout_datasets(rollouts, batched_rollouts, episodes):

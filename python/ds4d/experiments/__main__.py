@@ -12,6 +12,8 @@ gmm CHECKPOINT --dataset H5 [--filter-key KEY] [--json]
     a GMM policy's closing modes' weight at the dataset's hover and holding states
 trim --datasets DIR --out DIR2 [--only NAME ...] [--keep-steps K]
     copies of the datasets whose demos end at their first success (K steps into it)
+episodes ROLLOUTS.hdf5 [MORE.hdf5 ...] [--object-symmetry-deg D] [--json]
+    what each recorded rollout's hand and object did at its first close (eval --dataset_obs)
 """
 
 from __future__ import annotations
@@ -109,6 +111,20 @@ def _gmm(args: argparse.Namespace) -> int:
         print(f"gmm: {error}", file=sys.stderr)
         return 2
     print(_json.dumps(result, indent=2) if args.json else format_report(result))
+    return 0
+
+
+def _episodes(args: argparse.Namespace) -> int:
+    import json as _json
+
+    from ds4d.experiments.episodes import EpisodesError, account, format_account
+
+    try:
+        result = account(args.rollouts, args.object_symmetry_deg)
+    except EpisodesError as error:
+        print(f"episodes: {error}", file=sys.stderr)
+        return 2
+    print(_json.dumps(result, indent=2) if args.json else format_account(result))
     return 0
 
 
@@ -238,6 +254,24 @@ def main(argv: list[str] | None = None) -> int:
         "ds4d records until the success held success_hold_steps, 10)",
     )
     p.set_defaults(func=_trim)
+
+    p = sub.add_parser(
+        "episodes", help="what each recorded rollout's hand and object did at its first close"
+    )
+    p.add_argument(
+        "rollouts",
+        nargs="+",
+        help="rollouts of ds4d.robomimic.eval --dataset_path OUT --dataset_obs (their "
+        "medians pooled)",
+    )
+    p.add_argument(
+        "--object-symmetry-deg",
+        type=float,
+        default=90.0,
+        help="the object's yaw symmetry the yaw error is folded by (default 90: Lift's cube)",
+    )
+    p.add_argument("--json", action="store_true", help="the result as JSON")
+    p.set_defaults(func=_episodes)
 
     args = parser.parse_args(argv)
     return args.func(args)
