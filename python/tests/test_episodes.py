@@ -148,8 +148,14 @@ def test_the_command_prints_the_failures_and_refuses_what_it_cannot_read(
         src.copy("data", dst)
         del dst["data/demo_1/obs/object"]
         dst["data/demo_1/obs/object"] = np.zeros((3, 3))
+    no_actions = tmp_path / "no-actions.hdf5"
+    with h5py.File(rollouts, "r") as src, h5py.File(no_actions, "w") as dst:
+        src.copy("data", dst)
+        del dst["data/demo_1/actions"]
+        dst["data/stray"] = np.zeros(3)  # a non-demo entry is passed over
     for path, message in [
         (tmp_path / "missing.hdf5", "no such file"),
+        (no_actions, "demo_1: lacks actions"),
         (not_hdf5, "not an HDF5 file"),
         (no_obs, "record rollouts with --dataset_path and --dataset_obs"),
         (short, "demo_1: object holds (3,) values a step, not 7 or more"),

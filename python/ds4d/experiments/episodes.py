@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -49,21 +50,38 @@ def _fold(angle_deg: float, period_deg: float) -> float:
 
 
 def _episode(name: str, group, reward_scale: float, symmetry_deg: float) -> dict[str, Any]:
+    if "obs" not in group:
+        raise EpisodesError(
+            f"{name}: no observations (record rollouts with --dataset_path and --dataset_obs)"
+        )
     obs = group["obs"]
-    missing = [k for k in REQUIRED_KEYS if k not in obs]
+    missing = [k for k in REQUIRED_KEYS if k not in obs] + [
+        k for k in ("actions", "rewards") if k not in group
+    ]
     if missing:
-        raise EpisodesError(f"{name}: observations lack {', '.join(missing)}")
+        raise EpisodesError(f"{name}: lacks {', '.join(missing)}")
     hand = obs["robot0_eef_pos"][()].astype(np.float64)
     hand_quat = obs["robot0_eef_quat"][()]
     fingers = obs["robot0_gripper_qpos"][()]
     obj = obs["object"][()].astype(np.float64)
     actions = group["actions"][()]
-    rewards = group["rewards"][()]
-    steps = len(actions)
+    rewards = group["rewards"][()].reshape(-1)
     if obj.ndim != 2 or obj.shape[1] < 7:
         raise EpisodesError(f"{name}: object holds {obj.shape[1:]} values a step, not 7 or more")
-    if not (len(hand) == len(obj) == len(fingers) == len(rewards) == steps) or steps == 0:
-        raise EpisodesError(f"{name}: its arrays disagree in length or are empty")
+    for key, array, width in (
+        ("robot0_eef_pos", hand, 3),
+        ("robot0_eef_quat", hand_quat, 4),
+        ("robot0_gripper_qpos", fingers, 2),
+    ):
+        if array.ndim != 2 or array.shape[1] != width:
+            raise EpisodesError(f"{name}: {key} has shape {array.shape}, not (steps, {width})")
+    if actions.ndim != 2 or actions.shape[1] < 1:
+        raise EpisodesError(f"{name}: actions have shape {actions.shape}, not (steps, dims)")
+    steps = len(actions)
+    if not (len(hand) == len(obj) == len(fingers) == len(hand_quat) == len(rewards) == steps):
+        raise EpisodesError(f"{name}: its arrays disagree in length")
+    if steps == 0:
+        raise EpisodesError(f"{name}: no steps")
     opening = fingers[:, 0] - fingers[:, 1]
     closes = np.nonzero(actions[:, -1] > 0)[0]
     if len(closes):
@@ -106,12 +124,20 @@ def _read(path: Path, object_symmetry_deg: float) -> tuple[list[dict[str, Any]],
             env_args = json.loads(f["data"].attrs.get("env_args", "{}"))
         except (TypeError, ValueError):
             env_args = {}
-        reward_scale = float(env_args.get("env_kwargs", {}).get("reward_scale", 1.0))
-        names = sorted(f["data"], key=lambda d: int(d.rsplit("_", 1)[-1]))
-        if "obs" not in f[f"data/{names[0]}"]:
+        if not isinstance(env_args, dict):
+            env_args = {}
+        env_kwargs = env_args.get("env_kwargs")
+        try:
+            reward_scale = float((env_kwargs or {}).get("reward_scale", 1.0))
+        except (AttributeError, TypeError, ValueError) as error:
             raise EpisodesError(
-                f"{path}: no observations (record rollouts with --dataset_path and --dataset_obs)"
-            )
+                f"{path}: env_args' reward_scale is unreadable ({error})"
+            ) from error
+        names = sorted(
+            (d for d in f["data"] if re.fullmatch(r"demo_\d+", d)), key=lambda d: int(d[5:])
+        )
+        if not names:
+            raise EpisodesError(f"{path}: no data/demo_N episodes (robomimic's layout)")
         episodes = [
             {"file": str(path)} | _episode(n, f[f"data/{n}"], reward_scale, object_symmetry_deg)
             for n in names
