@@ -153,8 +153,13 @@ def test_the_command_prints_the_failures_and_refuses_what_it_cannot_read(
         src.copy("data", dst)
         del dst["data/demo_1/actions"]
         dst["data/stray"] = np.zeros(3)  # a non-demo entry is passed over
+    zero_scale = tmp_path / "zero-scale.hdf5"
+    with h5py.File(rollouts, "r") as src, h5py.File(zero_scale, "w") as dst:
+        src.copy("data", dst)
+        dst["data"].attrs["env_args"] = json.dumps({"env_kwargs": {"reward_scale": 0.0}})
     for path, message in [
         (tmp_path / "missing.hdf5", "no such file"),
+        (zero_scale, "reward_scale is 0.0: no reward marks a success"),
         (no_actions, "demo_1: lacks actions"),
         (not_hdf5, "not an HDF5 file"),
         (no_obs, "record rollouts with --dataset_path and --dataset_obs"),

@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from ds4d.experiments.trim import success_reward, success_steps
+
 REQUIRED_KEYS = ("robot0_eef_pos", "robot0_eef_quat", "robot0_gripper_qpos", "object")
 
 
@@ -94,7 +96,7 @@ def _episode(name: str, group, reward_scale: float, symmetry_deg: float) -> dict
         "demo": name,
         "seed": None if seed is None else int(seed),
         "steps": steps,
-        "success": bool((rewards >= reward_scale - 1e-9).any()),
+        "success": bool(len(success_steps(rewards, reward_scale))),
         "first_close_step": int(closes[0]) if len(closes) else None,
         "measured_at": at_kind,
         "measured_step": at,
@@ -126,13 +128,10 @@ def _read(path: Path, object_symmetry_deg: float) -> tuple[list[dict[str, Any]],
             env_args = {}
         if not isinstance(env_args, dict):
             env_args = {}
-        env_kwargs = env_args.get("env_kwargs")
         try:
-            reward_scale = float((env_kwargs or {}).get("reward_scale", 1.0))
-        except (AttributeError, TypeError, ValueError) as error:
-            raise EpisodesError(
-                f"{path}: env_args' reward_scale is unreadable ({error})"
-            ) from error
+            reward_scale = success_reward(env_args)
+        except (AttributeError, TypeError, ValueError) as error:  # TrimError is a ValueError
+            raise EpisodesError(f"{path}: env_args' reward_scale is unusable ({error})") from error
         names = sorted(
             (d for d in f["data"] if re.fullmatch(r"demo_\d+", d)), key=lambda d: int(d[5:])
         )

@@ -40,11 +40,19 @@ class TrimError(ValueError):
     """A dataset that cannot be trimmed (no success step in a demo, not a robomimic file)."""
 
 
-def _success_reward(env_args: dict[str, Any]) -> float:
+def success_reward(env_args: dict[str, Any]) -> float:
+    """The env's ``reward_scale``: the reward of a successful step (``TrimError`` where none is)."""
     scale = (env_args.get("env_kwargs") or {}).get("reward_scale", 1.0)
     if scale is None or not float(scale) > 0.0:
         raise TrimError(f"env_args' reward_scale is {scale!r}: no reward marks a success")
     return float(scale)
+
+
+def success_steps(rewards, reward: float):
+    """The indices of the steps whose reward marks a success (``success_reward``)."""
+    import numpy as np
+
+    return np.nonzero(np.asarray(rewards) >= reward * (1 - _SUCCESS_RTOL))[0]
 
 
 def end_at_first_success(src: Path, dst: Path, keep_steps: int = 1) -> dict[str, Any]:
@@ -67,7 +75,7 @@ def end_at_first_success(src: Path, dst: Path, keep_steps: int = 1) -> dict[str,
                 raise TrimError(f"{src}: not a robomimic dataset (no data group)")
             if "env_args" not in fi["data"].attrs:
                 raise TrimError(f"{src}: /data has no env_args")
-            success_reward = _success_reward(json.loads(fi["data"].attrs["env_args"]))
+            success_at = success_reward(json.loads(fi["data"].attrs["env_args"]))
             for k, v in fi.attrs.items():
                 fo.attrs[k] = v
             if "mask" in fi:
@@ -80,11 +88,9 @@ def end_at_first_success(src: Path, dst: Path, keep_steps: int = 1) -> dict[str,
                 if "actions" not in demo or "rewards" not in demo:
                     raise TrimError(f"{src}: {name} has no actions or rewards")
                 n = len(demo["actions"])
-                hits = np.nonzero(demo["rewards"][:] >= success_reward * (1 - _SUCCESS_RTOL))[0]
+                hits = success_steps(demo["rewards"][:], success_at)
                 if len(hits) == 0:
-                    raise TrimError(
-                        f"{src}: {name} has no success step (rewards < {success_reward})"
-                    )
+                    raise TrimError(f"{src}: {name} has no success step (rewards < {success_at})")
                 end = min(n, int(hits[0]) + keep_steps)
                 out = data.create_group(name)
                 for k, v in demo.attrs.items():

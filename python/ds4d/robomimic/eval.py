@@ -219,7 +219,18 @@ def main(argv: list[str] | None = None) -> int:
         if os.path.isdir(args.dataset_path):
             parser.error(f"--dataset_path: {args.dataset_path} is a folder, not a file")
     try:
-        summary = run(args)
+        summary = evaluate(
+            args.agent,
+            args.n,
+            horizon=args.horizon,
+            seed=args.seed,
+            video_path=args.video_path,
+            camera_names=tuple(args.camera_names),
+            video_skip=args.video_skip,
+            batch=args.batch,
+            dataset_path=args.dataset_path,
+            dataset_obs=args.dataset_obs,
+        )
     except OSError as error:
         print(f"error: {error}", file=sys.stderr)
         return 1
@@ -230,21 +241,6 @@ def main(argv: list[str] | None = None) -> int:
         with open(args.json, "w") as f:
             json.dump(summary, f, indent=2)
     return 0
-
-
-def run(args: argparse.Namespace) -> dict[str, Any]:
-    return evaluate(
-        args.agent,
-        args.n,
-        horizon=args.horizon,
-        seed=args.seed,
-        video_path=args.video_path,
-        camera_names=tuple(args.camera_names),
-        video_skip=args.video_skip,
-        batch=args.batch,
-        dataset_path=args.dataset_path,
-        dataset_obs=args.dataset_obs,
-    )
 
 
 if __name__ == "__main__":
