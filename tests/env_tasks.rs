@@ -168,6 +168,65 @@ fn a_held_can_stays_in_the_fingers_while_the_arm_is_shaken_at_full_speed() {
     }
 }
 
+/// The can expert lets go while its gripper is still moving down (expert revision 3): the
+/// state at its first "open" action is well apart from the state at its last "close", so a
+/// policy imitating it can learn where to let go from the observations. Before, the expert
+/// stopped at its release height and opened there: those two states were the same to within a
+/// millimetre, and policies held the can over its compartment to the end of the episode.
+#[test]
+fn the_can_expert_lets_go_on_its_way_down_into_the_compartment() {
+    let mut env = env_with_robosuites_gripper("pick_place_can");
+    let mut expert = ScriptedExpert::new(Plan::for_task("pick_place_can").unwrap());
+    for seed in [0, 1, 2] {
+        env.reset(seed).unwrap();
+        expert.reset();
+        let mut last_close_m = None;
+        let mut release = None;
+        let mut succeeded = false;
+        for step in 0..300 {
+            let hand_m = env.scene().world_from_gripper().translation;
+            let action = expert.act(&env);
+            let Action::Delta(a) = action else {
+                panic!("the experts act through delta actions")
+            };
+            if expert.phase() >= 3 && release.is_none() {
+                if a[6] > 0.0 {
+                    last_close_m = Some(hand_m);
+                } else {
+                    release = Some((step, hand_m));
+                }
+            }
+            if env.step(&action).unwrap().success_held {
+                succeeded = true;
+                break;
+            }
+        }
+        let (step, open_m) = release.expect("the expert never let go");
+        let close_m = last_close_m.unwrap();
+        println!(
+            "seed {seed}: open at step {step}, hand z {:.3} m (last close step at {:.3} m)",
+            open_m.z, close_m.z
+        );
+        assert!(succeeded, "seed {seed}: no success in 300 steps");
+        assert!(
+            close_m.z - open_m.z > 0.005,
+            "seed {seed}: the last close step at {:.4} m, the first open at {:.4} m",
+            close_m.z,
+            open_m.z
+        );
+        // over its compartment (x 0.1..0.295, y 0.28..0.525), 2 cm or more from its walls
+        assert!(
+            (0.145..0.25).contains(&open_m.x) && (0.325..0.48).contains(&open_m.y),
+            "seed {seed}: let go at {open_m:?}"
+        );
+        assert!(
+            (0.93..0.96).contains(&open_m.z),
+            "seed {seed}: let go at {:.3} m",
+            open_m.z
+        );
+    }
+}
+
 #[test]
 fn scripted_expert_turns_the_handle_and_opens_the_door() {
     expert_solves("door", 3, 3, 250);

@@ -87,8 +87,8 @@ def test_specs_cover_the_paper_datasets():
     assert specs["can-operators"].demos == 70 and len(specs["can-operators"].operators) == 7
     assert specs["square-operators"].demos == 200 and len(specs["square-operators"].operators) == 8
     assert all(s.demos == 200 for s in specs.values() if s.source == "scripted")
-    # the expert's revision is part of a scripted spec: the can's expert changed at 2
-    assert specs["can-scripted"].expert_revision == 2 and specs["lift-scripted"].expert_revision
+    # the expert's revision is part of a scripted spec: the can's expert changed at 2 and 3
+    assert specs["can-scripted"].expert_revision == 3 and specs["lift-scripted"].expert_revision
     # the simulated operators' plan revisions: Lift's first plan, the can's first (stop 26)
     assert specs["lift-operators"].expert_revision == 0
     assert specs["can-operators"].expert_revision == 1

@@ -104,6 +104,17 @@ const MAX_PHASE_STEPS: usize = 150;
 /// 300 of a demonstration's ~410 steps, a pause no policy can learn to time.
 pub const PICK_PLACE_DROP_XY: (f64, f64) = (0.155, 0.335);
 
+/// Pick-and-place: the gripper descends over the drop point toward this height (m, world)...
+pub const PICK_PLACE_DESCENT_GOAL_Z_M: f64 = 0.90;
+
+/// ...and lets go as it passes down through this one, still moving (expert revision 3). Until
+/// revision 2 it stopped at 0.93 (within 1 cm) and let go there: the last steps of that slowing
+/// approach, labelled "close", and the first of the release, labelled "open", were the same
+/// state to within a millimetre, and policies stopped 2-3 cm short of the point held the can
+/// over its compartment to the end of the episode (21 of scripted Can BC's 31 failures). Here
+/// the can's bottom is about 0.5 cm above the compartment's walls and 8 cm above its floor.
+pub const PICK_PLACE_RELEASE_Z_M: f64 = 0.955;
+
 /// Where the fingers close on the can, m above its origin: the origin is 6 cm above the can's
 /// bottom, so this grips 3 cm below its top (shared with the simulated operators' plan).
 pub const CAN_GRASP_ABOVE_ORIGIN_M: f64 = 0.01;
@@ -253,6 +264,16 @@ impl ScriptedExpert {
         (goal, gripper)
     }
 
+    /// A phase that moves toward `goal` (below `through_z_m`) and ends as the gripper passes
+    /// down through `through_z_m`, still moving: the step after it differs from the steps
+    /// before it by the height, not by the last millimetres of a slowing approach.
+    fn descend_through(&mut self, env: &Env, goal: Se3, through_z_m: f64) -> (Se3, f64) {
+        if env.world_from_gripper().translation.z < through_z_m {
+            self.advance();
+        }
+        (goal, 1.0)
+    }
+
     /// A phase that rises straight up (at the grasp yaw) and ends 2 cm below `z_m`.
     fn rise_to(&mut self, env: &Env, rotation: Matrix3<f64>, z_m: f64, gripper: f64) -> (Se3, f64) {
         let p = env.world_from_gripper().translation;
@@ -346,7 +367,11 @@ impl ScriptedExpert {
         match self.phase {
             3 => self.rise_to(env, rotation, carry_z, 1.0),
             4 => self.move_to(env, over_target(carry_z), 1.0, 0.01),
-            5 => self.move_to(env, over_target(0.93), 1.0, 0.01),
+            5 => self.descend_through(
+                env,
+                over_target(PICK_PLACE_DESCENT_GOAL_Z_M),
+                PICK_PLACE_RELEASE_Z_M,
+            ),
             _ => self.release_and_rise(env, 6, rotation, Some((target_x, target_y)), 1.05),
         }
     }

@@ -45,8 +45,10 @@ MANIFEST_VERSION = 1
 #: pick_place_can 2: lets go at a reachable point of the compartment (before: ~410-step demos
 #: with a 300-step wait at the edge of the arm's reach). nut_assembly_square 2: grips the
 #: handle's part outside the ring (before: its centre, where the fingers could land on the ring
-#: and stall; 200 of 216 attempts succeeded, now 215 of 216).
-SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 2, "nut_assembly_square": 2}
+#: and stall; 200 of 216 attempts succeeded, now 215 of 216). pick_place_can 3: lets go as the
+#: gripper passes down through 0.955 m, still moving, instead of at the end of a slowing
+#: approach to 0.93 m, whose last "close" steps and first "open" step were the same state.
+SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 3, "nut_assembly_square": 2}
 #: Revision of the simulated operators' plan for each task (``ds4d::study::operators``), part
 #: of an operators dataset's spec the same way. pick_place_can 1: the first plan for the can
 #: (carried at 1.10 m, aligned within 8 mm before the descent); square: no plan yet.
