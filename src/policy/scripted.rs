@@ -112,7 +112,7 @@ pub const PICK_PLACE_DESCENT_GOAL_Z_M: f64 = 0.90;
 /// approach, labelled "close", and the first of the release, labelled "open", were the same
 /// state to within a millimetre, and policies stopped 2-3 cm short of the point held the can
 /// over its compartment to the end of the episode (21 of scripted Can BC's 31 failures). Here
-/// the can's bottom is about 0.5 cm above the compartment's walls and 8 cm above its floor.
+/// the can's bottom is about level with the walls' tops and 7 cm above the compartment's floor.
 pub const PICK_PLACE_RELEASE_Z_M: f64 = 0.955;
 
 /// Where the fingers close on the can, m above its origin: the origin is 6 cm above the can's
@@ -264,9 +264,10 @@ impl ScriptedExpert {
         (goal, gripper)
     }
 
-    /// A phase that moves toward `goal` (below `through_z_m`) and ends as the gripper passes
-    /// down through `through_z_m`, still moving: the step after it differs from the steps
-    /// before it by the height, not by the last millimetres of a slowing approach.
+    /// A phase that moves toward `goal` (below `through_z_m`) with the fingers closed and ends
+    /// as the gripper passes down through `through_z_m`, still moving: the step after it
+    /// differs from the steps before it by the height, not by the last millimetres of a
+    /// slowing approach.
     fn descend_through(&mut self, env: &Env, goal: Se3, through_z_m: f64) -> (Se3, f64) {
         if env.world_from_gripper().translation.z < through_z_m {
             self.advance();
