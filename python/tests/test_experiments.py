@@ -247,6 +247,8 @@ def _fake_result(key: str, seed: int, values: list[float]) -> dict:
 def test_report_tables_and_reference(tmp_path):
     for seed, values in ((1, [0.5, 1.0]), (2, [0.8, 0.9])):
         result = _fake_result("lift-scripted-lowdim/bc/seed1", seed, values)
+        # the dataset's spec, as newer cells keep it: the row names the expert's revision
+        result["dataset_spec"] = {"name": "lift-scripted", "expert_revision": 1}
         path = tmp_path / "cells" / "lift-scripted-lowdim" / "bc" / f"seed{seed}.json"
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(json.dumps(result))
@@ -264,9 +266,26 @@ def test_report_tables_and_reference(tmp_path):
     assert len(rows) == 1, rows
     assert "| 95.0 +- 5.0 (n=2) | 40.0 +- 0.0 (n=1) |  |" in rows[0]
     assert rows[0].count("100.0 +- 0.0 (seed paper Table 2)") == 3, rows[0]
+    assert "| scripted expert, expert revision 1 |" in rows[0], rows[0]
     csv_text = (tmp_path / "table2.csv").read_text()
     assert "success_mean" in csv_text and "scripted expert" in csv_text
+    assert "dataset_revision" in csv_text.splitlines()[0]
     assert any(p.suffix == ".svg" for p in paths)
+
+
+def test_report_names_mixed_expert_revisions_in_one_row(tmp_path):
+    # cells of one row trained on datasets an expert revision apart (a row the sweep has not
+    # yet run again): the row says so instead of naming one of them
+    for algo, revision in (("bc", 2), ("bcq", 3)):
+        result = _fake_result(f"lift-scripted-lowdim/{algo}/seed1", 1, [0.5])
+        result["dataset_spec"] = {"name": "lift-scripted", "expert_revision": revision}
+        path = tmp_path / "cells" / "lift-scripted-lowdim" / algo / "seed1.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(result))
+    write_report(tmp_path, BUDGETS["quick"])
+    md = (tmp_path / "table2.md").read_text()
+    rows = [line for line in md.splitlines() if line.startswith("| Lift (low-dim) |")]
+    assert len(rows) == 1 and "| scripted expert, MIXED expert revisions 2, 3 |" in rows[0], rows
 
 
 @pytest.fixture(scope="module")

@@ -91,6 +91,29 @@ def _source_label(source: str) -> str:
     return "scripted expert" if source == "scripted" else "SIMULATED MTM operators"
 
 
+def _revisions(group: list[dict[str, Any]]) -> str:
+    """The expert's (or the operators' plan's) revisions the group's cells were trained on, as
+    their dataset specs keep them ("" for cells from before the spec was kept)."""
+    found = {
+        r["dataset_spec"]["expert_revision"]
+        for r in group
+        if isinstance(r.get("dataset_spec"), dict) and "expert_revision" in r["dataset_spec"]
+    }
+    return " ".join(str(v) for v in sorted(found))
+
+
+def _with_revision(source: str, kind: str, revisions: set[str]) -> str:
+    """``source`` with the revision of what made the data: "expert revision 3" (scripted) or
+    "plan revision 1" (simulated operators); mixed revisions in one row are named as such."""
+    revisions.discard("")
+    if not revisions:
+        return source
+    what = "expert" if kind == "scripted" else "plan"
+    if len(revisions) == 1:
+        return f"{source}, {what} revision {next(iter(revisions))}"
+    return f"{source}, MIXED {what} revisions {', '.join(sorted(revisions))}"
+
+
 def _row_order(key: tuple) -> tuple:
     dataset, task, source, obs, subset = key
     return (obs == "image", TASK_ORDER.get(task, 9), source != "scripted", subset or "")
@@ -130,6 +153,8 @@ def table_rows(results: list[dict[str, Any]]) -> list[dict[str, Any]]:
                 "reference": ref,
                 "reference_source": ref_source,
                 "env_version": " ".join(sorted({r["env_version"] for r in group})),
+                "source_kind": source,
+                "dataset_revision": _revisions(group),
             }
         )
     return rows
@@ -201,7 +226,9 @@ def _markdown(results: list[dict[str, Any]], rows: list[dict[str, Any]], budget:
     subset_lines = []
     for (_, _, subset), algos in by_row.items():
         first = next(iter(algos.values()))
-        label, source, demos = first["dataset"], first["source"], first["demos"]
+        label, demos = first["dataset"], first["demos"]
+        revisions = {v for row in algos.values() for v in row["dataset_revision"].split()}
+        source = _with_revision(first["source"], first["source_kind"], revisions)
         if subset == "all":
             refs = " / ".join(ref(first, a) for a in ALGO_LABELS)
             lines.append(
