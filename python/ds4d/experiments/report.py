@@ -105,7 +105,6 @@ def _revisions(group: list[dict[str, Any]]) -> str:
 def _with_revision(source: str, kind: str, revisions: set[str]) -> str:
     """``source`` with the revision of what made the data: "expert revision 3" (scripted) or
     "plan revision 1" (simulated operators); mixed revisions in one row are named as such."""
-    revisions.discard("")
     if not revisions:
         return source
     what = "expert" if kind == "scripted" else "plan"
