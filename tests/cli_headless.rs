@@ -424,6 +424,40 @@ fn study_simulate_master_operators_pick_and_place_the_can() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// The simulated MTM operators put the square nut on its peg: a grasp of the handle in two
+/// reaches (over it, then just above it), the nut turned square to the peg and carried over it,
+/// lowered to just above the peg's top and then down it, let go. With the master's target once
+/// a control step and robosuite's gripper rule, as the Table 2 experiment's `square-operators`
+/// dataset records them, every trial succeeds and is a demonstration that ends in success.
+#[test]
+fn study_simulate_master_operators_put_the_square_nut_on_its_peg() {
+    let study = SMALL_STUDY
+        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
+        .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n")
+        .replace("give_up_after_secs = 40.0", "give_up_after_secs = 60.0")
+        .replace(
+            "[study]\n",
+            "[study]\ngripper_action = \"robosuite\"\nmaster_goal = \"per-control-step\"\n",
+        )
+        .replace("name = \"lift\"", "name = \"nut_assembly_square\"");
+    assert!(study.contains("nut_assembly_square") && !study.contains("keyboard"));
+    let (dir, out, _) = simulate_study("square", &study, &[]);
+    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
+    assert_eq!(rows.len(), 4);
+    let file = out.join("demos_nut_assembly_square.hdf5");
+    for r in &rows {
+        assert!(r.metrics.success, "{r:?}");
+        let seconds = r.metrics.completion_time_s.unwrap();
+        assert!(seconds > 5.0 && seconds < 60.0, "{r:?}");
+        let (_, group) = r.demonstration.split_once(':').unwrap();
+        let demo =
+            ds4d::record::dataset::read_demo(&file, group.trim_start_matches("/data/")).unwrap();
+        assert!(demo.actions.len() > 100, "{}", demo.actions.len());
+        assert!(demo.success, "{group}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn study_simulate_writes_the_table_figures_and_demonstrations() {
     let (dir, out, stdout) = simulate_study("cli", SMALL_STUDY, &["--json"]);

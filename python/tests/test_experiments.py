@@ -89,9 +89,11 @@ def test_specs_cover_the_paper_datasets():
     assert all(s.demos == 200 for s in specs.values() if s.source == "scripted")
     # the expert's revision is part of a scripted spec: the can's expert changed at 2 and 3
     assert specs["can-scripted"].expert_revision == 3 and specs["lift-scripted"].expert_revision
-    # the simulated operators' plan revisions: Lift's first plan, the can's first (stop 26)
+    # the simulated operators' plan revisions: Lift's first plan, the can's first (stop 26),
+    # the square nut's first (stop 40)
     assert specs["lift-operators"].expert_revision == 0
     assert specs["can-operators"].expert_revision == 1
+    assert specs["square-operators"].expert_revision == 1
     # noise on the expert's actions (none by default) is part of a scripted spec and of its
     # description
     noisy = {s.name: s for s in all_specs(action_noise=0.1, gripper_action="target")}
@@ -335,14 +337,14 @@ def test_dataset_has_robomimics_masks_and_images(sweep):
     index["datasets"]["can-scripted"] = dict(index["datasets"]["lift-scripted"])
     index["datasets"]["can-scripted"]["path"] = str(data / "can-scripted.hdf5")
     index["datasets"]["stack-scripted"] = {"path": str(data / "gone.hdf5"), "demos": 1}
-    index["unavailable"]["square-operators"] = "no operator plan"
+    index["unavailable"]["door-operators"] = "no operator plan"
     (data / "datasets.json").write_text(json.dumps(index))
     # complete: a second run keeps it
     again = _cli("datasets", "--out", str(data), "--only", "lift-scripted", "--demos", "10")
     assert "complete, reused" in again.stdout
     index = json.loads((data / "datasets.json").read_text())
     assert set(index["datasets"]) == {"lift-scripted", "can-scripted"}, index
-    assert index["unavailable"] == {"square-operators": "no operator plan"}, index
+    assert index["unavailable"] == {"door-operators": "no operator plan"}, index
     (data / "can-scripted.hdf5").unlink()
     (data / "can-scripted.json").unlink()
     # a dataset another ds4d recorded is not reused (its observations or physics may differ)

@@ -394,20 +394,7 @@ impl ScriptedExpert {
         if self.phase == 0 && self.phase_steps <= 1 {
             let handle_angle = object_yaw(&nut);
             let turn = if square {
-                // the square nut's hole must also line up with its peg (6.75 mm of play per
-                // side when square, 1.7 mm at 0.4 rad, none at 45 degrees): it does at every
-                // quarter turn of the handle; the nearest one that keeps the handle off the far
-                // side of the peg
-                let peg_yaw = env
-                    .spec()
-                    .fixture(peg_name)
-                    .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
-                (0..4)
-                    .map(|k| wrap_angle(peg_yaw + k as f64 * std::f64::consts::FRAC_PI_2))
-                    .filter(|yaw| yaw.cos() < 0.5)
-                    .map(|yaw| wrap_angle(yaw - handle_angle))
-                    .min_by(|a, b| a.abs().total_cmp(&b.abs()))
-                    .unwrap_or(0.0)
+                square_nut_turn(env, peg_name, handle_angle)
             } else if handle_angle.cos() > -0.2 {
                 // the round nut's handle goes a little past +-pi/2
                 let target = if handle_angle.sin() >= 0.0 {
@@ -609,6 +596,24 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
     Se3::new(rotation, point - rotation * point)
 }
 
+/// The square nut: the turn about the vertical (rad) from the handle's yaw `handle_angle` to
+/// where the nut goes down its peg `peg_name`. The nut's hole lines up with the peg (6.75 mm of
+/// play per side when square, 1.7 mm at 0.4 rad, none at 45 degrees) at every quarter turn of
+/// the handle; this is the nearest one that keeps the handle off the far side of the peg, the
+/// pegs being near the edge of the arm's reach (shared with the simulated operators' plan).
+pub fn square_nut_turn(env: &Env, peg_name: &str, handle_angle: f64) -> f64 {
+    let peg_yaw = env
+        .spec()
+        .fixture(peg_name)
+        .map_or(0.0, |f| yaw_of(&f.world_from_fixture.rotation));
+    (0..4)
+        .map(|k| wrap_angle(peg_yaw + k as f64 * std::f64::consts::FRAC_PI_2))
+        .filter(|yaw| yaw.cos() < 0.5)
+        .map(|yaw| wrap_angle(yaw - handle_angle))
+        .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+        .unwrap_or(0.0)
+}
+
 /// Where the expert grips the square nut's handle, m along it from the nut's centre: the middle
 /// of the part that sticks out of the ring (the ring's outer edge is at 0.04375, the handle's
 /// end at 0.07925). At the handle box's centre (0.054, robosuite's handle site) a fingertip,
@@ -616,11 +621,11 @@ fn about_axis(point: &Vector3<f64>, axis: &Vector3<f64>, angle_rad: f64) -> Se3 
 /// tracking error toward the ring put the fingers on the ring's bar and the hand stalled 2 cm
 /// above the handle, at every regrasp (15 of the 16 failed attempts of the scripted Square
 /// dataset, 200 of 216 succeeded; gripping here, 215 of the same 216 seeds succeed).
-const SQUARE_NUT_GRASP_X_M: f64 = 0.0615;
+pub const SQUARE_NUT_GRASP_X_M: f64 = 0.0615;
 /// Half the height of the nut assembly pegs, m.
-const NUT_PEG_HALF_HEIGHT_M: f64 = 0.1;
+pub const NUT_PEG_HALF_HEIGHT_M: f64 = 0.1;
 /// Half the thickness of the nuts, m.
-const NUT_HALF_THICKNESS_M: f64 = 0.01;
+pub const NUT_HALF_THICKNESS_M: f64 = 0.01;
 
 /// Where the door expert pinches the handle's lever, m along it from the latch axis (the lever
 /// reaches 0.15).
@@ -645,7 +650,7 @@ fn wrap_angle(angle: f64) -> f64 {
 
 /// Yaw of the downward gripper at robosuite's start posture with the last wrist joint at 0, the
 /// middle of its range: grasps near this yaw leave the most wrist travel either way.
-fn wrist_center_yaw(env: &Env) -> f64 {
+pub fn wrist_center_yaw(env: &Env) -> f64 {
     let model = crate::model::Model::panda_arm7();
     let mut data = crate::model::Data::new(&model);
     let mut q = crate::control::PANDA_REST_POSTURE;

@@ -33,7 +33,10 @@ use rand_distr::{Distribution, Normal};
 
 use super::config::SimulatedOperatorConfig;
 use crate::env::Env;
-use crate::policy::scripted::{CAN_GRASP_ABOVE_ORIGIN_M, PICK_PLACE_DROP_XY};
+use crate::policy::scripted::{
+    CAN_GRASP_ABOVE_ORIGIN_M, NUT_HALF_THICKNESS_M, NUT_PEG_HALF_HEIGHT_M, PICK_PLACE_DROP_XY,
+    SQUARE_NUT_GRASP_X_M, square_nut_turn, wrist_center_yaw,
+};
 use crate::spatial::{Se3, axis_angle_to_matrix, matrix_to_axis_angle, rotation_about_axis};
 use crate::teleop::delta::keyboard::Key;
 use crate::teleop::web::protocol::{XrInput, XrSample};
@@ -76,6 +79,8 @@ pub struct Goal {
     pub position_m: Vector3<f64>,
     pub yaw_rad: f64,
     pub tolerance_m: f64,
+    /// How near `yaw_rad` is there, rad.
+    pub yaw_tolerance_rad: f64,
     /// The gripper state to set once there.
     pub gripper_closed: bool,
     /// Wait after setting the gripper, s.
@@ -92,6 +97,15 @@ pub struct TaskPlan {
     offset: Vector3<f64>,
     /// Retries after a failed grasp.
     pub regrasps: usize,
+    /// Square nut: the nut's yaw where it goes down its peg (NaN until the grasp is chosen).
+    nut_yaw_goal: f64,
+    /// Square nut: times the nut was taken back up over the peg to line it up again.
+    pub realignments: usize,
+    /// Square nut: the gripper's yaw with the last wrist joint at the middle of its range.
+    wrist_center_yaw: f64,
+    /// Square nut: the control step the grasp's last descent, or the nut's last descent down
+    /// the peg, began.
+    phase_started_step: Option<usize>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -99,16 +113,18 @@ enum TaskKind {
     Lift,
     Stack,
     PickPlaceCan,
+    NutAssemblySquare,
 }
 
 impl TaskPlan {
     /// The plan for a task name; `None` for tasks without one (simulated operators do lift,
-    /// stack and pick-and-place can).
+    /// stack, pick-and-place can and the square nut).
     pub fn for_task(task: &str) -> Option<Self> {
         let task = match task {
             "lift" => TaskKind::Lift,
             "stack" => TaskKind::Stack,
             "pick_place_can" => TaskKind::PickPlaceCan,
+            "nut_assembly_square" => TaskKind::NutAssemblySquare,
             _ => return None,
         };
         Some(Self {
@@ -117,10 +133,14 @@ impl TaskPlan {
             yaw: f64::NAN,
             offset: Vector3::zeros(),
             regrasps: 0,
+            nut_yaw_goal: f64::NAN,
+            realignments: 0,
+            phase_started_step: None,
+            wrist_center_yaw: f64::NAN,
         })
     }
 
-    pub const TASKS: [&'static str; 3] = ["lift", "stack", "pick_place_can"];
+    pub const TASKS: [&'static str; 4] = ["lift", "stack", "pick_place_can", "nut_assembly_square"];
 
     fn pose(env: &Env, name: &str) -> Se3 {
         env.spec()
@@ -151,13 +171,33 @@ impl TaskPlan {
             TaskKind::Lift => "cube",
             TaskKind::Stack => "cubeA",
             TaskKind::PickPlaceCan => "can",
+            TaskKind::NutAssemblySquare => "square_nut",
         };
         let mut grasp = Self::pose(env, object);
-        if self.task == TaskKind::PickPlaceCan {
+        match self.task {
             // where the scripted expert grips it
-            grasp.translation.z += CAN_GRASP_ABOVE_ORIGIN_M;
+            TaskKind::PickPlaceCan => grasp.translation.z += CAN_GRASP_ABOVE_ORIGIN_M,
+            // the handle's part outside the ring, as the scripted expert
+            TaskKind::NutAssemblySquare => {
+                grasp.translation =
+                    grasp.transform_point(&Vector3::new(SQUARE_NUT_GRASP_X_M, 0.0, 0.0))
+                        + Vector3::new(0.0, 0.0, 0.004);
+            }
+            _ => {}
         }
         let gripper = env.world_from_gripper();
+        if self.yaw.is_nan() && self.task == TaskKind::NutAssemblySquare {
+            // the fingers across the handle, either way round: the way that needs the least
+            // wrist travel for the grasp and for the turn that lines the nut up with its peg
+            // (the scripted expert's rule)
+            let handle_yaw = yaw_of(&grasp.rotation);
+            let turn = square_nut_turn(env, "peg_square", handle_yaw);
+            self.wrist_center_yaw = wrist_center_yaw(env);
+            let k =
+                ((self.wrist_center_yaw - 0.5 * turn - handle_yaw) / std::f64::consts::PI).round();
+            self.yaw = handle_yaw + k * std::f64::consts::PI;
+            self.nut_yaw_goal = wrap(handle_yaw + turn);
+        }
         if self.yaw.is_nan() {
             let current = yaw_of(&gripper.rotation);
             self.yaw = if self.task == TaskKind::PickPlaceCan {
@@ -172,12 +212,19 @@ impl TaskPlan {
         }
         // a person sees a grasp that did not take: the object stayed behind (not once it has
         // been let go on purpose: the stacked cube, the can dropped into its bin)
-        if self.phase >= 2 && !Self::grasped(env, object) {
+        // (the nut's plan has one more approach phase before its grasp)
+        let held_from = if self.task == TaskKind::NutAssemblySquare {
+            3
+        } else {
+            2
+        };
+        if self.phase >= held_from && !Self::grasped(env, object) {
             let above = gripper.translation.z - grasp.translation.z;
             let released = match self.task {
                 TaskKind::Lift => false,
                 TaskKind::Stack => self.phase >= 5,
                 TaskKind::PickPlaceCan => self.phase >= 4,
+                TaskKind::NutAssemblySquare => self.phase >= 7,
             };
             if above > 0.03 && !released {
                 self.phase = 0;
@@ -186,10 +233,14 @@ impl TaskPlan {
                 return self.goal(env);
             }
         }
+        if self.task == TaskKind::NutAssemblySquare {
+            return self.nut_goal(env, &gripper, &grasp.translation);
+        }
         let goal = |position_m: Vector3<f64>, tolerance_m: f64, closed: bool, dwell_s: f64| Goal {
             position_m,
             yaw_rad: self.yaw,
             tolerance_m,
+            yaw_tolerance_rad: DEFAULT_YAW_TOLERANCE_RAD,
             gripper_closed: closed,
             dwell_s,
         };
@@ -255,7 +306,170 @@ impl TaskPlan {
             _ => None,
         }
     }
+
+    /// The square nut. Over the handle, then just above it (a fingertip either side of the
+    /// grip point clears the ring by 7.75 mm, and a reach's endpoint scatters by 6-10 % of its
+    /// length: the last 2.5 cm are a reach of their own), down and close; a grasp that does
+    /// not close in 4 s (a finger caught on the ring or pushing the nut) goes back up to try
+    /// again. Once it is held a person watches the nut, not the hand: up and turned until the
+    /// nut's hole is square to the peg, across until it hovers centred over the peg, down to
+    /// just above the peg's top (6.75 mm of play per side: again a short reach of its own),
+    /// down (still held) until the peg is 3 cm into the hole, let go, up. A nut that swung off
+    /// the peg's axis before it went down, or stuck part-way down, is taken back up over the
+    /// peg and lined up again; one that left the fingers is picked up again where it lies.
+    fn nut_goal(&mut self, env: &Env, gripper: &Se3, grasp_m: &Vector3<f64>) -> Option<Goal> {
+        let grasped = Self::grasped(env, "square_nut");
+        let closed = env.gripper_target_width_m() < 0.03;
+        if !matches!(self.phase, 2 | 6) {
+            self.phase_started_step = None;
+        }
+        // closed on the handle: held (the operator waited out the fingers and the dwell)
+        if self.phase == 2 && closed && grasped {
+            self.phase = 3;
+        }
+        // closed on nothing, the nut elsewhere (slipped out, or left stuck on the peg)
+        if (3..=6).contains(&self.phase)
+            && closed
+            && !grasped
+            && (gripper.translation - grasp_m).norm() > 0.03
+            && self.regrasps < 6
+        {
+            self.regrasps += 1;
+            self.phase = 0;
+            self.phase_started_step = None;
+        }
+        if self.phase <= 2 {
+            // the wrist turns to the grasp yaw the way its last joint has room for (turning
+            // the gripper's yaw by d turns that joint by about -d), at most a third of a turn a
+            // reach: a half turn has no one shortest way round, and the hand taken the other
+            // way jams the joint at its limit
+            let q7_rad = env.observations().joint_pos[6];
+            let short = wrap(self.yaw - yaw_of(&gripper.rotation));
+            let turn_left = [
+                short,
+                short - std::f64::consts::TAU,
+                short + std::f64::consts::TAU,
+            ]
+            .into_iter()
+            .filter(|turn| (q7_rad - turn).abs() < 2.8)
+            .min_by(|a, b| a.abs().total_cmp(&b.abs()))
+            .unwrap_or(short);
+            let turn = turn_left.clamp(-MAX_WRIST_TURN_RAD, MAX_WRIST_TURN_RAD);
+            let yaw_rad = yaw_of(&gripper.rotation) + turn;
+            // not there until the whole turn is made
+            let reachable = turn_left.abs() <= MAX_WRIST_TURN_RAD;
+            let approach = |z_m: f64, tolerance_m: f64, closed: bool, dwell_s: f64| Goal {
+                position_m: grasp_m + Vector3::new(0.0, 0.0, z_m),
+                yaw_rad,
+                tolerance_m: if reachable { tolerance_m } else { 0.0 },
+                yaw_tolerance_rad: DEFAULT_YAW_TOLERANCE_RAD,
+                gripper_closed: closed,
+                dwell_s,
+            };
+            return Some(match self.phase {
+                0 => approach(0.08, 0.01, false, 0.0),
+                1 => approach(0.025, 0.004, false, 0.0),
+                _ => {
+                    let started = *self.phase_started_step.get_or_insert(env.steps());
+                    if env.steps() > started + NUT_PATIENCE_STEPS
+                        && env.gripper_target_width_m() > 0.06
+                        && self.regrasps < 6
+                    {
+                        self.regrasps += 1;
+                        self.phase = 1;
+                        self.phase_started_step = None;
+                        return self.nut_goal(env, gripper, grasp_m);
+                    }
+                    approach(0.0, 0.007, true, 0.5)
+                }
+            });
+        }
+        let nut = Self::pose(env, "square_nut");
+        let peg = env
+            .spec()
+            .fixture("peg_square")
+            .map(|f| f.world_from_fixture.translation)?;
+        let peg_top_z = peg.z + NUT_PEG_HALF_HEIGHT_M;
+        let nut_carry_z = peg_top_z + 0.045;
+        let nut_above_peg_z = peg_top_z + NUT_HALF_THICKNESS_M + 0.006;
+        let nut_release_z = peg_top_z - 0.03;
+        let nut_yaw_error = wrap(self.nut_yaw_goal - yaw_of(&nut.rotation));
+        // the gripper yaw that turns the nut (held at its handle) to its goal
+        let yaw_rad = yaw_of(&gripper.rotation) + nut_yaw_error;
+        let to_peg = Vector3::new(peg.x - nut.translation.x, peg.y - nut.translation.y, 0.0);
+        // the gripper where it puts the nut's centre at `nut_target` (the grasp as it is now)
+        let moving_nut_to =
+            |nut_target: Vector3<f64>| gripper.translation + (nut_target - nut.translation);
+        let goal = |position_m: Vector3<f64>,
+                    tolerance_m: f64,
+                    yaw_tolerance_rad: f64,
+                    closed: bool,
+                    dwell_s: f64| Goal {
+            position_m,
+            yaw_rad,
+            tolerance_m,
+            yaw_tolerance_rad,
+            gripper_closed: closed,
+            dwell_s,
+        };
+        let over_peg = |z: f64| Vector3::new(peg.x, peg.y, z);
+        if self.phase == 6 && self.realignments < 6 {
+            let nut_bottom_z = nut.translation.z - NUT_HALF_THICKNESS_M;
+            let misaligned =
+                nut_bottom_z > peg_top_z && (to_peg.norm() > 0.005 || nut_yaw_error.abs() > 0.08);
+            let started = *self.phase_started_step.get_or_insert(env.steps());
+            let stuck = env.steps() > started + NUT_PATIENCE_STEPS;
+            if misaligned || stuck {
+                self.phase = 4;
+                self.realignments += 1;
+                self.phase_started_step = None;
+            }
+        }
+        match self.phase {
+            3 => {
+                let up = Vector3::new(nut.translation.x, nut.translation.y, nut_carry_z);
+                Some(goal(moving_nut_to(up), 0.02, 0.1, true, 0.0))
+            }
+            4 => Some(goal(
+                moving_nut_to(over_peg(nut_carry_z)),
+                0.004,
+                0.05,
+                true,
+                0.0,
+            )),
+            5 => Some(goal(
+                moving_nut_to(over_peg(nut_above_peg_z)),
+                0.003,
+                0.05,
+                true,
+                0.0,
+            )),
+            6 => Some(goal(
+                moving_nut_to(over_peg(nut_release_z)),
+                0.008,
+                0.1,
+                false,
+                0.4,
+            )),
+            7 => Some(goal(
+                gripper.translation + Vector3::new(0.0, 0.0, 0.08),
+                0.03,
+                DEFAULT_YAW_TOLERANCE_RAD,
+                false,
+                0.0,
+            )),
+            _ => None,
+        }
+    }
 }
+
+/// The most a simulated operator turns the wrist in one reach toward a far yaw, rad.
+const MAX_WRIST_TURN_RAD: f64 = 1.2;
+/// How near a goal's yaw a person judges there (the nut's alignment asks for closer).
+const DEFAULT_YAW_TOLERANCE_RAD: f64 = 0.1;
+/// Square nut: control steps (20 Hz) a person gives the last 2.5 cm down to the handle, or the
+/// nut's last few cm down the peg, before going back up to try again.
+const NUT_PATIENCE_STEPS: usize = 80;
 
 /// Pick-and-place can: the gripper's height while carrying the can and where it lets go over
 /// the target compartment. A person carries it well clear of the bins' walls (tops at 0.90 m):
@@ -522,7 +736,7 @@ impl MasterOperator {
         let error = goal.position_m - gripper.translation;
         let yaw_error = wrap(goal.yaw_rad - yaw_of(&gripper.rotation));
         let settled = self.memory.speed() < SETTLED_SPEED_M_PER_S;
-        if error.norm() <= goal.tolerance_m && yaw_error.abs() < 0.1 {
+        if error.norm() <= goal.tolerance_m && yaw_error.abs() < goal.yaw_tolerance_rad {
             if !settled {
                 self.next_decision_s = t + 0.05;
                 return;
@@ -858,7 +1072,7 @@ impl SpaceMouseOperator {
         let now_error = goal.position_m - env.world_from_gripper().translation;
         if now_error.norm() <= goal.tolerance_m
             && error.norm() <= goal.tolerance_m
-            && yaw_error.abs() < 0.1
+            && yaw_error.abs() < goal.yaw_tolerance_rad
         {
             // there: let go of the puck, then act on the gripper once the robot is still
             if self.memory.speed() < SETTLED_SPEED_M_PER_S && t >= self.settle_until_s {
@@ -1001,7 +1215,9 @@ impl KeyboardOperator {
         let now_error = (goal.position_m - now.world_from_gripper.translation).norm();
         let seen_error = (goal.position_m - seen.world_from_gripper.translation).norm();
         let per_axis = goal.tolerance_m * 0.6;
-        if now_error <= goal.tolerance_m && seen_error <= goal.tolerance_m && errors[3].abs() < 0.1
+        if now_error <= goal.tolerance_m
+            && seen_error <= goal.tolerance_m
+            && errors[3].abs() < goal.yaw_tolerance_rad
         {
             if self.memory.speed() > SETTLED_SPEED_M_PER_S {
                 self.next_decision_s = t + 0.05;

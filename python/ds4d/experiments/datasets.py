@@ -51,8 +51,10 @@ MANIFEST_VERSION = 1
 SCRIPTED_EXPERT_REVISION = {"lift": 1, "pick_place_can": 3, "nut_assembly_square": 2}
 #: Revision of the simulated operators' plan for each task (``ds4d::study::operators``), part
 #: of an operators dataset's spec the same way. pick_place_can 1: the first plan for the can
-#: (carried at 1.10 m, aligned within 8 mm before the descent); square: no plan yet.
-OPERATOR_PLAN_REVISION = {"lift": 0, "pick_place_can": 1, "nut_assembly_square": 0}
+#: (carried at 1.10 m, aligned within 8 mm before the descent). nut_assembly_square 1: the first
+#: plan for the square nut (the handle gripped in two reaches, the nut turned square to its peg,
+#: carried over it, lowered to just above its top, then down it and let go).
+OPERATOR_PLAN_REVISION = {"lift": 0, "pick_place_can": 1, "nut_assembly_square": 1}
 
 
 @dataclass(frozen=True)
