@@ -400,28 +400,7 @@ fn study_simulate_per_control_step_master_goals_record_demos_that_replay_from_th
 /// demonstration that ends in success.
 #[test]
 fn study_simulate_master_operators_pick_and_place_the_can() {
-    let study = SMALL_STUDY
-        .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
-        .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n")
-        .replace("give_up_after_secs = 40.0", "give_up_after_secs = 60.0")
-        .replace("[study]\n", "[study]\ngripper_action = \"robosuite\"\n")
-        .replace("name = \"lift\"", "name = \"pick_place_can\"");
-    assert!(study.contains("pick_place_can") && !study.contains("keyboard"));
-    let (dir, out, _) = simulate_study("can", &study, &[]);
-    let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
-    assert_eq!(rows.len(), 4);
-    let file = out.join("demos_pick_place_can.hdf5");
-    for r in &rows {
-        assert!(r.metrics.success, "{r:?}");
-        let seconds = r.metrics.completion_time_s.unwrap();
-        assert!(seconds > 3.0 && seconds < 60.0, "{r:?}");
-        let (_, group) = r.demonstration.split_once(':').unwrap();
-        let demo =
-            ds4d::record::dataset::read_demo(&file, group.trim_start_matches("/data/")).unwrap();
-        assert!(demo.actions.len() > 60, "{}", demo.actions.len());
-        assert!(demo.success, "{group}");
-    }
-    let _ = std::fs::remove_dir_all(&dir);
+    master_operators_succeed_at("can", "pick_place_can", "", 3.0, 60);
 }
 
 /// The simulated MTM operators put the square nut on its peg: a grasp of the handle in two
@@ -431,28 +410,48 @@ fn study_simulate_master_operators_pick_and_place_the_can() {
 /// dataset records them, every trial succeeds and is a demonstration that ends in success.
 #[test]
 fn study_simulate_master_operators_put_the_square_nut_on_its_peg() {
+    master_operators_succeed_at(
+        "square",
+        "nut_assembly_square",
+        "master_goal = \"per-control-step\"\n",
+        5.0,
+        100,
+    );
+}
+
+/// SMALL_STUDY on the MTM alone (motion scale 1, 60 s to give up, robosuite's gripper rule and
+/// `extra_study` in `[study]`) for `task`: every one of its 4 trials succeeds, takes more than
+/// `min_seconds` (and under 60), and is a demonstration of more than `min_actions` steps that
+/// ends in success.
+fn master_operators_succeed_at(
+    tag: &str,
+    task: &str,
+    extra_study: &str,
+    min_seconds: f64,
+    min_actions: usize,
+) {
     let study = SMALL_STUDY
         .replace("[[interfaces]]\nid = \"keys\"\nkind = \"keyboard\"\n", "")
         .replace("kind = \"mtm\"\n", "kind = \"mtm\"\nscale = 1.0\n")
         .replace("give_up_after_secs = 40.0", "give_up_after_secs = 60.0")
         .replace(
             "[study]\n",
-            "[study]\ngripper_action = \"robosuite\"\nmaster_goal = \"per-control-step\"\n",
+            &format!("[study]\ngripper_action = \"robosuite\"\n{extra_study}"),
         )
-        .replace("name = \"lift\"", "name = \"nut_assembly_square\"");
-    assert!(study.contains("nut_assembly_square") && !study.contains("keyboard"));
-    let (dir, out, _) = simulate_study("square", &study, &[]);
+        .replace("name = \"lift\"", &format!("name = \"{task}\""));
+    assert!(study.contains(task) && !study.contains("keyboard"));
+    let (dir, out, _) = simulate_study(tag, &study, &[]);
     let rows = ds4d::study::read_trials_csv(&out.join("trials.csv")).unwrap();
     assert_eq!(rows.len(), 4);
-    let file = out.join("demos_nut_assembly_square.hdf5");
+    let file = out.join(format!("demos_{task}.hdf5"));
     for r in &rows {
         assert!(r.metrics.success, "{r:?}");
         let seconds = r.metrics.completion_time_s.unwrap();
-        assert!(seconds > 5.0 && seconds < 60.0, "{r:?}");
+        assert!(seconds > min_seconds && seconds < 60.0, "{r:?}");
         let (_, group) = r.demonstration.split_once(':').unwrap();
         let demo =
             ds4d::record::dataset::read_demo(&file, group.trim_start_matches("/data/")).unwrap();
-        assert!(demo.actions.len() > 100, "{}", demo.actions.len());
+        assert!(demo.actions.len() > min_actions, "{}", demo.actions.len());
         assert!(demo.success, "{group}");
     }
     let _ = std::fs::remove_dir_all(&dir);
